@@ -368,6 +368,10 @@ const BLANK: WitnessValue = WitnessValue {
 /// absorbs the rounding of the states and of the bound itself.
 const SKIP_MARGIN: f64 = 1e-6;
 
+/// Nominal substeps past a substep's horizon for which the watch list of
+/// the time-of-impact skipping is built.
+const WATCH_STEPS: f64 = 16.0;
+
 /// The hybrid simulator of a scene.
 pub struct Simulator<'m> {
     model: &'m Model,
@@ -413,8 +417,13 @@ pub struct Simulator<'m> {
     w1: Vec<WitnessValue>,
     w1_id: Vec<u64>,
     d1_id: Vec<u64>,
-    /// Scratch: the pairs checked on a substep, as bits.
-    due_mask: Vec<u64>,
+    /// The pairs that may be due before `watch_until`, in index order:
+    /// every pair whose `safe_until` is not `>= watch_until` is in it
+    /// (`in_watch` marks them), so the others need no look on a substep
+    /// whose horizon is within `watch_until`.
+    watch: Vec<usize>,
+    in_watch: Vec<bool>,
+    watch_until: f64,
     /// False when no pair can be due at `state` (every pair is either
     /// proven apart or its cached distance exceeds the tolerance).
     near: bool,
@@ -561,7 +570,9 @@ impl<'m> Simulator<'m> {
             w1: vec![BLANK; np],
             w1_id: vec![0; np],
             d1_id: vec![0; np],
-            due_mask: vec![0; np.div_ceil(64)],
+            watch: (0..np).collect(),
+            in_watch: vec![true; np],
+            watch_until: f64::NEG_INFINITY,
             near: true,
             near_next: true,
             safe_until: vec![f64::NEG_INFINITY; np],
@@ -723,7 +734,7 @@ impl<'m> Simulator<'m> {
                     // the others still hold along the trajectory.
                     for k in 0..self.pairs.len() {
                         if self.w1_id[k] == stepped {
-                            self.safe_until[k] = f64::NEG_INFINITY;
+                            self.set_safe_until(k, f64::NEG_INFINITY);
                         }
                     }
                     self.t += s;
@@ -836,19 +847,52 @@ impl<'m> Simulator<'m> {
     fn start_bound(&mut self, k: usize, t: f64, d: f64, v: f64) {
         let room = d - self.margin;
         if !(self.settings.sim_broad_phase && room > 0.0) {
-            self.safe_until[k] = f64::NEG_INFINITY;
+            self.set_safe_until(k, f64::NEG_INFINITY);
             return;
         }
         self.bound[k] = Bound { t, d, v };
         let a = self.accel[k];
         let h2 = 2.0 * self.h_nominal;
-        self.safe_until[k] = if room < h2 * (v + 0.5 * a * h2) {
+        let until = if room < h2 * (v + 0.5 * a * h2) {
             // Too short to skip a substep: not worth a square root.
             t
         } else {
             // The root of V τ + A τ²/2 = room, in its cancellation-free form.
             t + 2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
         };
+        self.set_safe_until(k, until);
+    }
+
+    /// Sets `safe_until[k]`, keeping pair `k` in the watch list if the new
+    /// bound does not reach `watch_until`.
+    // `!(until >= ...)`: a NaN bound must count as expired.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    #[inline]
+    fn set_safe_until(&mut self, k: usize, until: f64) {
+        self.safe_until[k] = until;
+        if !(until >= self.watch_until) && !self.in_watch[k] {
+            self.in_watch[k] = true;
+            let at = self.watch.partition_point(|&j| j < k);
+            self.watch.insert(at, k);
+        }
+    }
+
+    /// Rebuilds the watch list for horizons up to `until`.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+    fn rebuild_watch(&mut self, until: f64) {
+        self.watch_until = until;
+        self.watch.clear();
+        for (k, (&s, w)) in self
+            .safe_until
+            .iter()
+            .zip(self.in_watch.iter_mut())
+            .enumerate()
+        {
+            *w = !(s >= until);
+            if *w {
+                self.watch.push(k);
+            }
+        }
     }
 
     /// Earliest witness crossing in `(0, h]` of the step `state → next`, and
@@ -861,84 +905,67 @@ impl<'m> Simulator<'m> {
         // step covers the cubic interpolant's excursion inside the step
         // (module documentation).
         let horizon = t0 + 2.0 * h;
-        // Pairs whose bound ends before the horizon, as a bit mask (no
-        // branch per pair).
-        for (word, chunk) in self.due_mask.iter_mut().zip(self.safe_until.chunks(64)) {
-            // Two at a time (the pair of comparisons vectorises).
-            let mut m = 0u64;
-            let mut twos = chunk.chunks_exact(2);
-            let mut i = 0;
-            for p in twos.by_ref() {
-                let (a, b) = (!(p[0] >= horizon), !(p[1] >= horizon));
-                m |= (u64::from(a) | u64::from(b) << 1) << i;
-                i += 2;
-            }
-            if let [until] = twos.remainder() {
-                m |= u64::from(!(*until >= horizon)) << i;
-            }
-            *word = m;
+        if !(horizon <= self.watch_until) {
+            // Pairs are watched for a few substeps at a time.
+            self.rebuild_watch(horizon + WATCH_STEPS * self.h_nominal);
         }
         let mut best: Option<(f64, usize)> = None;
         let tol = self.settings.sim_event_distance_tol;
         let mut near = false;
-        for wi in 0..self.due_mask.len() {
-            let mut bits = self.due_mask[wi];
-            while bits != 0 {
-                let k = wi * 64 + bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                let pair = self.pairs[k];
-                if self.w0_id[k] != self.state_id {
-                    // Not checked on the last substep: first try to extend the
-                    // bound from a cheap lower bound of the distance now.
-                    // (A lower bound within the margin cannot extend it.)
-                    let cheap = cheap_distance_bound(
-                        self.model,
-                        pair,
-                        &self.state,
-                        &self.axes,
-                        &self.radius,
-                    );
-                    let v = closing_speed(pair, &self.state, &self.radius);
-                    if let Some(d) = cheap.filter(|&d| d > self.margin) {
-                        self.start_bound(k, t0, d, v);
-                        if self.safe_until[k] >= horizon {
-                            continue;
-                        }
-                    }
-                    let w0 = witness(self.model, &self.state, &self.axes, &self.radius, pair);
-                    self.w0[k] = w0;
-                    self.w0_id[k] = self.state_id;
-                    self.d0_id[k] = self.state_id;
-                    // Then from the exact distance (far tighter than the
-                    // bounding circles for a ball near its quad).
-                    self.start_bound(k, t0, w0.distance, v);
+        // The loop body only changes pair `k`'s bound, which keeps `k` in
+        // the list: the list does not change under it.
+        for n in 0..self.watch.len() {
+            let k = self.watch[n];
+            if self.safe_until[k] >= horizon {
+                continue;
+            }
+            let pair = self.pairs[k];
+            if self.w0_id[k] != self.state_id {
+                // Not checked on the last substep: first try to extend the
+                // bound from a cheap lower bound of the distance now.
+                // (A lower bound within the margin cannot extend it.)
+                let cheap =
+                    cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius);
+                let v = closing_speed(pair, &self.state, &self.radius);
+                if let Some(d) = cheap.filter(|&d| d > self.margin) {
+                    self.start_bound(k, t0, d, v);
                     if self.safe_until[k] >= horizon {
                         continue;
                     }
                 }
-                let w1 = witness(self.model, &self.next, &self.next_axes, &self.radius, pair);
-                self.w1[k] = w1;
-                self.w1_id[k] = self.next_id;
-                self.d1_id[k] = self.next_id;
-                // The bound from the end of the step (undone if an event
-                // shortens the step).
-                let v = closing_speed(pair, &self.next, &self.radius);
-                self.start_bound(k, t1, w1.distance, v);
-                near |= w1.distance <= tol;
-                let w0 = self.w0[k];
-                if w0.distance <= 0.0 {
-                    continue; // touching and separating (approaching ones were resolved)
+                let w0 = witness(self.model, &self.state, &self.axes, &self.radius, pair);
+                self.w0[k] = w0;
+                self.w0_id[k] = self.state_id;
+                self.d0_id[k] = self.state_id;
+                // Then from the exact distance (far tighter than the
+                // bounding circles for a ball near its quad).
+                self.start_bound(k, t0, w0.distance, v);
+                if self.safe_until[k] >= horizon {
+                    continue;
                 }
-                let hi = if w1.distance <= 0.0 {
-                    Some(h)
-                } else {
-                    self.grazing_dip(w0, w1, h, k)
-                };
-                if let Some(hi) = hi {
-                    let s = self.isolate(k, hi, h);
-                    if best.is_none_or(|(b, _)| s < b) {
-                        best = Some((s, k));
-                    }
+            }
+            let w1 = witness(self.model, &self.next, &self.next_axes, &self.radius, pair);
+            self.w1[k] = w1;
+            self.w1_id[k] = self.next_id;
+            self.d1_id[k] = self.next_id;
+            // The bound from the end of the step (undone if an event
+            // shortens the step).
+            let v = closing_speed(pair, &self.next, &self.radius);
+            self.start_bound(k, t1, w1.distance, v);
+            near |= w1.distance <= tol;
+            let w0 = self.w0[k];
+            if w0.distance <= 0.0 {
+                continue; // touching and separating (approaching ones were resolved)
+            }
+            let hi = if w1.distance <= 0.0 {
+                Some(h)
+            } else {
+                self.grazing_dip(w0, w1, h, k)
+            };
+            if let Some(hi) = hi {
+                let s = self.isolate(k, hi, h);
+                if best.is_none_or(|(b, _)| s < b) {
+                    best = Some((s, k));
                 }
             }
         }
