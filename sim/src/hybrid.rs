@@ -85,6 +85,7 @@
 
 use crate::dynamics::{ball_derivative, ball_flight};
 use crate::geometry::{self, quad_axes, Axes, Pair};
+use crate::lanes::F2;
 use crate::model::Model;
 use crate::reset::{ball_ball_reset, quad_ball_reset};
 use crate::state::{BallState, QuadInput, QuadState, SceneState};
@@ -760,15 +761,20 @@ impl<'m> Simulator<'m> {
         self.last_id += 1;
         self.next_id = self.last_id;
         let g = self.model.world.gravity;
-        let quads = self.state.quads.iter().zip(&self.axes).zip(&self.thrust);
-        let next = self.next.quads.iter_mut().zip(self.next_axes.iter_mut());
-        for (((x, a), u), (x1, a1)) in quads.zip(next) {
-            (*x1, *a1) = rk4_step(g, x, a, *u, h);
+        // Equal lengths (one per quad / ball): the loops index without checks.
+        let n = self.thrust.len();
+        let (xs, axes, thrust) = (&self.state.quads[..n], &self.axes[..n], &self.thrust[..n]);
+        let (ys, next_axes) = (&mut self.next.quads[..n], &mut self.next_axes[..n]);
+        for i in 0..n {
+            (ys[i], next_axes[i]) = rk4_step(g, &xs[i], &axes[i], thrust[i], h);
         }
         // `dynamics::ball_flight`, with its operations in the same order.
         let (fall, dv) = (0.5 * g * h * h, g * h);
-        for (b, b1) in self.state.balls.iter().zip(self.next.balls.iter_mut()) {
-            *b1 = BallState::new(b[0] + b[2] * h, b[1] + b[3] * h - fall, b[2], b[3] - dv);
+        let n = self.state.balls.len();
+        let (bs, cs) = (&self.state.balls[..n], &mut self.next.balls[..n]);
+        for i in 0..n {
+            let b = &bs[i];
+            cs[i] = BallState::new(b[0] + b[2] * h, b[1] + b[3] * h - fall, b[2], b[3] - dv);
         }
     }
 
@@ -1328,16 +1334,16 @@ const SMALL_ANGLE: f64 = 0.04;
 
 /// `(sin δ, cos δ − 1)` by their Taylor series, for `|δ| ≤ SMALL_ANGLE`:
 /// the first omitted terms, `δ⁹/9!` and `δ¹⁰/10!`, are below 1e-18 there,
-/// far under an ulp of the sums they enter.
-#[inline]
-fn small_sin_cosm1(d: f64) -> (f64, f64) {
-    const S3: f64 = -1.0 / 6.0;
-    const S5: f64 = 1.0 / 120.0;
-    const S7: f64 = -1.0 / 5040.0;
-    const C2: f64 = -0.5;
-    const C4: f64 = 1.0 / 24.0;
-    const C6: f64 = -1.0 / 720.0;
-    const C8: f64 = 1.0 / 40_320.0;
+/// far under an ulp of the sums they enter. Two angles at once, lane-wise.
+#[inline(always)]
+fn small_sin_cosm1(d: F2) -> (F2, F2) {
+    const S3: F2 = F2::splat(-1.0 / 6.0);
+    const S5: F2 = F2::splat(1.0 / 120.0);
+    const S7: F2 = F2::splat(-1.0 / 5040.0);
+    const C2: F2 = F2::splat(-0.5);
+    const C4: F2 = F2::splat(1.0 / 24.0);
+    const C6: F2 = F2::splat(-1.0 / 720.0);
+    const C8: F2 = F2::splat(1.0 / 40_320.0);
     let d2 = d * d;
     let sd = d + d * d2 * (S3 + d2 * (S5 + d2 * S7));
     let cm1 = d2 * (C2 + d2 * (C4 + d2 * (C6 + d2 * C8)));
@@ -1353,52 +1359,75 @@ fn small_sin_cosm1(d: f64) -> (f64, f64) {
 /// `v + h/6 (a₁ + 2a₂ + 2a₃ + a₄)` only through sums of `e^{iθ_i}`, which
 /// are `e^{iθ}` times sums of `e^{iδ}` (angle addition). Returns the end
 /// state and its axes.
-#[inline]
+///
+/// The arithmetic runs on lane pairs ([`F2`]): `(cos, sin)` of a sum, or
+/// `(x, y)` of a position or velocity. Each lane does exactly the scalar
+/// operations of the formulas, with `a − b` as `a + (−b)` where a negated
+/// factor is folded into a lane (exact in IEEE arithmetic), and `x + (−0)`,
+/// `x − 0` (the identity, signed zeros included) where a lane has nothing to
+/// add.
+#[inline(always)]
 fn rk4_step(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState, Axes) {
     let (c0, s0) = (axes.0[0], axes.0[1]);
+    // e^{iθ} and i e^{iθ} as (cos, sin) pairs.
+    let (e0, ie0) = (F2::new(c0, s0), F2::new(-s0, c0));
     let hh = 0.5 * h;
     let (w0, al) = (x[5], u.alpha);
     let w_mid = w0 + hh * al; // ω at stages 2 and 3
-    let d2 = hh * w0;
-    let d3 = hh * w_mid;
+    let d = F2::splat(hh) * F2::new(w0, w_mid); // (δ₂, δ₃)
     let th1 = x[2] + h * w_mid; // θ + ω h + α h²/2
-                                // Σ₁ = Σ_{i≤3} e^{iθ_i}, Σ₂ = e^{iθ₁} + 2e^{iθ₂} + 2e^{iθ₃} + e^{iθ₄}, e^{iθ₄},
-                                // as (cos, sin) pairs.
-    let (sum1, sum2, (c4, s4)) = if d2.abs() <= SMALL_ANGLE && d3.abs() <= SMALL_ANGLE {
+                                // i Σ₁ and i Σ₂ with Σ₁ = Σ_{i≤3} e^{iθ_i},
+                                // Σ₂ = e^{iθ₁} + 2e^{iθ₂} + 2e^{iθ₃} + e^{iθ₄}, and e^{iθ₄}, as (cos, sin)
+                                // pairs: i (a + ib) = −b + ia.
+    let (rot1, rot2, e4) = if d.lo().abs() <= SMALL_ANGLE && d.hi().abs() <= SMALL_ANGLE {
         // e^{iδ} − 1 = (cos δ − 1) + i sin δ.
-        let (s2, m2) = small_sin_cosm1(d2);
-        let (s3, m3) = small_sin_cosm1(d3);
-        // e^{2iδ₃} − 1: sin 2δ = 2 sin δ cos δ, cos 2δ − 1 = −2 sin² δ.
-        let (s4, m4) = (2.0 * s3 * (1.0 + m3), -2.0 * s3 * s3);
-        let (pr, pi) = (3.0 + (m2 + m3), s2 + s3);
-        let (qr, qi) = (6.0 + (2.0 * (m2 + m3) + m4), 2.0 * pi + s4);
+        let (sd, cm) = small_sin_cosm1(d);
+        let (s2, s3, m3) = (sd.lo(), sd.hi(), cm.hi());
+        // e^{2iδ₃} − 1: sin 2δ = 2 sin δ cos δ, cos 2δ − 1 = −2 sin² δ,
+        // as (m4, s4) = (−2 s3 s3, 2 s3 (1 + m3)).
+        let ms4 = F2::new(-2.0, 2.0) * F2::splat(s3) * F2::new(s3, 1.0 + m3);
+        // (m2 + m3, s2 + s3).
+        let sum = F2::new(cm.lo(), s2) + F2::new(m3, s3);
+        // (pr, pi) = (3 + (m2 + m3), s2 + s3),
+        // (qr, qi) = (6 + (2 (m2 + m3) + m4), 2 pi + s4).
+        let pp = F2::new(3.0, -0.0) + sum;
+        let qq = F2::new(6.0, -0.0) + (F2::splat(2.0) * sum + ms4);
+        // i e^{iθ} (r + i m) = ((−s0) r − c0 m, c0 r − s0 m).
+        let rot = |v: F2| ie0 * F2::splat(v.lo()) - e0 * F2::splat(v.hi());
         (
-            (c0 * pr - s0 * pi, s0 * pr + c0 * pi),
-            (c0 * qr - s0 * qi, s0 * qr + c0 * qi),
-            (c0 + (c0 * m4 - s0 * s4), s0 + (s0 * m4 + c0 * s4)),
+            rot(pp),
+            rot(qq),
+            // e^{iθ} + e^{iθ} (m4 + i s4).
+            e0 + (e0 * F2::splat(ms4.lo()) + ie0 * F2::splat(ms4.hi())),
         )
     } else {
-        let (s2, c2) = (x[2] + d2).sin_cos();
-        let (s3, c3) = (x[2] + d3).sin_cos();
+        let (s2, c2) = (x[2] + d.lo()).sin_cos();
+        let (s3, c3) = (x[2] + d.hi()).sin_cos();
         let (s4, c4) = th1.sin_cos();
+        // (−sin, cos) of the sums: −((a + b) + c) = (−a − b) − c exactly.
         (
-            (c0 + c2 + c3, s0 + s2 + s3),
-            (c0 + 2.0 * (c2 + c3) + c4, s0 + 2.0 * (s2 + s3) + s4),
-            (c4, s4),
+            F2::new(-s0 - s2 - s3, c0 + c2 + c3),
+            F2::new(-s0 - 2.0 * (s2 + s3) - s4, c0 + 2.0 * (c2 + c3) + c4),
+            F2::new(c4, s4),
         )
     };
     let q = h * (1.0 / 6.0);
     let p = h * q;
-    let sg = u.sigma;
-    let next = QuadState::new(
-        x[0] + h * x[3] - p * (sg * sum1.1),
-        x[1] + h * x[4] + p * (sg * sum1.0 - 3.0 * g),
-        th1,
-        x[3] - q * (sg * sum2.1),
-        x[4] + q * (sg * sum2.0 - 6.0 * g),
-        w0 + h * al,
-    );
-    (next, (Vector2::new(c4, s4), Vector2::new(-s4, c4)))
+    let sg = F2::splat(u.sigma);
+    // (x + h ẋ − p σ Σ₁ˢ, y + h ẏ + p (σ Σ₁ᶜ − 3g)) is, lane-wise,
+    // (x, y) + h (ẋ, ẏ) + p (σ i Σ₁ − (0, 3g)); the velocity likewise.
+    let pos = F2::new(x[0], x[1])
+        + F2::splat(h) * F2::new(x[3], x[4])
+        + F2::splat(p) * (sg * rot1 - F2::new(0.0, 3.0 * g));
+    let vel = F2::new(x[3], x[4]) + F2::splat(q) * (sg * rot2 - F2::new(0.0, 6.0 * g));
+    let next = QuadState::new(pos.lo(), pos.hi(), th1, vel.lo(), vel.hi(), w0 + h * al);
+    (
+        next,
+        (
+            Vector2::new(e4.lo(), e4.hi()),
+            Vector2::new(-e4.hi(), e4.lo()),
+        ),
+    )
 }
 
 /// A witness function's value, rate (`ḋ`, the normal relative velocity)
@@ -1472,6 +1501,112 @@ fn witness(
                 distance: geometry::ball_ground(&model.world, &model.balls[ball], x),
                 rate: ball_derivative(&model.world, x)[1],
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The scalar form of [`rk4_step`] that the lane-paired one replaced.
+    fn rk4_step_scalar(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState, Axes) {
+        fn small(d: f64) -> (f64, f64) {
+            let d2 = d * d;
+            let sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
+            let cm1 = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40_320.0))));
+            (sd, cm1)
+        }
+        let (c0, s0) = (axes.0[0], axes.0[1]);
+        let hh = 0.5 * h;
+        let (w0, al) = (x[5], u.alpha);
+        let w_mid = w0 + hh * al;
+        let d2 = hh * w0;
+        let d3 = hh * w_mid;
+        let th1 = x[2] + h * w_mid;
+        let (sum1, sum2, (c4, s4)) = if d2.abs() <= SMALL_ANGLE && d3.abs() <= SMALL_ANGLE {
+            let (s2, m2) = small(d2);
+            let (s3, m3) = small(d3);
+            let (s4, m4) = (2.0 * s3 * (1.0 + m3), -2.0 * s3 * s3);
+            let (pr, pi) = (3.0 + (m2 + m3), s2 + s3);
+            let (qr, qi) = (6.0 + (2.0 * (m2 + m3) + m4), 2.0 * pi + s4);
+            (
+                (c0 * pr - s0 * pi, s0 * pr + c0 * pi),
+                (c0 * qr - s0 * qi, s0 * qr + c0 * qi),
+                (c0 + (c0 * m4 - s0 * s4), s0 + (s0 * m4 + c0 * s4)),
+            )
+        } else {
+            let (s2, c2) = (x[2] + d2).sin_cos();
+            let (s3, c3) = (x[2] + d3).sin_cos();
+            let (s4, c4) = th1.sin_cos();
+            (
+                (c0 + c2 + c3, s0 + s2 + s3),
+                (c0 + 2.0 * (c2 + c3) + c4, s0 + 2.0 * (s2 + s3) + s4),
+                (c4, s4),
+            )
+        };
+        let q = h * (1.0 / 6.0);
+        let p = h * q;
+        let sg = u.sigma;
+        let next = QuadState::new(
+            x[0] + h * x[3] - p * (sg * sum1.1),
+            x[1] + h * x[4] + p * (sg * sum1.0 - 3.0 * g),
+            th1,
+            x[3] - q * (sg * sum2.1),
+            x[4] + q * (sg * sum2.0 - 6.0 * g),
+            w0 + h * al,
+        );
+        (next, (Vector2::new(c4, s4), Vector2::new(-s4, c4)))
+    }
+
+    fn bits(x: &QuadState, a: &Axes) -> Vec<u64> {
+        x.iter()
+            .chain(a.0.iter())
+            .chain(a.1.iter())
+            .map(|v| v.to_bits())
+            .collect()
+    }
+
+    #[test]
+    fn lane_paired_rk4_step_is_bit_identical_to_the_scalar_one() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = |a: f64, b: f64| {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            a + (b - a) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let zero = [0.0, -0.0];
+        for n in 0..200_000 {
+            // Ranges from level hover (zeros of both signs) to fast spins
+            // (the libm branch), and both signs of everything.
+            let scale = [0.0, 1e-3, 1.0, 40.0, 400.0][n % 5];
+            let mut x = QuadState::new(
+                next(-3.0, 3.0),
+                next(-1.0, 3.0),
+                next(-4.0, 4.0),
+                next(-5.0, 5.0),
+                next(-5.0, 5.0),
+                next(-scale, scale),
+            );
+            let mut u = Thrust {
+                sigma: next(0.0, 25.0),
+                alpha: next(-scale * 10.0, scale * 10.0),
+            };
+            if n % 7 == 0 {
+                x[2] = zero[n % 2];
+                x[5] = zero[(n / 2) % 2];
+                u.alpha = zero[(n / 4) % 2];
+            }
+            let h = [2.5e-3, 5e-3, next(1e-12, 5e-3)][n % 3];
+            let axes = if n % 11 == 0 {
+                quad_axes(x[2])
+            } else {
+                quad_axes(x[2] + 1e-16)
+            };
+            let (a, aa) = rk4_step(9.81, &x, &axes, u, h);
+            let (b, ba) = rk4_step_scalar(9.81, &x, &axes, u, h);
+            assert_eq!(bits(&a, &aa), bits(&b, &ba), "case {n}: {x:?} {u:?} {h}");
         }
     }
 }

@@ -21,4 +21,5 @@ pub use state::{BallState, QuadInput, QuadState, SceneState};
 pub mod dynamics;
 pub mod geometry;
 pub mod hybrid;
+mod lanes;
 pub mod reset;
