@@ -689,11 +689,10 @@ impl<'m> Simulator<'m> {
             return;
         }
         log.t.push(self.t);
-        for (l, x) in log.quads.iter_mut().zip(&self.state.quads) {
-            l.push(*x);
-        }
-        for (l, u) in log.inputs.iter_mut().zip(&self.inputs) {
-            l.push(*u);
+        let quads = log.quads.iter_mut().zip(log.inputs.iter_mut());
+        for ((lx, lu), (x, u)) in quads.zip(self.state.quads.iter().zip(&self.inputs)) {
+            lx.push(*x);
+            lu.push(*u);
         }
         for (l, x) in log.balls.iter_mut().zip(&self.state.balls) {
             l.push(*x);
@@ -1253,6 +1252,7 @@ struct Bound {
 
 /// The closing speed bound `V` of a pair at a state: the relative speed of
 /// the centres plus `|θ̇| ρ` for each quad (module documentation).
+#[inline(always)]
 fn closing_speed(pair: Pair, state: &SceneState, radius: &[f64]) -> f64 {
     match pair {
         Pair::QuadBall { quad, ball } => {
