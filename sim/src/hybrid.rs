@@ -360,10 +360,90 @@ struct WitnessValue {
     rate: f64,
 }
 
-const BLANK: WitnessValue = WitnessValue {
-    distance: f64::INFINITY,
-    rate: 0.0,
-};
+/// A witness cached at a state: `w` is valid when `w_id` is the state's
+/// identity, its distance alone (which resets, moving no body, keep) when
+/// `d_id` is.
+#[derive(Debug, Clone, Copy)]
+struct Cache {
+    w: WitnessValue,
+    w_id: u64,
+    d_id: u64,
+}
+
+impl Cache {
+    const BLANK: Cache = Cache {
+        w: WitnessValue {
+            distance: f64::INFINITY,
+            rate: 0.0,
+        },
+        w_id: 0,
+        d_id: 0,
+    };
+
+    /// `w`, valid at the state `id`.
+    #[inline]
+    fn new(w: WitnessValue, id: u64) -> Self {
+        Cache {
+            w,
+            w_id: id,
+            d_id: id,
+        }
+    }
+}
+
+/// Everything kept per pair of bodies (quad–ball pairs, then ball–ball,
+/// quad–quad, quad–ground, ball–ground).
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    pair: Pair,
+    /// The bound `A` on the relative acceleration of the pair's closest
+    /// points (module documentation, "Time-of-impact skipping").
+    accel: f64,
+    /// A time up to which the pair's distance provably stays above
+    /// `margin` (`-∞` when unknown), and what that bound started from.
+    safe_until: f64,
+    bound: Bound,
+    /// In the simulator's watch list.
+    in_watch: bool,
+    /// The witness at `state` (`cache[cur]`) and at `next` (`cache[cur ^ 1]`).
+    cache: [Cache; 2],
+}
+
+/// The constants of the time-of-impact bounds.
+#[derive(Debug, Clone, Copy)]
+struct SkipParams {
+    /// `sim_event_distance_tol + SKIP_MARGIN`.
+    margin: f64,
+    /// Two nominal substeps, s.
+    h2: f64,
+    /// `sim_broad_phase`.
+    enabled: bool,
+}
+
+impl SkipParams {
+    /// Starts a slot's bound at time `t` from a distance (or a lower bound
+    /// of it) `d` and closing speed `v`, and returns the earliest time the
+    /// distance could reach `margin` (`t` itself when that is less than two
+    /// substeps away, `-∞` when `d` is within the margin or skipping is off):
+    /// the slot's new `safe_until`.
+    #[inline]
+    fn start(&self, slot: &mut Slot, t: f64, d: f64, v: f64) -> f64 {
+        let room = d - self.margin;
+        if !(self.enabled && room > 0.0) {
+            return f64::NEG_INFINITY;
+        }
+        slot.bound = Bound { t, d, v };
+        let a = slot.accel;
+        let h2 = self.h2;
+        if room < h2 * (v + 0.5 * a * h2) {
+            // Too short to skip a substep: not worth a square root.
+            t
+        } else {
+            // The root of V τ + A τ²/2 = room, in its cancellation-free form.
+            t + 2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
+        }
+    }
+}
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
@@ -382,14 +462,15 @@ pub struct Simulator<'m> {
     samples: u64,
     state: SceneState,
     inputs: Vec<QuadInput>,
-    pairs: Vec<Pair>,
+    /// Per pair (in the order of [`Slot`]'s doc), its witness caches and
+    /// time-of-impact bound.
+    slots: Vec<Slot>,
+    /// Which of each slot's two caches is at `state` (the other is at `next`).
+    cur: usize,
     /// Per quad, the radius of its rectangle's bounding circle.
     radius: Vec<f64>,
-    /// Per pair, the bound `A` on the relative acceleration of its closest
-    /// points (module documentation, "Time-of-impact skipping").
-    accel: Vec<f64>,
-    /// `sim_event_distance_tol + SKIP_MARGIN`.
-    margin: f64,
+    /// The constants of the time-of-impact bounds.
+    skip: SkipParams,
     /// The nominal substep, s.
     h_nominal: f64,
     // Caches and scratch (allocated once).
@@ -408,32 +489,17 @@ pub struct Simulator<'m> {
     state_id: u64,
     next_id: u64,
     last_id: u64,
-    /// Witnesses at `state`: entry `k` is valid when `w0_id[k] == state_id`,
-    /// its distance alone (which resets, moving no body, keep) when
-    /// `d0_id[k] == state_id`.
-    w0: Vec<WitnessValue>,
-    w0_id: Vec<u64>,
-    d0_id: Vec<u64>,
-    /// Witnesses at `next`, likewise with `next_id`.
-    w1: Vec<WitnessValue>,
-    w1_id: Vec<u64>,
-    d1_id: Vec<u64>,
     /// The pairs that may be due before `watch_until`, in index order:
     /// every pair whose `safe_until` is not `>= watch_until` is in it
-    /// (`in_watch` marks them), so the others need no look on a substep
-    /// whose horizon is within `watch_until`.
+    /// (its slot's `in_watch` marks it), so the others need no look on a
+    /// substep whose horizon is within `watch_until`.
     watch: Vec<usize>,
-    in_watch: Vec<bool>,
     watch_until: f64,
     /// False when no pair can be due at `state` (every pair is either
     /// proven apart or its cached distance exceeds the tolerance).
     near: bool,
     /// The same for `next`, from the last substep's checks.
     near_next: bool,
-    /// Per pair, a time up to which its distance provably stays above
-    /// `margin` (`-∞` when unknown), and what that bound started from.
-    safe_until: Vec<f64>,
-    bound: Vec<Bound>,
     /// Per body (quads, then balls), the indices of the pairs it is in.
     pairs_of: Vec<Vec<usize>>,
     interp: SceneState,
@@ -505,7 +571,7 @@ impl<'m> Simulator<'m> {
             .map(|(q, r)| q.arm.abs() * q.thrust_max.abs() / q.inertia * r)
             .collect();
         let g = model.world.gravity.abs();
-        let accel = pairs
+        let accel: Vec<f64> = pairs
             .iter()
             .map(|pair| {
                 let a = match *pair {
@@ -542,10 +608,27 @@ impl<'m> Simulator<'m> {
             ..SimLog::default()
         };
         let axes: Vec<Axes> = start.quads.iter().map(|x| quad_axes(x[2])).collect();
+        let h_nominal = 1.0 / control_rate / settings.sim_substeps as f64;
+        let slots = pairs
+            .iter()
+            .zip(&accel)
+            .map(|(&pair, &accel)| Slot {
+                pair,
+                accel,
+                safe_until: f64::NEG_INFINITY,
+                bound: Bound::default(),
+                in_watch: true,
+                cache: [Cache::BLANK; 2],
+            })
+            .collect();
         Ok(Self {
             model,
-            margin: settings.sim_event_distance_tol + SKIP_MARGIN,
-            h_nominal: 1.0 / control_rate / settings.sim_substeps as f64,
+            skip: SkipParams {
+                margin: settings.sim_event_distance_tol + SKIP_MARGIN,
+                h2: 2.0 * h_nominal,
+                enabled: settings.sim_broad_phase,
+            },
+            h_nominal,
             settings,
             period: 1.0 / control_rate,
             t: 0.0,
@@ -554,30 +637,21 @@ impl<'m> Simulator<'m> {
             interp: start.clone(),
             state: start,
             inputs: vec![QuadInput::zeros(); nq],
-            pairs,
+            slots,
+            cur: 0,
             radius,
-            accel,
             next_axes: axes.clone(),
             interp_axes: axes.clone(),
             axes,
             thrust: vec![Thrust::default(); nq],
             anchor_in: 0,
-            w0: vec![BLANK; np],
             state_id: 1,
             next_id: 1,
             last_id: 1,
-            w0_id: vec![0; np],
-            d0_id: vec![0; np],
-            w1: vec![BLANK; np],
-            w1_id: vec![0; np],
-            d1_id: vec![0; np],
             watch: (0..np).collect(),
-            in_watch: vec![true; np],
             watch_until: f64::NEG_INFINITY,
             near: true,
             near_next: true,
-            safe_until: vec![f64::NEG_INFINITY; np],
-            bound: vec![Bound::default(); np],
             pairs_of,
             log,
         })
@@ -716,9 +790,7 @@ impl<'m> Simulator<'m> {
                 None => {
                     self.accept_next();
                     // The witnesses at `next` are those of the new state.
-                    std::mem::swap(&mut self.w0, &mut self.w1);
-                    std::mem::swap(&mut self.w0_id, &mut self.w1_id);
-                    std::mem::swap(&mut self.d0_id, &mut self.d1_id);
+                    self.cur ^= 1;
                     self.near = self.near_next;
                     self.t += h;
                     if target - self.t <= min_step {
@@ -732,8 +804,9 @@ impl<'m> Simulator<'m> {
                     // The cached witnesses are of other states; so are
                     // the bounds just set from them (`earliest_crossing`),
                     // the others still hold along the trajectory.
-                    for k in 0..self.pairs.len() {
-                        if self.w1_id[k] == stepped {
+                    let at_next = self.cur ^ 1;
+                    for k in 0..self.slots.len() {
+                        if self.slots[k].cache[at_next].w_id == stepped {
                             self.set_safe_until(k, f64::NEG_INFINITY);
                         }
                     }
@@ -791,7 +864,7 @@ impl<'m> Simulator<'m> {
         let h10 = (th3 - 2.0 * th2 + th) * h;
         let h01 = -2.0 * th3 + 3.0 * th2;
         let h11 = (th3 - th2) * h;
-        let pair = self.pairs[k];
+        let pair = self.slots[k].pair;
         let (state, next) = (&self.state, &self.next);
         let quad = |i: usize| {
             let (x0, x1) = (&state.quads[i], &next.quads[i]);
@@ -845,38 +918,22 @@ impl<'m> Simulator<'m> {
     }
 
     /// Starts pair `k`'s time-of-impact bound at time `t` from a distance
-    /// (or a lower bound of it) `d` and closing speed `v`: sets
-    /// `safe_until[k]` to the earliest time the distance could reach
-    /// `margin` (`t` itself when that is less than two substeps away, `-∞`
-    /// when `d` is within the margin or skipping is off).
+    /// (or a lower bound of it) `d` and closing speed `v` ([`SkipParams::start`]).
     fn start_bound(&mut self, k: usize, t: f64, d: f64, v: f64) {
-        let room = d - self.margin;
-        if !(self.settings.sim_broad_phase && room > 0.0) {
-            self.set_safe_until(k, f64::NEG_INFINITY);
-            return;
-        }
-        self.bound[k] = Bound { t, d, v };
-        let a = self.accel[k];
-        let h2 = 2.0 * self.h_nominal;
-        let until = if room < h2 * (v + 0.5 * a * h2) {
-            // Too short to skip a substep: not worth a square root.
-            t
-        } else {
-            // The root of V τ + A τ²/2 = room, in its cancellation-free form.
-            t + 2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
-        };
+        let until = self.skip.start(&mut self.slots[k], t, d, v);
         self.set_safe_until(k, until);
     }
 
-    /// Sets `safe_until[k]`, keeping pair `k` in the watch list if the new
-    /// bound does not reach `watch_until`.
+    /// Sets `safe_until` of pair `k`, keeping it in the watch list if the
+    /// new bound does not reach `watch_until`.
     // `!(until >= ...)`: a NaN bound must count as expired.
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
     #[inline]
     fn set_safe_until(&mut self, k: usize, until: f64) {
-        self.safe_until[k] = until;
-        if !(until >= self.watch_until) && !self.in_watch[k] {
-            self.in_watch[k] = true;
+        let slot = &mut self.slots[k];
+        slot.safe_until = until;
+        if !(until >= self.watch_until) && !slot.in_watch {
+            slot.in_watch = true;
             let at = self.watch.partition_point(|&j| j < k);
             self.watch.insert(at, k);
         }
@@ -887,14 +944,9 @@ impl<'m> Simulator<'m> {
     fn rebuild_watch(&mut self, until: f64) {
         self.watch_until = until;
         self.watch.clear();
-        for (k, (&s, w)) in self
-            .safe_until
-            .iter()
-            .zip(self.in_watch.iter_mut())
-            .enumerate()
-        {
-            *w = !(s >= until);
-            if *w {
+        for (k, slot) in self.slots.iter_mut().enumerate() {
+            slot.in_watch = !(slot.safe_until >= until);
+            if slot.in_watch {
                 self.watch.push(k);
             }
         }
@@ -917,48 +969,48 @@ impl<'m> Simulator<'m> {
         let mut best: Option<(f64, usize)> = None;
         let tol = self.settings.sim_event_distance_tol;
         let mut near = false;
+        let (c0, c1) = (self.cur, self.cur ^ 1);
+        let skip = self.skip;
         // The loop body only changes pair `k`'s bound, which keeps `k` in
-        // the list: the list does not change under it.
+        // the list: the list does not change under it (and `k` being in it,
+        // its `safe_until` is set directly).
         for n in 0..self.watch.len() {
             let k = self.watch[n];
-            if self.safe_until[k] >= horizon {
+            let slot = &mut self.slots[k];
+            if slot.safe_until >= horizon {
                 continue;
             }
-            let pair = self.pairs[k];
-            if self.w0_id[k] != self.state_id {
+            let pair = slot.pair;
+            if slot.cache[c0].w_id != self.state_id {
                 // Not checked on the last substep: first try to extend the
                 // bound from a cheap lower bound of the distance now.
                 // (A lower bound within the margin cannot extend it.)
                 let cheap =
                     cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius);
                 let v = closing_speed(pair, &self.state, &self.radius);
-                if let Some(d) = cheap.filter(|&d| d > self.margin) {
-                    self.start_bound(k, t0, d, v);
-                    if self.safe_until[k] >= horizon {
+                if let Some(d) = cheap.filter(|&d| d > skip.margin) {
+                    slot.safe_until = skip.start(slot, t0, d, v);
+                    if slot.safe_until >= horizon {
                         continue;
                     }
                 }
                 let w0 = witness(self.model, &self.state, &self.axes, &self.radius, pair);
-                self.w0[k] = w0;
-                self.w0_id[k] = self.state_id;
-                self.d0_id[k] = self.state_id;
+                slot.cache[c0] = Cache::new(w0, self.state_id);
                 // Then from the exact distance (far tighter than the
                 // bounding circles for a ball near its quad).
-                self.start_bound(k, t0, w0.distance, v);
-                if self.safe_until[k] >= horizon {
+                slot.safe_until = skip.start(slot, t0, w0.distance, v);
+                if slot.safe_until >= horizon {
                     continue;
                 }
             }
             let w1 = witness(self.model, &self.next, &self.next_axes, &self.radius, pair);
-            self.w1[k] = w1;
-            self.w1_id[k] = self.next_id;
-            self.d1_id[k] = self.next_id;
+            slot.cache[c1] = Cache::new(w1, self.next_id);
             // The bound from the end of the step (undone if an event
             // shortens the step).
             let v = closing_speed(pair, &self.next, &self.radius);
-            self.start_bound(k, t1, w1.distance, v);
+            slot.safe_until = skip.start(slot, t1, w1.distance, v);
             near |= w1.distance <= tol;
-            let w0 = self.w0[k];
+            let w0 = slot.cache[c0].w;
             if w0.distance <= 0.0 {
                 continue; // touching and separating (approaching ones were resolved)
             }
@@ -1019,7 +1071,7 @@ impl<'m> Simulator<'m> {
         let tol_t = self.settings.sim_event_time_tol;
         let tol_d = self.settings.sim_event_distance_tol;
         let mut a = 0.0;
-        let mut fa = self.w0[k].distance;
+        let mut fa = self.slots[k].cache[self.cur].w.distance;
         let mut b = hi;
         let mut fb = self.interpolated_distance(k, b, h);
         let mut side = 0i8;
@@ -1070,22 +1122,23 @@ impl<'m> Simulator<'m> {
         let mut forced = forced.unwrap_or(usize::MAX);
         loop {
             let mut applied = false;
-            for k in 0..self.pairs.len() {
+            let c0 = self.cur;
+            for k in 0..self.slots.len() {
+                let slot = &self.slots[k];
+                let cache = &slot.cache[c0];
                 if k != forced
-                    && (self.safe_until[k] >= self.t
-                        || (self.d0_id[k] == self.state_id && self.w0[k].distance > tol))
+                    && (slot.safe_until >= self.t
+                        || (cache.d_id == self.state_id && cache.w.distance > tol))
                 {
                     // Provably, or known to be, farther than the tolerance: not due.
                     continue;
                 }
-                let pair = self.pairs[k];
-                let w = if self.w0_id[k] == self.state_id {
-                    self.w0[k]
+                let pair = slot.pair;
+                let w = if cache.w_id == self.state_id {
+                    cache.w
                 } else {
                     let w = witness(self.model, &self.state, &self.axes, &self.radius, pair);
-                    self.w0[k] = w;
-                    self.w0_id[k] = self.state_id;
-                    self.d0_id[k] = self.state_id;
+                    self.slots[k].cache[c0] = Cache::new(w, self.state_id);
                     let v = closing_speed(pair, &self.state, &self.radius);
                     self.start_bound(k, self.t, w.distance, v);
                     w
@@ -1133,21 +1186,22 @@ impl<'m> Simulator<'m> {
                 let k = self.pairs_of[body][n];
                 // The pair of both bodies (the reset one) is in both lists:
                 // handled with the first.
-                if Some(body) == y && x.is_some() && self.pairs[k] == pair {
+                let slot = &mut self.slots[k];
+                if Some(body) == y && x.is_some() && slot.pair == pair {
                     continue;
                 }
-                self.w0_id[k] = 0;
+                slot.cache[self.cur].w_id = 0;
                 // The bound held up to now (the reset is now): restart it
                 // from the distance it guarantees now, with the new
                 // velocities.
-                let (t, b) = (self.t, self.bound[k]);
+                let (t, b) = (self.t, slot.bound);
                 let e = t - b.t;
-                if self.safe_until[k] >= t && e >= 0.0 {
-                    let d = b.d - e * (b.v + 0.5 * self.accel[k] * e);
-                    let v = closing_speed(self.pairs[k], &self.state, &self.radius);
+                if slot.safe_until >= t && e >= 0.0 {
+                    let d = b.d - e * (b.v + 0.5 * slot.accel * e);
+                    let v = closing_speed(slot.pair, &self.state, &self.radius);
                     self.start_bound(k, t, d, v);
                 } else {
-                    self.safe_until[k] = f64::NEG_INFINITY;
+                    self.set_safe_until(k, f64::NEG_INFINITY);
                 }
             }
         }
