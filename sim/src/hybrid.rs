@@ -403,8 +403,9 @@ struct Slot {
     /// `margin` (`-∞` when unknown), and what that bound started from.
     safe_until: f64,
     bound: Bound,
-    /// In the simulator's watch list.
+    /// In the simulator's watch list, at `watch_pos`.
     in_watch: bool,
+    watch_pos: usize,
     /// The witness at `state` (`cache[cur]`) and at `next` (`cache[cur ^ 1]`).
     cache: [Cache; 2],
 }
@@ -494,6 +495,9 @@ pub struct Simulator<'m> {
     /// (its slot's `in_watch` marks it), so the others need no look on a
     /// substep whose horizon is within `watch_until`.
     watch: Vec<usize>,
+    /// The `safe_until` of each pair of `watch`, in the same order (a copy
+    /// that the substep's scan reads without touching the slots).
+    watch_t: Vec<f64>,
     watch_until: f64,
     /// False when no pair can be due at `state` (every pair is either
     /// proven apart or its cached distance exceeds the tolerance).
@@ -612,12 +616,14 @@ impl<'m> Simulator<'m> {
         let slots = pairs
             .iter()
             .zip(&accel)
-            .map(|(&pair, &accel)| Slot {
+            .enumerate()
+            .map(|(k, (&pair, &accel))| Slot {
                 pair,
                 accel,
                 safe_until: f64::NEG_INFINITY,
                 bound: Bound::default(),
                 in_watch: true,
+                watch_pos: k,
                 cache: [Cache::BLANK; 2],
             })
             .collect();
@@ -649,6 +655,7 @@ impl<'m> Simulator<'m> {
             next_id: 1,
             last_id: 1,
             watch: (0..np).collect(),
+            watch_t: vec![f64::NEG_INFINITY; np],
             watch_until: f64::NEG_INFINITY,
             near: true,
             near_next: true,
@@ -932,10 +939,16 @@ impl<'m> Simulator<'m> {
     fn set_safe_until(&mut self, k: usize, until: f64) {
         let slot = &mut self.slots[k];
         slot.safe_until = until;
-        if !(until >= self.watch_until) && !slot.in_watch {
+        if slot.in_watch {
+            self.watch_t[slot.watch_pos] = until;
+        } else if !(until >= self.watch_until) {
             slot.in_watch = true;
             let at = self.watch.partition_point(|&j| j < k);
             self.watch.insert(at, k);
+            self.watch_t.insert(at, until);
+            for (n, &j) in self.watch.iter().enumerate().skip(at) {
+                self.slots[j].watch_pos = n;
+            }
         }
     }
 
@@ -944,10 +957,13 @@ impl<'m> Simulator<'m> {
     fn rebuild_watch(&mut self, until: f64) {
         self.watch_until = until;
         self.watch.clear();
+        self.watch_t.clear();
         for (k, slot) in self.slots.iter_mut().enumerate() {
             slot.in_watch = !(slot.safe_until >= until);
             if slot.in_watch {
+                slot.watch_pos = self.watch.len();
                 self.watch.push(k);
+                self.watch_t.push(slot.safe_until);
             }
         }
     }
@@ -975,11 +991,11 @@ impl<'m> Simulator<'m> {
         // the list: the list does not change under it (and `k` being in it,
         // its `safe_until` is set directly).
         for n in 0..self.watch.len() {
-            let k = self.watch[n];
-            let slot = &mut self.slots[k];
-            if slot.safe_until >= horizon {
+            if self.watch_t[n] >= horizon {
                 continue;
             }
+            let k = self.watch[n];
+            let slot = &mut self.slots[k];
             let pair = slot.pair;
             if slot.cache[c0].w_id != self.state_id {
                 // Not checked on the last substep: first try to extend the
@@ -990,6 +1006,7 @@ impl<'m> Simulator<'m> {
                 let v = closing_speed(pair, &self.state, &self.radius);
                 if let Some(d) = cheap.filter(|&d| d > skip.margin) {
                     slot.safe_until = skip.start(slot, t0, d, v);
+                    self.watch_t[n] = slot.safe_until;
                     if slot.safe_until >= horizon {
                         continue;
                     }
@@ -999,6 +1016,7 @@ impl<'m> Simulator<'m> {
                 // Then from the exact distance (far tighter than the
                 // bounding circles for a ball near its quad).
                 slot.safe_until = skip.start(slot, t0, w0.distance, v);
+                self.watch_t[n] = slot.safe_until;
                 if slot.safe_until >= horizon {
                     continue;
                 }
@@ -1009,6 +1027,7 @@ impl<'m> Simulator<'m> {
             // shortens the step).
             let v = closing_speed(pair, &self.next, &self.radius);
             slot.safe_until = skip.start(slot, t1, w1.distance, v);
+            self.watch_t[n] = slot.safe_until;
             near |= w1.distance <= tol;
             let w0 = slot.cache[c0].w;
             if w0.distance <= 0.0 {
