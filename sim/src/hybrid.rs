@@ -40,7 +40,11 @@
 //!   and their sines and cosines follow from those at `θ` by angle addition
 //!   with short Taylor series of `δ` (libm beyond `|δ| = 0.04`); the axes are
 //!   recomputed from `θ` by libm every few control periods so that rounding
-//!   cannot drift.
+//!   cannot drift. The step's arithmetic runs on pairs of lanes (`(cos, sin)`,
+//!   `(x, y)`), each lane doing exactly the scalar operations;
+//! * the pairs whose time-of-impact bound (below) ends within a few substeps
+//!   are kept in a watch list, with copies of their bounds, so a substep
+//!   scans only those.
 //!
 //! # Time-of-impact skipping
 //!
