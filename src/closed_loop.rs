@@ -23,10 +23,18 @@ use trajopt::{
 };
 
 /// IPOPT options of a warm-started re-plan (the user's `--ipopt` options
-/// override them): start close to the central path of the previous solution.
+/// override them): start close to the central path of the previous
+/// solution, and stop at feasibility 1e-6 (defects, resets, guards: the
+/// plan's dynamics stay exact to that) with a scaled optimality error of
+/// 1e-5 instead of the cold solve's 1e-8, as an MPC step does: the next
+/// re-plan replaces the plan after the next impacts anyway. On
+/// paper-two-by-two this takes the re-plans from 9 and 7 iterations to 5
+/// and 3, with the same closed-loop ball errors to 0.1 mm.
 pub const REPLAN_OPTIONS: &[(&str, &str)] = &[
+    ("tol", "1e-5"),
+    ("constr_viol_tol", "1e-6"),
     ("mu_strategy", "monotone"),
-    ("mu_init", "1e-6"),
+    ("mu_init", "1e-7"),
     ("warm_start_bound_push", "1e-6"),
     ("warm_start_mult_bound_push", "1e-6"),
     ("warm_start_slack_bound_push", "1e-6"),
@@ -204,23 +212,22 @@ pub fn run(
         if replan_due && (0..cur.done.len()).any(|m| !cur.done[m]) {
             round_balls.clear();
             let t_r = sim.time();
+            let clock = std::time::Instant::now();
             match replan(s, &cur, t_r, sim.state(), ipopt) {
                 Ok((out, next)) => {
+                    let next_tracker = Tracker::new(model, &next.trajectory, t_r, dt, &opts.tvlqr);
+                    // Latency: the whole re-plan (warm start, NLP set-up,
+                    // IPOPT, extraction) and the new gains, not IPOPT alone.
+                    let latency = clock.elapsed().as_secs_f64();
                     replans.push(Replan {
                         t: t_r,
-                        seconds: out.solution.seconds,
+                        seconds: latency,
                         status: out.solution.status,
                         iterations: out.solution.iterations,
                     });
                     if out.solved() {
-                        let delay = if opts.realtime {
-                            out.solution.seconds
-                        } else {
-                            0.0
-                        };
+                        let delay = if opts.realtime { latency } else { 0.0 };
                         let t_on = t_r + delay;
-                        let next_tracker =
-                            Tracker::new(model, &next.trajectory, t_r, dt, &opts.tvlqr);
                         if delay <= 0.0 {
                             tracker = next_tracker;
                             cur = next;
