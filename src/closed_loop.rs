@@ -24,15 +24,21 @@ use trajopt::{
 
 /// IPOPT options of a warm-started re-plan (the user's `--ipopt` options
 /// override them): start close to the central path of the previous
-/// solution, and stop at feasibility 1e-6 (defects, resets, guards: the
-/// plan's dynamics stay exact to that) with a scaled optimality error of
-/// 1e-5 instead of the cold solve's 1e-8, as an MPC step does: the next
-/// re-plan replaces the plan after the next impacts anyway. On
-/// paper-two-by-two this takes the re-plans from 9 and 7 iterations to 5
-/// and 3, with the same closed-loop ball errors to 0.1 mm.
+/// solution, skip MUMPS's matrix scalings (their analysis costs 19 of the
+/// first re-plan's 55 ms on paper-two-by-two, for no fewer iterations), and
+/// stop at feasibility 1e-6 (defects, resets, guards: the plan's dynamics
+/// stay exact to that) with a scaled optimality error of 1e-5 instead of the
+/// cold solve's 1e-8, as an MPC step does: the next re-plan replaces the
+/// plan after the next impacts anyway. On paper-two-by-two this (with
+/// `mu_init` 1e-7 instead of 1e-6) takes the re-plans from 9 and 7
+/// iterations to 3 and 3, with the same closed-loop ball errors to 0.1 mm.
+/// (The cold solve keeps MUMPS's scalings: without them it needs 54–82
+/// iterations instead of 49–52.)
 pub const REPLAN_OPTIONS: &[(&str, &str)] = &[
     ("tol", "1e-5"),
     ("constr_viol_tol", "1e-6"),
+    ("mumps_permuting_scaling", "0"),
+    ("mumps_scaling", "0"),
     ("mu_strategy", "monotone"),
     ("mu_init", "1e-7"),
     ("warm_start_bound_push", "1e-6"),
