@@ -52,7 +52,8 @@ pub enum OutputError {
 pub struct Replan {
     /// Time at which the replan started, s.
     pub t: f64,
-    /// Wall-clock time the solve took, s.
+    /// Wall-clock time of the whole re-plan, s: warm start, NLP set-up,
+    /// IPOPT and the new TVLQR gains (0 when it could not be set up).
     pub seconds: f64,
     /// How the solve ended (`"solved"`, `"infeasible"`, `"iteration_limit"`, `"error"`).
     pub status: SolveStatus,
