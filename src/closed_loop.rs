@@ -18,33 +18,46 @@ use crate::scenario::Scenario;
 use sim::hybrid::{Body, EventKind, SimLog, SimSettings, SimStatus, Simulator};
 use trajopt::layout::Layout;
 use trajopt::{
-    optimize, Impact, IpoptSettings, Outcome, SolveStatus, Tracker, Trajectory, TvlqrSettings,
-    WarmStart,
+    optimize, Impact, IpoptOption, IpoptSettings, OptionValue, Outcome, SolveStatus, Tracker,
+    Trajectory, TvlqrSettings, WarmStart,
 };
 
-/// IPOPT options of a warm-started re-plan (the user's `--ipopt` options
-/// override them): start close to the central path of the previous
-/// solution, skip MUMPS's matrix scalings (their analysis costs 19 of the
-/// first re-plan's 55 ms on paper-two-by-two, for no fewer iterations), and
-/// stop at feasibility 1e-6 (defects, resets, guards: the plan's dynamics
-/// stay exact to that) with a scaled optimality error of 1e-5 instead of the
-/// cold solve's 1e-8, as an MPC step does: the next re-plan replaces the
-/// plan after the next impacts anyway. On paper-two-by-two this (with
-/// `mu_init` 1e-7 instead of 1e-6) takes the re-plans from 9 and 7
-/// iterations to 3 and 3, with the same closed-loop ball errors to 0.1 mm.
-/// (The cold solve keeps MUMPS's scalings: without them it needs 54–82
-/// iterations instead of 49–52.)
-pub const REPLAN_OPTIONS: &[(&str, &str)] = &[
-    ("tol", "1e-5"),
-    ("constr_viol_tol", "1e-6"),
-    ("mumps_permuting_scaling", "0"),
-    ("mumps_scaling", "0"),
-    ("mu_strategy", "monotone"),
-    ("mu_init", "1e-7"),
-    ("warm_start_bound_push", "1e-6"),
-    ("warm_start_mult_bound_push", "1e-6"),
-    ("warm_start_slack_bound_push", "1e-6"),
-];
+/// IPOPT settings of a warm-started re-plan, from those of the run (the
+/// user's `--ipopt` options, applied last, still override them): start
+/// close to the central path of the previous solution, skip MUMPS's matrix
+/// scalings (their analysis costs 19 of the first re-plan's 55 ms on
+/// paper-two-by-two, for no fewer iterations), and stop at feasibility 1e-6
+/// (defects, resets, guards: the plan's dynamics stay exact to that) with a
+/// scaled optimality error of 1e-5 instead of the cold solve's 1e-8, as an
+/// MPC step does: the next re-plan replaces the plan after the next impacts
+/// anyway. On paper-two-by-two this (with `mu_init` 1e-7 instead of 1e-6)
+/// takes the re-plans from 9 and 7 iterations to 3 and 3, with the same
+/// closed-loop ball errors to 0.1 mm. (The cold solve keeps MUMPS's
+/// scalings: without them it needs 54–82 iterations instead of 49–52.)
+pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
+    let mut s = run.clone();
+    s.ipopt_tol = 1e-5;
+    s.ipopt_constr_viol_tol = 1e-6;
+    s.ipopt_mu_strategy = "monotone".to_owned();
+    let extra = [
+        ("mumps_permuting_scaling", OptionValue::Int(0)),
+        ("mumps_scaling", OptionValue::Int(0)),
+        ("mu_init", OptionValue::Num(1e-7)),
+        ("warm_start_bound_push", OptionValue::Num(1e-6)),
+        ("warm_start_mult_bound_push", OptionValue::Num(1e-6)),
+        ("warm_start_slack_bound_push", OptionValue::Num(1e-6)),
+    ];
+    let given: Vec<String> = s.ipopt_options.iter().map(|o| o.key.clone()).collect();
+    let ours = extra
+        .into_iter()
+        .filter(|(key, _)| !given.iter().any(|g| g == key))
+        .map(|(key, value)| IpoptOption {
+            key: key.to_owned(),
+            value,
+        });
+    s.ipopt_options = ours.chain(std::mem::take(&mut s.ipopt_options)).collect();
+    s
+}
 
 /// Options of a closed-loop run.
 #[derive(Debug, Clone, Default)]
@@ -221,9 +234,12 @@ pub fn run(
             let clock = std::time::Instant::now();
             match replan(s, &cur, t_r, sim.state(), ipopt) {
                 Ok((out, next)) => {
-                    let next_tracker = Tracker::new(model, &next.trajectory, t_r, dt, &opts.tvlqr);
                     // Latency: the whole re-plan (warm start, NLP set-up,
-                    // IPOPT, extraction) and the new gains, not IPOPT alone.
+                    // IPOPT, extraction) and, when it is used, the new
+                    // plan's gains; not IPOPT alone.
+                    let next_tracker = out
+                        .solved()
+                        .then(|| Tracker::new(model, &next.trajectory, t_r, dt, &opts.tvlqr));
                     let latency = clock.elapsed().as_secs_f64();
                     replans.push(Replan {
                         t: t_r,
@@ -231,7 +247,7 @@ pub fn run(
                         status: out.solution.status,
                         iterations: out.solution.iterations,
                     });
-                    if out.solved() {
+                    if let Some(next_tracker) = next_tracker {
                         let delay = if opts.realtime { latency } else { 0.0 };
                         let t_on = t_r + delay;
                         if delay <= 0.0 {
@@ -348,15 +364,7 @@ fn replan(
         z_lower: pick(&cur.z_lower, &var_map),
         z_upper: pick(&cur.z_upper, &var_map),
     };
-    let mut ipopt = ipopt.clone();
-    for (key, value) in REPLAN_OPTIONS {
-        if !ipopt.ipopt_options.iter().any(|o| o.key == *key) {
-            if let Ok(o) = trajopt::IpoptOption::parse(&format!("{key}={value}")) {
-                ipopt.ipopt_options.insert(0, o);
-            }
-        }
-    }
-    let ipopt = &ipopt;
+    let ipopt = &replan_ipopt(ipopt);
     match optimize(&task, &shifted, &settings, ipopt, Some(&warm)) {
         Ok(out) => {
             let next = Current {

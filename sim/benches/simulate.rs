@@ -3,59 +3,23 @@
 //! Real-time factor = 10 s / wall time of one run.
 
 use criterion::{criterion_group, Criterion};
-use nalgebra::{Vector4, Vector6};
-use sim::hybrid::{Controller, SimSettings, SimStatus, Simulator};
-use sim::{BallParams, Model, QuadInput, QuadParams, SceneState, World};
+use sim::hybrid::{SimSettings, SimStatus, Simulator};
+use sim::{Model, SceneState};
 
-/// Altitude-and-attitude PD hold at each quad's start position.
-struct Hold {
-    targets: Vec<(f64, f64)>,
-    hover: f64,
-    inertia_over_arm: f64,
-}
+#[path = "../tests/common/bench_scene.rs"]
+mod bench_scene;
 
-impl Controller for Hold {
-    fn control(&mut self, _t: f64, s: &SceneState, inputs: &mut [QuadInput]) {
-        for ((u, x), (tx, ty)) in inputs.iter_mut().zip(&s.quads).zip(&self.targets) {
-            // Desired vertical acceleration and pitch, then θ̈ = 100 e − 20 θ̇.
-            let ay = 25.0 * (ty - x[1]) - 10.0 * x[4];
-            let thrust = self.hover * (1.0 + ay / 9.81) / x[2].cos().max(0.5);
-            let pitch_ref = (0.2 * (x[0] - tx) + 0.3 * x[3]).clamp(-0.3, 0.3);
-            let diff = (100.0 * (pitch_ref - x[2]) - 20.0 * x[5]) * self.inertia_over_arm / 2.0;
-            *u = QuadInput::new(thrust + diff, thrust - diff);
-        }
-    }
-}
+use bench_scene::Hold;
 
+/// The bench scene: every ball starts above its quad's centre.
 fn scene() -> (Model, SceneState) {
-    let model = Model {
-        world: World::default(),
-        quads: vec![QuadParams::default(); 3],
-        balls: vec![BallParams::default(); 3],
-    };
-    let xs = [-1.5, 0.0, 1.5];
-    let start = SceneState {
-        quads: xs
-            .iter()
-            .map(|&x| Vector6::new(x, 0.6, 0.0, 0.0, 0.0, 0.0))
-            .collect(),
-        balls: xs
-            .iter()
-            .enumerate()
-            .map(|(i, &x)| Vector4::new(x, 1.2 + 0.1 * i as f64, 0.0, 0.0))
-            .collect(),
-    };
-    (model, start)
+    bench_scene::scene([0.0; 3])
 }
 
 fn run(model: &Model, start: &SceneState) -> usize {
     let mut sim =
         Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid");
-    let mut ctl = Hold {
-        targets: start.quads.iter().map(|q| (q[0], q[1])).collect(),
-        hover: model.quads[0].hover_thrust(&model.world),
-        inertia_over_arm: model.quads[0].inertia / model.quads[0].arm,
-    };
+    let mut ctl = Hold::new(model, start);
     let status = sim.advance_to(10.0, &mut ctl);
     assert_eq!(
         status,
@@ -85,11 +49,7 @@ fn bench(c: &mut Criterion) {
 fn print_events(model: &Model, start: &SceneState) {
     let mut sim =
         Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid");
-    let mut ctl = Hold {
-        targets: start.quads.iter().map(|q| (q[0], q[1])).collect(),
-        hover: model.quads[0].hover_thrust(&model.world),
-        inertia_over_arm: model.quads[0].inertia / model.quads[0].arm,
-    };
+    let mut ctl = Hold::new(model, start);
     sim.advance_to(10.0, &mut ctl);
     for e in &sim.log().events {
         println!(

@@ -428,50 +428,17 @@ fn skipping_far_pairs_still_catches_a_fast_ball() {
     }
 }
 
-/// The benchmark's altitude-and-attitude hold at each quad's start.
-struct Hold {
-    targets: Vec<(f64, f64)>,
-    hover: f64,
-    inertia_over_arm: f64,
-}
-
-impl Controller for Hold {
-    fn control(&mut self, _t: f64, s: &SceneState, inputs: &mut [QuadInput]) {
-        for ((u, x), (tx, ty)) in inputs.iter_mut().zip(&s.quads).zip(&self.targets) {
-            let ay = 25.0 * (ty - x[1]) - 10.0 * x[4];
-            let thrust = self.hover * (1.0 + ay / 9.81) / x[2].cos().max(0.5);
-            let pitch_ref = (0.2 * (x[0] - tx) + 0.3 * x[3]).clamp(-0.3, 0.3);
-            let diff = (100.0 * (pitch_ref - x[2]) - 20.0 * x[5]) * self.inertia_over_arm / 2.0;
-            *u = QuadInput::new(thrust + diff, thrust - diff);
-        }
-    }
-}
+#[path = "common/bench_scene.rs"]
+mod bench_scene;
 
 #[test]
 fn broad_phase_leaves_a_long_3x3_run_unchanged() {
-    const OFFSETS: [f64; 3] = [-0.002, 0.0, 0.003];
-    // The benchmark scene (3 quads held by PD, 3 balls bouncing on them,
-    // two of them off-centre, so that the quads tilt and spin), 10 s: the event list with time-of-impact
-    // skipping must match the one that evaluates every witness on every
-    // substep.
-    let m = model(3, 3);
-    let xs = [-1.5, 0.0, 1.5];
-    let start = SceneState {
-        quads: xs
-            .iter()
-            .map(|&x| Vector6::new(x, 0.6, 0.0, 0.0, 0.0, 0.0))
-            .collect(),
-        balls: xs
-            .iter()
-            .enumerate()
-            .map(|(i, &x)| Vector4::new(x + OFFSETS[i], 1.2 + 0.1 * i as f64, 0.0, 0.0))
-            .collect(),
-    };
-    let hold = || Hold {
-        targets: start.quads.iter().map(|q| (q[0], q[1])).collect(),
-        hover: m.quads[0].hover_thrust(&m.world),
-        inertia_over_arm: m.quads[0].inertia / m.quads[0].arm,
-    };
+    // The benchmark scene (3 quads held by PD, 3 balls bouncing on them)
+    // with two balls moved off-centre, so that the quads tilt and spin,
+    // 10 s: the event list with time-of-impact skipping must match the one
+    // that evaluates every witness on every substep.
+    let (m, start) = bench_scene::scene([-0.002, 0.0, 0.003]);
+    let hold = || bench_scene::Hold::new(&m, &start);
     let (status_on, on) = run_with(&m, start.clone(), 10.0, true, &mut hold());
     let (status_off, off) = run_with(&m, start.clone(), 10.0, false, &mut hold());
     assert_eq!(status_on, SimStatus::ReachedEnd);

@@ -1,0 +1,61 @@
+//! The simulator benchmark's scene and controller, shared by
+//! `benches/simulate.rs` and `tests/physics.rs` (included by `#[path]`).
+
+use nalgebra::{Vector4, Vector6};
+use sim::hybrid::Controller;
+use sim::{BallParams, Model, QuadInput, QuadParams, SceneState, World};
+
+/// Altitude-and-attitude PD hold at each quad's start position.
+pub struct Hold {
+    targets: Vec<(f64, f64)>,
+    hover: f64,
+    inertia_over_arm: f64,
+}
+
+impl Hold {
+    /// Holds every quad of `model` at its position in `start`.
+    pub fn new(model: &Model, start: &SceneState) -> Self {
+        Self {
+            targets: start.quads.iter().map(|q| (q[0], q[1])).collect(),
+            hover: model.quads[0].hover_thrust(&model.world),
+            inertia_over_arm: model.quads[0].inertia / model.quads[0].arm,
+        }
+    }
+}
+
+impl Controller for Hold {
+    fn control(&mut self, _t: f64, s: &SceneState, inputs: &mut [QuadInput]) {
+        for ((u, x), (tx, ty)) in inputs.iter_mut().zip(&s.quads).zip(&self.targets) {
+            // Desired vertical acceleration and pitch, then θ̈ = 100 e − 20 θ̇.
+            let ay = 25.0 * (ty - x[1]) - 10.0 * x[4];
+            let thrust = self.hover * (1.0 + ay / 9.81) / x[2].cos().max(0.5);
+            let pitch_ref = (0.2 * (x[0] - tx) + 0.3 * x[3]).clamp(-0.3, 0.3);
+            let diff = (100.0 * (pitch_ref - x[2]) - 20.0 * x[5]) * self.inertia_over_arm / 2.0;
+            *u = QuadInput::new(thrust + diff, thrust - diff);
+        }
+    }
+}
+
+/// 3 default quads at x = −1.5, 0, 1.5 (height 0.6 m) with a ball above
+/// each (heights 1.2, 1.3, 1.4 m), moved sideways by `offsets`.
+pub fn scene(offsets: [f64; 3]) -> (Model, SceneState) {
+    let model = Model {
+        world: World::default(),
+        quads: vec![QuadParams::default(); 3],
+        balls: vec![BallParams::default(); 3],
+    };
+    let xs = [-1.5, 0.0, 1.5];
+    let start = SceneState {
+        quads: xs
+            .iter()
+            .map(|&x| Vector6::new(x, 0.6, 0.0, 0.0, 0.0, 0.0))
+            .collect(),
+        balls: xs
+            .iter()
+            .zip(offsets)
+            .enumerate()
+            .map(|(i, (&x, dx))| Vector4::new(x + dx, 1.2 + 0.1 * i as f64, 0.0, 0.0))
+            .collect(),
+    };
+    (model, start)
+}
