@@ -66,16 +66,21 @@ pub fn two_by_two(tol: f64) -> (Task, Vec<Impact>) {
         duration_min: 0.0,
         duration_max: 4.0,
     };
-    let impacts = [
+    let impacts = impacts(&[
         (0, 0, 20),
         (1, 1, 25),
         (0, 0, 45),
         (1, 1, 50),
         (0, 0, 70),
         (1, 1, 75),
-    ]
-    .iter()
-    .map(|&(quad, ball, knot)| Impact { quad, ball, knot })
-    .collect();
+    ]);
     (task, impacts)
+}
+
+/// Impacts from `(quad, ball, knot)` triples.
+#[allow(dead_code)]
+pub fn impacts(list: &[(usize, usize, usize)]) -> Vec<Impact> {
+    list.iter()
+        .map(|&(quad, ball, knot)| Impact { quad, ball, knot })
+        .collect()
 }

@@ -363,17 +363,14 @@ fn whole_nlp_single_ball_matches_central_differences() {
 #[test]
 fn whole_nlp_two_by_two_matches_central_differences() {
     let (task, _) = common::two_by_two(0.0375);
-    let impacts: Vec<Impact> = [
+    let impacts = common::impacts(&[
         (0, 0, 2),
         (1, 1, 3),
         (0, 0, 5),
         (1, 1, 6),
         (0, 0, 8),
         (1, 1, 9),
-    ]
-    .iter()
-    .map(|&(quad, ball, knot)| Impact { quad, ball, knot })
-    .collect();
+    ]);
     for seed in 1..=3 {
         check_nlp(&task, &impacts, &small(TerminalMode::Box), seed);
     }
@@ -388,10 +385,7 @@ fn whole_nlp_two_by_two_matches_central_differences() {
 #[test]
 fn callbacks_do_not_allocate() {
     let (task, _) = common::two_by_two(0.0375);
-    let impacts: Vec<Impact> = [(0, 0, 2), (1, 1, 3), (0, 0, 5), (1, 1, 6)]
-        .iter()
-        .map(|&(quad, ball, knot)| Impact { quad, ball, knot })
-        .collect();
+    let impacts = common::impacts(&[(0, 0, 2), (1, 1, 3), (0, 0, 5), (1, 1, 6)]);
     let settings = small(TerminalMode::Quadratic { weight: 30.0 });
     let layout = Layout::new(settings.knots, 2, 2, &impacts);
     let guess = initial_guess(&task, &layout, &settings);
