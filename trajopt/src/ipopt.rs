@@ -38,6 +38,8 @@ use sys::{CNLP_Bool, CNLP_Index, CNLP_Number, CNLP_UserDataPtr};
 
 use crate::nlp::Nlp;
 
+mod hsl;
+
 /// IPOPT's value for "no bound": anything at or beyond `nlp_upper_bound_inf`
 /// (default `1e19`) in magnitude is treated as infinite.
 const IPOPT_INFINITY: f64 = 2e19;
@@ -183,6 +185,19 @@ impl fmt::Display for IpoptOption {
     }
 }
 
+/// The sparse symmetric indefinite solver IPOPT uses for its KKT systems.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinearSolver {
+    /// Ours: a multifrontal `LDLᵀ` with threshold pivoting and delayed
+    /// pivots ([`crate::kkt`]), given to IPOPT through its MA27 interface
+    /// (`linear_solver=ma27`).
+    #[default]
+    Multifrontal,
+    /// MUMPS, the solver Debian's IPOPT is built with.
+    Mumps,
+}
+
 /// Settings of an IPOPT solve.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -209,6 +224,9 @@ pub struct IpoptSettings {
     /// factorizations are 10–13% faster than IPOPT's own `7` (automatic
     /// choice), and its analysis is the cheapest, which counts in re-plans.
     pub ipopt_mumps_pivot_order: i32,
+    /// The sparse linear solver for IPOPT's KKT systems. Default
+    /// [`LinearSolver::Multifrontal`].
+    pub ipopt_linear_solver: LinearSolver,
     /// Iteration limit (IPOPT `max_iter`, at most `i32::MAX`). Default `3000`.
     pub ipopt_max_iter: usize,
     /// Console verbosity (IPOPT `print_level`, 0–12; 0 prints nothing). Default `0`.
@@ -230,6 +248,7 @@ impl Default for IpoptSettings {
             ipopt_bound_relax_factor: 0.0,
             ipopt_mu_strategy: "adaptive".to_string(),
             ipopt_mumps_pivot_order: 0,
+            ipopt_linear_solver: LinearSolver::default(),
             ipopt_max_iter: 3000,
             ipopt_print_level: 0,
             ipopt_max_cpu_time: None,
@@ -613,6 +632,15 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
         "mumps_pivot_order",
         &OptionValue::Int(settings.ipopt_mumps_pivot_order),
     )?;
+    if settings.ipopt_linear_solver == LinearSolver::Multifrontal {
+        hsl::ensure_loaded().map_err(|reason| IpoptError::InvalidSetting {
+            name: "ipopt_linear_solver",
+            reason,
+        })?;
+        problem.set("linear_solver", &OptionValue::Str("ma27".into()))?;
+        // MC19 (IPOPT's scaling for the HSL solvers) is not in the stub.
+        problem.set("linear_system_scaling", &OptionValue::Str("none".into()))?;
+    }
     let max_iter = to_index("ipopt_max_iter", settings.ipopt_max_iter)?;
     problem.set("max_iter", &OptionValue::Int(max_iter))?;
     if let Some(t) = settings.ipopt_max_cpu_time {

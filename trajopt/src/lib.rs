@@ -40,6 +40,7 @@
 pub mod defects;
 pub mod guess;
 pub mod ipopt;
+pub mod kkt;
 pub mod layout;
 pub mod nlp;
 pub mod optimize;
@@ -49,7 +50,8 @@ pub mod transcription;
 pub mod tvlqr;
 
 pub use ipopt::{
-    solve, IpoptError, IpoptOption, IpoptSettings, OptionValue, Solution, SolveStatus,
+    solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution,
+    SolveStatus,
 };
 pub use nlp::Nlp;
 pub use optimize::{optimize, ImpactRecord, Outcome, Trajectory, WarmStart};

@@ -1,0 +1,939 @@
+//! A multifrontal `LDLᵀ` with threshold pivoting for IPOPT's KKT systems.
+//!
+//! IPOPT solves augmented systems `K d = r`,
+//! `K = [W + Σ + δ_w I, Jᵀ; J, −δ_c I]`, a few times per iteration, and
+//! needs the inertia of `K` (its number of negative eigenvalues) to decide
+//! on Hessian regularization. This module factors `P K Pᵀ = L D Lᵀ`, `L`
+//! unit lower triangular and `D` block diagonal with 1×1 and 2×2 blocks, the
+//! way HSL's MA27 and MA57 do (Duff and Reid's multifrontal method):
+//!
+//! 1. **Analysis** (once per sparsity structure). AMD (faer's) orders the
+//!    pattern of `K`; the elimination tree is put in postorder, and columns
+//!    with nested patterns are grouped into supernodes, each one dense
+//!    *front*.
+//! 2. **Factorization.** The fronts are processed children first. A front
+//!    holds its supernode's entries of `K` and its children's Schur
+//!    complements (*contribution blocks*, kept on a stack). Its pivots are
+//!    chosen by the threshold test of Duff and Reid: a 1×1 pivot `a_jj`
+//!    must satisfy `|a_jj| ≥ u · max_i |a_ij|`, a 2×2 pivot `P` must satisfy
+//!    `|P⁻¹| [max_i |a_ij|, max_i |a_ir|]ᵀ ≤ [1/u, 1/u]ᵀ`, with `u` IPOPT's
+//!    `ma27_pivtol`. A column that finds no acceptable pivot in its front is
+//!    *delayed*: it goes to the parent's front, where more rows are fully
+//!    summed. This is what makes the factorization stable on KKT matrices
+//!    whose constraint rows have zero diagonals.
+//! 3. **Solve.** Forward substitution with `L`, the block diagonal `D`, and
+//!    back substitution with `Lᵀ`.
+//!
+//! By Sylvester's law the inertia of `K` is that of `D`: a 1×1 block counts
+//! by its sign, a 2×2 block by its determinant's (negative: one negative
+//! eigenvalue) and trace's (both eigenvalues have its sign).
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::amd;
+use faer::sparse::SymbolicSparseColMatRef;
+
+const NONE: usize = usize::MAX;
+
+/// Below this fraction of the largest entry of `K`, a pivot is zero.
+pub const ZERO_PIVOT: f64 = 1e-20;
+
+/// Why a KKT matrix could not be analysed or factored.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KktError {
+    /// A triplet index is outside `1..=n` (1-based, as IPOPT gives them).
+    #[error("entry {entry} at ({row}, {col}) is outside a {n}×{n} matrix")]
+    IndexOutOfRange {
+        /// Triplet position.
+        entry: usize,
+        /// Its row (1-based).
+        row: i64,
+        /// Its column (1-based).
+        col: i64,
+        /// The dimension.
+        n: usize,
+    },
+    /// The ordering failed (faer's error text).
+    #[error("ordering failed: {0}")]
+    Analysis(String),
+    /// The value array is shorter than the structure.
+    #[error("{got} values for {expected} structural entries")]
+    ValueCount {
+        /// Values given.
+        got: usize,
+        /// Entries in the structure.
+        expected: usize,
+    },
+    /// A non-finite value.
+    #[error("non-finite value in the matrix")]
+    NotFinite,
+    /// The matrix is singular to working precision (`rank` of `n`).
+    #[error("singular matrix (numerical rank {rank} of {n})")]
+    Singular {
+        /// Pivots found.
+        rank: usize,
+        /// The dimension.
+        n: usize,
+    },
+}
+
+/// One supernode of the assembly tree (columns in the postordered numbering).
+///
+/// A front's local layout, before delayed rows are added in front, is the
+/// supernode's columns `first..end` and then `rows`.
+#[derive(Debug, Clone)]
+struct Node {
+    /// Its columns `first..end`.
+    first: usize,
+    end: usize,
+    /// Number of children (their contribution blocks are on top of the stack).
+    children: usize,
+    /// Rows below the supernode, ascending.
+    rows: Vec<usize>,
+    /// Local position of each of `rows` in the parent's layout.
+    up: Vec<usize>,
+    /// Entries of `K` assembled here: `(value slot, local row, local col)`,
+    /// local row ≥ local col.
+    entries: Vec<(usize, usize, usize)>,
+}
+
+/// Supernodes of the postordered elimination tree `parent` (with
+/// `children` and column patterns `lpat` of `L`): fundamental supernodes,
+/// then CHOLMOD's relaxed amalgamation (a child whose columns precede its
+/// parent's merges into it when the merged front has at most 4 columns, or
+/// at most 16 with under 80% explicit zeros, or at most 48 with under 10%).
+/// `keys` are the `(col, row)` value slots in the input numbering, `inv`
+/// maps it to the postordered one.
+fn supernodes(
+    parent: &[usize],
+    children: &[Vec<usize>],
+    lpat: &[Vec<usize>],
+    keys: &[(usize, usize)],
+    inv: &[usize],
+) -> Result<Vec<Node>, KktError> {
+    let n = parent.len();
+    let mut starts = Vec::new();
+    for j in 0..n {
+        let joins = j > 0
+            && parent[j - 1] == j
+            && children[j].len() == 1
+            && lpat[j - 1].len() == lpat[j].len() + 1;
+        if !joins {
+            starts.push(j);
+        }
+    }
+    starts.push(n);
+    let ns = starts.len() - 1;
+    let mut sn_of = vec![0usize; n];
+    for s in 0..ns {
+        sn_of[starts[s]..starts[s + 1]].fill(s);
+    }
+    let end: Vec<usize> = starts[1..].to_vec();
+    let mut first: Vec<usize> = starts[..ns].to_vec();
+    let sparent: Vec<usize> = (0..ns)
+        .map(|s| match parent[end[s] - 1] {
+            NONE => NONE,
+            p => sn_of[p],
+        })
+        .collect();
+    let mut nnz: Vec<usize> = (0..ns)
+        .map(|s| (first[s]..end[s]).map(|j| lpat[j].len() + 1).sum())
+        .collect();
+    let rows_len: Vec<usize> = (0..ns).map(|s| lpat[end[s] - 1].len()).collect();
+    let mut rep: Vec<usize> = (0..ns).collect();
+    let find = |rep: &[usize], mut x: usize| {
+        while rep[x] != x {
+            x = rep[x];
+        }
+        x
+    };
+    for s in (0..ns).rev() {
+        if sparent[s] == NONE {
+            continue;
+        }
+        let p = find(&rep, sparent[s]);
+        if end[s] != first[p] {
+            continue;
+        }
+        let nc = (end[s] - first[s]) + (end[p] - first[p]);
+        let stored = nc * (nc + 1) / 2 + nc * rows_len[p];
+        let zeros = stored.saturating_sub(nnz[s] + nnz[p]) as f64 / stored as f64;
+        if nc <= 4 || (nc <= 16 && zeros < 0.8) || (nc <= 48 && zeros < 0.1) {
+            first[p] = first[s];
+            nnz[p] += nnz[s];
+            rep[s] = p;
+        }
+    }
+    // The merged supernodes in column order (a postorder).
+    let mut reps: Vec<usize> = (0..ns).filter(|&s| rep[s] == s).collect();
+    reps.sort_unstable_by_key(|&s| first[s]);
+    let mut node_of = vec![0usize; n];
+    for (t, &s) in reps.iter().enumerate() {
+        node_of[first[s]..end[s]].fill(t);
+    }
+    let mut nodes: Vec<Node> = reps
+        .iter()
+        .map(|&s| Node {
+            first: first[s],
+            end: end[s],
+            children: 0,
+            rows: lpat[end[s] - 1].clone(),
+            up: Vec::new(),
+            entries: Vec::new(),
+        })
+        .collect();
+    let local = |node: &Node, g: usize| -> Option<usize> {
+        if (node.first..node.end).contains(&g) {
+            Some(g - node.first)
+        } else {
+            node.rows
+                .binary_search(&g)
+                .ok()
+                .map(|i| node.end - node.first + i)
+        }
+    };
+    for t in 0..nodes.len() {
+        let Some(&p) = nodes[t].rows.first() else {
+            continue;
+        };
+        let pt = node_of[p];
+        nodes[pt].children += 1;
+        let up: Option<Vec<usize>> = nodes[t].rows.iter().map(|&g| local(&nodes[pt], g)).collect();
+        nodes[t].up = up.ok_or_else(|| {
+            KktError::Analysis(format!("supernode {t}'s rows are not in its parent's front"))
+        })?;
+    }
+    // Each value slot is assembled at the node of its earlier column.
+    for (k, &(c, r)) in keys.iter().enumerate() {
+        let (a, b) = (inv[r], inv[c]);
+        let (row, col) = (a.max(b), a.min(b));
+        let t = node_of[col];
+        let lr = local(&nodes[t], row)
+            .ok_or_else(|| KktError::Analysis(format!("entry ({row}, {col}) outside its front")))?;
+        let lc = col - nodes[t].first;
+        nodes[t].entries.push((k, lr, lc));
+    }
+    Ok(nodes)
+}
+
+/// The numeric factor of one front.
+#[derive(Debug, Clone, Default)]
+struct FrontFactor {
+    /// Global (postordered) indices of the front's rows, pivots first.
+    index: Vec<usize>,
+    /// Pivots eliminated.
+    eliminated: usize,
+    /// `L` below the pivots: column `c` holds rows `c+1..m` at `c * m`.
+    l: Vec<f64>,
+    /// Pivot blocks: `(position, size)` and the inverse `[a, b, c]` of
+    /// `[[d00, d10], [d10, d11]]` (size 2) or `[1/d, 0, 0]` (size 1).
+    pivots: Vec<(usize, usize, [f64; 3])>,
+}
+
+/// The analysed structure and the latest numeric factor of one KKT matrix.
+pub struct KktFactor {
+    n: usize,
+    /// Input triplet `k` adds its value to `values[slot[k]]`.
+    slot: Vec<usize>,
+    values: Vec<f64>,
+    /// `order[new] = old`.
+    order: Vec<usize>,
+    nodes: Vec<Node>,
+    factors: Vec<FrontFactor>,
+    // Workspace.
+    front: Vec<f64>,
+    stack_val: Vec<f64>,
+    stack_idx: Vec<usize>,
+    /// `(value offset, index offset, size, delayed, node)` of each stacked block.
+    stack: Vec<(usize, usize, usize, usize, usize)>,
+    map: Vec<usize>,
+    work: Vec<f64>,
+    x: Vec<f64>,
+    factored: bool,
+    /// Pivots delayed in the latest factorization (summed over fronts).
+    delayed: usize,
+}
+
+impl std::fmt::Debug for KktFactor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("KktFactor")
+            .field("n", &self.n)
+            .field("entries", &self.slot.len())
+            .field("supernodes", &self.nodes.len())
+            .field("factored", &self.factored)
+            .finish()
+    }
+}
+
+/// Compressed columns of a list of `(col, row)` pairs, sorted and unique.
+fn compress(n: usize, keys: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
+    let mut ptr = vec![0usize; n + 1];
+    for &(c, _) in keys {
+        ptr[c + 1] += 1;
+    }
+    for c in 0..n {
+        ptr[c + 1] += ptr[c];
+    }
+    (ptr, keys.iter().map(|&(_, r)| r).collect())
+}
+
+impl KktFactor {
+    /// Analyses the structure of an `n × n` symmetric matrix given by
+    /// 1-based triplets of either triangle (duplicates are summed).
+    ///
+    /// # Errors
+    /// [`KktError::IndexOutOfRange`] for an index outside `1..=n`,
+    /// [`KktError::Analysis`] if the ordering fails.
+    pub fn analyze(n: usize, rows: &[i32], cols: &[i32]) -> Result<Self, KktError> {
+        // Lower-triangle coordinates (row ≥ col), 0-based.
+        let mut coords: Vec<(usize, usize)> = Vec::with_capacity(rows.len());
+        for (entry, (&r, &c)) in rows.iter().zip(cols).enumerate() {
+            let out = |x: i32| x < 1 || x as usize > n;
+            if out(r) || out(c) {
+                return Err(KktError::IndexOutOfRange {
+                    entry,
+                    row: r.into(),
+                    col: c.into(),
+                    n,
+                });
+            }
+            let (r, c) = (r as usize - 1, c as usize - 1);
+            coords.push((r.max(c), r.min(c)));
+        }
+        // Unique lower entries (plus the diagonal): the value slots.
+        let mut keys: Vec<(usize, usize)> = coords.iter().map(|&(r, c)| (c, r)).collect();
+        keys.extend((0..n).map(|i| (i, i)));
+        keys.sort_unstable();
+        keys.dedup();
+        let slot: Vec<usize> = coords
+            .iter()
+            .map(|&(r, c)| keys.partition_point(|&k| k < (c, r)))
+            .collect();
+        // AMD on the full symmetric pattern.
+        let mut full: Vec<(usize, usize)> = Vec::with_capacity(2 * keys.len());
+        for &(c, r) in &keys {
+            full.push((c, r));
+            if r != c {
+                full.push((r, c));
+            }
+        }
+        full.sort_unstable();
+        let (fptr, frow) = compress(n, &full);
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &fptr, None, &frow);
+        let mut amd_order = vec![0usize; n];
+        let mut amd_inv = vec![0usize; n];
+        amd::order(
+            &mut amd_order,
+            &mut amd_inv,
+            pattern,
+            amd::Control::default(),
+            MemStack::new(&mut MemBuffer::new(amd::order_scratch::<usize>(
+                n,
+                frow.len(),
+            ))),
+        )
+        .map_err(|e| KktError::Analysis(format!("{e:?}")))?;
+        // Elimination tree in the AMD numbering (Liu's algorithm).
+        let parent_amd = etree(n, &fptr, &frow, &amd_order, &amd_inv);
+        // Postorder it: order[new] = old.
+        let post = postorder(&parent_amd);
+        let order: Vec<usize> = post.iter().map(|&a| amd_order[a]).collect();
+        let mut inv = vec![0usize; n];
+        for (new, &old) in order.iter().enumerate() {
+            inv[old] = new;
+        }
+        // Column patterns of L in the new numbering (row-merge).
+        let mut parent = vec![NONE; n];
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut lpat: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut mark = vec![NONE; n];
+        for j in 0..n {
+            let old = order[j];
+            let mut pat = Vec::new();
+            mark[j] = j;
+            for &r in &frow[fptr[old]..fptr[old + 1]] {
+                let i = inv[r];
+                if i > j && mark[i] != j {
+                    mark[i] = j;
+                    pat.push(i);
+                }
+            }
+            for &c in &children[j] {
+                for &i in &lpat[c] {
+                    if i > j && mark[i] != j {
+                        mark[i] = j;
+                        pat.push(i);
+                    }
+                }
+            }
+            pat.sort_unstable();
+            if let Some(&p) = pat.first() {
+                parent[j] = p;
+                children[p].push(j);
+            }
+            lpat[j] = pat;
+        }
+        let nodes = supernodes(&parent, &children, &lpat, &keys, &inv)?;
+        let count = nodes.len();
+        if std::env::var("VOLLEY_KKT_STATS").is_ok() {
+            let mut flops = 0.0;
+            let mut sq = 0usize;
+            let mut maxm = 0;
+            let mut hist = [0usize; 8];
+            for nd in &nodes {
+                let k = nd.end - nd.first;
+                let m = k + nd.rows.len();
+                sq += m * m;
+                maxm = maxm.max(m);
+                hist[((usize::BITS - k.leading_zeros()) as usize).min(7)] += 1;
+                for c in 0..k {
+                    let r = (m - c - 1) as f64;
+                    flops += r * r;
+                }
+            }
+            let lnz: usize = lpat.iter().map(Vec::len).sum();
+            eprintln!("kkt: n {n} nodes {count} nnz(L) {lnz} flops {flops:.3e} sum m^2 {sq} max m {maxm} cols-hist(log2) {hist:?}");
+        }
+        Ok(Self {
+            n,
+            slot,
+            values: vec![0.0; keys.len()],
+            order,
+            nodes,
+            factors: vec![FrontFactor::default(); count],
+            front: Vec::new(),
+            map: Vec::new(),
+            stack_val: Vec::new(),
+            stack_idx: Vec::new(),
+            stack: Vec::new(),
+            work: Vec::new(),
+            x: vec![0.0; n],
+            factored: false,
+            delayed: 0,
+        })
+    }
+
+    /// The dimension `n`.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// The number of input triplets the structure was analysed with.
+    pub fn entries(&self) -> usize {
+        self.slot.len()
+    }
+
+    /// The number of supernodes (fronts).
+    pub fn supernodes(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Pivots delayed to a parent front in the latest factorization.
+    pub fn delayed(&self) -> usize {
+        self.delayed
+    }
+
+    /// Factors the matrix with the given triplet values (in the order of the
+    /// analysis) and threshold `u` (clamped to `[0, 0.5]`). Returns the
+    /// number of negative eigenvalues.
+    ///
+    /// # Errors
+    /// [`KktError::ValueCount`] for too few values, [`KktError::NotFinite`]
+    /// for a NaN or infinite value, [`KktError::Singular`] when a pivot is
+    /// zero to working precision.
+    pub fn factorize(&mut self, values: &[f64], u: f64) -> Result<usize, KktError> {
+        self.factored = false;
+        if values.len() < self.slot.len() {
+            return Err(KktError::ValueCount {
+                got: values.len(),
+                expected: self.slot.len(),
+            });
+        }
+        let u = if u.is_finite() { u.clamp(0.0, 0.5) } else { 0.0 };
+        self.values.fill(0.0);
+        let mut scale = 0.0f64;
+        for (&s, &v) in self.slot.iter().zip(values) {
+            if !v.is_finite() {
+                return Err(KktError::NotFinite);
+            }
+            self.values[s] += v;
+            scale = scale.max(v.abs());
+        }
+        let zero = ZERO_PIVOT * scale.max(f64::MIN_POSITIVE);
+        self.stack.clear();
+        self.stack_val.clear();
+        self.stack_idx.clear();
+        self.delayed = 0;
+        let mut negative = 0;
+        let mut rank = 0;
+        let t0 = std::time::Instant::now();
+        for s in 0..self.nodes.len() {
+            let (neg, piv) = self.factor_node(s, u, zero);
+            negative += neg;
+            rank += piv;
+        }
+        // What is left on the stack are roots' undelayable rows: none, as
+        // roots eliminate everything or fail.
+        if std::env::var("VOLLEY_KKT_STATS").is_ok() {
+            let sq: usize = self.factors.iter().map(|f| f.index.len().pow(2)).sum();
+            let mx = self.factors.iter().map(|f| f.index.len()).max().unwrap_or(0);
+            eprintln!("kkt factor: {:.3} ms delayed {} sum m^2 {sq} max m {mx} neg {negative} rank {rank}", t0.elapsed().as_secs_f64() * 1e3, self.delayed);
+        }
+        if rank < self.n {
+            return Err(KktError::Singular { rank, n: self.n });
+        }
+        self.factored = true;
+        Ok(negative)
+    }
+
+    /// Assembles and partially factors front `s`; pushes its contribution
+    /// block. Returns (negative eigenvalues, pivots) of its eliminated part.
+    fn factor_node(&mut self, s: usize, u: f64, zero: f64) -> (usize, usize) {
+        let node = &self.nodes[s];
+        let nchild = node.children;
+        let first_child = self.stack.len() - nchild;
+        let children = &self.stack[first_child..];
+        let ff = &mut self.factors[s];
+        ff.index.clear();
+        // Delayed rows of the children first, then the supernode's columns,
+        // then the rows below.
+        for &(_, io, _, nd, _) in children {
+            ff.index.extend_from_slice(&self.stack_idx[io..io + nd]);
+        }
+        let delayed = ff.index.len();
+        ff.index.extend(node.first..node.end);
+        ff.index.extend_from_slice(&node.rows);
+        let m = ff.index.len();
+        let nfs = m - node.rows.len();
+        self.front.clear();
+        self.front.resize(m * m, 0.0);
+        let f = &mut self.front;
+        for &(k, r, c) in &node.entries {
+            f[delayed + r + (delayed + c) * m] += self.values[k];
+        }
+        let mut offset = 0;
+        let map = &mut self.map;
+        for &(vo, _, size, nd, child) in children {
+            map.clear();
+            map.extend(offset..offset + nd);
+            map.extend(self.nodes[child].up.iter().map(|&p| delayed + p));
+            offset += nd;
+            let val = &self.stack_val[vo..vo + size * size];
+            for (b, &pb) in map.iter().enumerate() {
+                let src = &val[b + b * size..(b + 1) * size];
+                let dst = &mut f[pb * m..(pb + 1) * m];
+                for (&v, &pa) in src.iter().zip(&map[b..]) {
+                    dst[pa] += v;
+                }
+            }
+        }
+        // Pop the children's blocks.
+        if let Some(&(vo, io, _, _, _)) = children.first() {
+            self.stack.truncate(first_child);
+            self.stack_val.truncate(vo);
+            self.stack_idx.truncate(io);
+        }
+        let root = node.rows.is_empty();
+        let (neg, ne) = partial_factor(f, m, nfs, u, zero, root, &mut ff.index, &mut ff.pivots, &mut self.work);
+        ff.eliminated = ne;
+        self.delayed += nfs - ne;
+        // Keep L (columns 0..ne, all rows) and push the contribution block.
+        ff.l.clear();
+        ff.l.extend_from_slice(&f[..ne * m]);
+        let size = m - ne;
+        if !root {
+            let vo = self.stack_val.len();
+            let io = self.stack_idx.len();
+            for b in ne..m {
+                self.stack_val.extend_from_slice(&f[ne + b * m..m + b * m]);
+            }
+            self.stack_idx.extend_from_slice(&ff.index[ne..]);
+            self.stack.push((vo, io, size, nfs - ne, s));
+        }
+        (neg, ne)
+    }
+
+    /// Solves `K x = rhs` in place with the latest factor. Returns false if
+    /// there is none or the length is wrong.
+    pub fn solve(&mut self, rhs: &mut [f64]) -> bool {
+        if !self.factored || rhs.len() != self.n {
+            return false;
+        }
+        let x = &mut self.x;
+        for (new, &old) in self.order.iter().enumerate() {
+            x[new] = rhs[old];
+        }
+        // Forward: L y = b.
+        for ff in &self.factors {
+            let m = ff.index.len();
+            for &(c, size, _) in &ff.pivots {
+                for q in c..c + size {
+                    let xq = x[ff.index[q]];
+                    if xq != 0.0 {
+                        let col = &ff.l[q * m..(q + 1) * m];
+                        for i in c + size..m {
+                            x[ff.index[i]] -= col[i] * xq;
+                        }
+                    }
+                }
+            }
+        }
+        // D z = y.
+        for ff in &self.factors {
+            for &(c, size, inv) in &ff.pivots {
+                if size == 1 {
+                    x[ff.index[c]] *= inv[0];
+                } else {
+                    let (i0, i1) = (ff.index[c], ff.index[c + 1]);
+                    let (y0, y1) = (x[i0], x[i1]);
+                    x[i0] = inv[0] * y0 + inv[1] * y1;
+                    x[i1] = inv[1] * y0 + inv[2] * y1;
+                }
+            }
+        }
+        // Backward: Lᵀ x = z.
+        for ff in self.factors.iter().rev() {
+            let m = ff.index.len();
+            for &(c, size, _) in ff.pivots.iter().rev() {
+                for q in (c..c + size).rev() {
+                    let col = &ff.l[q * m..(q + 1) * m];
+                    let mut acc = 0.0;
+                    for i in c + size..m {
+                        acc += col[i] * x[ff.index[i]];
+                    }
+                    x[ff.index[q]] -= acc;
+                }
+            }
+        }
+        for (new, &old) in self.order.iter().enumerate() {
+            rhs[old] = x[new];
+        }
+        rhs.iter().all(|v| v.is_finite())
+    }
+}
+
+/// Elimination tree of the symmetric pattern `(ptr, row)` permuted by
+/// `order` (`order[new] = old`, `inv[old] = new`), as `parent[new]`.
+fn etree(n: usize, ptr: &[usize], row: &[usize], order: &[usize], inv: &[usize]) -> Vec<usize> {
+    let mut parent = vec![NONE; n];
+    let mut ancestor = vec![NONE; n];
+    for (j, &old) in order.iter().enumerate() {
+        for &r in &row[ptr[old]..ptr[old + 1]] {
+            let mut i = inv[r];
+            while i != NONE && i < j {
+                let next = ancestor[i];
+                ancestor[i] = j;
+                if next == NONE {
+                    parent[i] = j;
+                }
+                i = next;
+            }
+        }
+    }
+    parent
+}
+
+/// A postorder of the forest `parent`: `post[k]` is the k-th node visited.
+fn postorder(parent: &[usize]) -> Vec<usize> {
+    let n = parent.len();
+    let mut head = vec![NONE; n];
+    let mut next = vec![NONE; n];
+    for j in (0..n).rev() {
+        if parent[j] != NONE {
+            next[j] = head[parent[j]];
+            head[parent[j]] = j;
+        }
+    }
+    let mut post = Vec::with_capacity(n);
+    let mut stack = Vec::new();
+    for root in (0..n).filter(|&j| parent[j] == NONE) {
+        stack.push(root);
+        while let Some(&top) = stack.last() {
+            let child = head[top];
+            if child == NONE {
+                stack.pop();
+                post.push(top);
+            } else {
+                head[top] = next[child];
+                stack.push(child);
+            }
+        }
+    }
+    post
+}
+
+/// Swaps rows and columns `p < q` of the symmetric front `f` (lower
+/// triangle, column-major, order `m`), including the computed `L` columns
+/// before `p`.
+#[inline(never)]
+fn swap_sym(f: &mut [f64], m: usize, p: usize, q: usize, index: &mut [usize]) {
+    if p == q {
+        return;
+    }
+    for c in 0..p {
+        f.swap(p + c * m, q + c * m);
+    }
+    f.swap(p + p * m, q + q * m);
+    for i in p + 1..q {
+        f.swap(i + p * m, q + i * m);
+    }
+    for i in q + 1..m {
+        f.swap(i + p * m, i + q * m);
+    }
+    index.swap(p, q);
+}
+
+/// `|f(i, j)|` of the symmetric front (lower storage).
+#[inline]
+fn at(f: &[f64], m: usize, i: usize, j: usize) -> f64 {
+    if i >= j {
+        f[i + j * m]
+    } else {
+        f[j + i * m]
+    }
+}
+
+/// Largest `|f(i, j)|` over rows `i ≥ k`, `i ∉ {j, skip}`, and where it is.
+#[inline(never)]
+fn column_max(f: &[f64], m: usize, k: usize, j: usize, skip: usize) -> (f64, usize) {
+    let mut best = (0.0f64, NONE);
+    for i in k..j {
+        let v = f[j + i * m].abs();
+        if i != skip && v > best.0 {
+            best = (v, i);
+        }
+    }
+    for i in j + 1..m {
+        let v = f[i + j * m].abs();
+        if i != skip && v > best.0 {
+            best = (v, i);
+        }
+    }
+    best
+}
+
+/// Partially factors the first `nfs` (fully summed) rows of the front
+/// with threshold pivoting; the rest of the front becomes the Schur
+/// complement. At a root (`m == nfs`) every row is eliminated: when no
+/// pivot passes the threshold, the largest available one is taken. Returns
+/// (negative eigenvalues, pivots eliminated).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn partial_factor(
+    f: &mut [f64],
+    m: usize,
+    nfs: usize,
+    u: f64,
+    zero: f64,
+    root: bool,
+    index: &mut [usize],
+    pivots: &mut Vec<(usize, usize, [f64; 3])>,
+    work: &mut Vec<f64>,
+) -> (usize, usize) {
+    pivots.clear();
+    let mut k = 0;
+    let mut negative = 0;
+    while k < nfs {
+        // Find a pivot among the fully summed rows k..nfs.
+        let mut chosen: Option<(usize, usize)> = None; // (j, r) with r == NONE for 1×1
+        for j in k..nfs {
+            let (cmax, _) = column_max(f, m, k, j, NONE);
+            let d = f[j + j * m];
+            if d.abs() > zero && d.abs() >= u * cmax {
+                chosen = Some((j, NONE));
+                break;
+            }
+            // Best 2×2 partner among the fully summed rows.
+            let mut r = NONE;
+            let mut best = 0.0;
+            for i in k..nfs {
+                let v = at(f, m, i, j).abs();
+                if i != j && v > best {
+                    best = v;
+                    r = i;
+                }
+            }
+            if r == NONE {
+                continue;
+            }
+            let (a, b, c) = (d, at(f, m, r, j), f[r + r * m]);
+            let det = a * c - b * b;
+            if det.abs() <= zero * best {
+                continue;
+            }
+            let (mj, _) = column_max(f, m, k, j, r);
+            let (mr, _) = column_max(f, m, k, r, j);
+            let t1 = (c.abs() * mj + b.abs() * mr) / det.abs();
+            let t2 = (b.abs() * mj + a.abs() * mr) / det.abs();
+            if u * t1 <= 1.0 && u * t2 <= 1.0 {
+                chosen = Some((j, r));
+                break;
+            }
+        }
+        if chosen.is_none() && root {
+            chosen = best_pivot(f, m, k, nfs, zero);
+        }
+        let Some((j, r)) = chosen else {
+            break;
+        };
+        if r == NONE {
+            swap_sym(f, m, k, j, index);
+            let d = f[k + k * m];
+            if d < 0.0 {
+                negative += 1;
+            }
+            eliminate1(f, m, k, d, work);
+            pivots.push((k, 1, [1.0 / d, 0.0, 0.0]));
+            k += 1;
+        } else {
+            let (lo, hi) = (j.min(r), j.max(r));
+            swap_sym(f, m, k, lo, index);
+            let hi = if hi == k { lo } else { hi };
+            swap_sym(f, m, k + 1, hi, index);
+            let (a, b, c) = (f[k + k * m], f[k + 1 + k * m], f[k + 1 + (k + 1) * m]);
+            let det = a * c - b * b;
+            if det < 0.0 {
+                negative += 1;
+            } else if a + c < 0.0 {
+                negative += 2;
+            }
+            let inv = [c / det, -b / det, a / det];
+            eliminate2(f, m, k, inv, work);
+            pivots.push((k, 2, inv));
+            k += 2;
+        }
+    }
+    (negative, k)
+}
+
+/// The largest-magnitude 1×1 pivot, or the 2×2 pivot on the largest
+/// off-diagonal entry if that is larger (Bunch–Kaufman's choice with no
+/// threshold), among rows `k..nfs`; `None` if every entry is zero.
+#[inline(never)]
+fn best_pivot(f: &[f64], m: usize, k: usize, nfs: usize, zero: f64) -> Option<(usize, usize)> {
+    let mut diag = (0.0f64, NONE);
+    let mut off = (0.0f64, NONE, NONE);
+    for j in k..nfs {
+        let d = f[j + j * m].abs();
+        if d > diag.0 {
+            diag = (d, j);
+        }
+        for i in j + 1..nfs {
+            let v = f[i + j * m].abs();
+            if v > off.0 {
+                off = (v, i, j);
+            }
+        }
+    }
+    if diag.0 > zero && diag.0 >= 0.5 * off.0 {
+        return Some((diag.1, NONE));
+    }
+    if off.0 > zero {
+        let (_, i, j) = off;
+        let det = f[i + i * m] * f[j + j * m] - off.0 * off.0;
+        if det.abs() > zero * off.0 {
+            return Some((j, i));
+        }
+    }
+    None
+}
+
+/// Eliminates the 1×1 pivot `d` at `k`: `L(:, k) = f(:, k) / d` and the
+/// rank-1 update of the trailing front.
+#[inline(never)]
+fn eliminate1(f: &mut [f64], m: usize, k: usize, d: f64, work: &mut Vec<f64>) {
+    work.clear();
+    work.extend_from_slice(&f[k + 1 + k * m..(k + 1) * m]);
+    let inv = 1.0 / d;
+    for (t, j) in (k + 1..m).enumerate() {
+        let wj = work[t];
+        if wj == 0.0 {
+            continue;
+        }
+        let lj = wj * inv;
+        let col = &mut f[j + j * m..(j + 1) * m];
+        for (x, &w) in col.iter_mut().zip(&work[t..]) {
+            *x -= w * lj;
+        }
+    }
+    for x in &mut f[k + 1 + k * m..(k + 1) * m] {
+        *x *= inv;
+    }
+}
+
+/// Eliminates the 2×2 pivot at `k, k + 1` with inverse `inv = [a, b, c]`.
+#[inline(never)]
+fn eliminate2(f: &mut [f64], m: usize, k: usize, inv: [f64; 3], work: &mut Vec<f64>) {
+    let rest = m - k - 2;
+    work.clear();
+    work.extend_from_slice(&f[k + 2 + k * m..(k + 1) * m]);
+    work.extend_from_slice(&f[k + 2 + (k + 1) * m..(k + 2) * m]);
+    let (w0, w1) = work.split_at(rest);
+    for t in 0..rest {
+        let j = k + 2 + t;
+        let (a0, a1) = (w0[t], w1[t]);
+        if a0 == 0.0 && a1 == 0.0 {
+            continue;
+        }
+        // l_j = [a0, a1] P⁻¹.
+        let l0 = a0 * inv[0] + a1 * inv[1];
+        let l1 = a0 * inv[1] + a1 * inv[2];
+        let col = &mut f[j + j * m..(j + 1) * m];
+        for ((x, &v0), &v1) in col.iter_mut().zip(&w0[t..]).zip(&w1[t..]) {
+            *x -= v0 * l0 + v1 * l1;
+        }
+    }
+    for t in 0..rest {
+        let (a0, a1) = (w0[t], w1[t]);
+        f[k + 2 + t + k * m] = a0 * inv[0] + a1 * inv[1];
+        f[k + 2 + t + (k + 1) * m] = a0 * inv[1] + a1 * inv[2];
+    }
+    f[k + 1 + k * m] = 0.0;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dense symmetric matrix as 1-based lower triplets.
+    fn triplets(a: &[Vec<f64>]) -> (Vec<i32>, Vec<i32>, Vec<f64>) {
+        let (mut r, mut c, mut v) = (Vec::new(), Vec::new(), Vec::new());
+        for (i, row) in a.iter().enumerate() {
+            for (j, &x) in row.iter().enumerate().take(i + 1) {
+                if x != 0.0 || i == j {
+                    r.push(i as i32 + 1);
+                    c.push(j as i32 + 1);
+                    v.push(x);
+                }
+            }
+        }
+        (r, c, v)
+    }
+
+    fn mul(a: &[Vec<f64>], x: &[f64]) -> Vec<f64> {
+        a.iter().map(|row| row.iter().zip(x).map(|(p, q)| p * q).sum()).collect()
+    }
+
+    /// A KKT matrix `[H Jᵀ; Jᵀ 0]` with a zero-diagonal constraint block
+    /// solves exactly and reports `m` negative eigenvalues.
+    #[test]
+    fn kkt_with_zero_diagonal() {
+        // H = diag(2, 1, 3, 1), J = [[1, 1, 0, 0], [0, 1, 0, 1]].
+        let a = vec![
+            vec![2.0, 0.0, 0.0, 0.0, 1.0, 0.0],
+            vec![0.0, 1.0, 0.0, 0.0, 1.0, 1.0],
+            vec![0.0, 0.0, 3.0, 0.0, 0.0, 0.0],
+            vec![0.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+            vec![1.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            vec![0.0, 1.0, 0.0, 1.0, 0.0, 0.0],
+        ];
+        let (r, c, v) = triplets(&a);
+        let mut f = KktFactor::analyze(6, &r, &c).unwrap();
+        assert_eq!(f.factorize(&v, 1e-8).unwrap(), 2);
+        let x = [1.0, -2.0, 0.5, 3.0, -1.0, 2.0];
+        let mut b = mul(&a, &x);
+        assert!(f.solve(&mut b));
+        for (p, q) in b.iter().zip(&x) {
+            assert!((p - q).abs() < 1e-12, "{p} vs {q}");
+        }
+    }
+}
