@@ -347,6 +347,27 @@ impl IpoptSettings {
         }
         Ok(())
     }
+
+    /// The linear solver a solve uses: an `ipopt_options` entry
+    /// `linear_solver` overrides [`IpoptSettings::ipopt_linear_solver`]
+    /// (`"mumps"` is [`LinearSolver::Mumps`], `"ma27"` is ours, the only
+    /// MA27 there is here); `None` for another name, which goes to IPOPT
+    /// as given.
+    pub fn linear_solver(&self) -> Option<LinearSolver> {
+        let given = self
+            .ipopt_options
+            .iter()
+            .rev()
+            .find(|o| o.key.trim() == "linear_solver");
+        match given.map(|o| &o.value) {
+            None => Some(self.ipopt_linear_solver),
+            Some(OptionValue::Str(name)) if name.trim() == "mumps" => Some(LinearSolver::Mumps),
+            Some(OptionValue::Str(name)) if name.trim() == "ma27" => {
+                Some(LinearSolver::Multifrontal)
+            }
+            Some(_) => None,
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -632,7 +653,7 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
         "mumps_pivot_order",
         &OptionValue::Int(settings.ipopt_mumps_pivot_order),
     )?;
-    if settings.ipopt_linear_solver == LinearSolver::Multifrontal {
+    if settings.linear_solver() == Some(LinearSolver::Multifrontal) {
         hsl::ensure_loaded().map_err(|reason| IpoptError::InvalidSetting {
             name: "ipopt_linear_solver",
             reason,

@@ -100,7 +100,8 @@ struct Node {
 /// `children` and column patterns `lpat` of `L`): fundamental supernodes,
 /// then CHOLMOD's relaxed amalgamation (a child whose columns precede its
 /// parent's merges into it when the merged front has at most 4 columns, or
-/// at most 16 with under 80% explicit zeros, or at most 48 with under 10%).
+/// at most 16 with under 80% explicit zeros, or at most 48 with under 10%;
+/// single-column children flagged in `force` always merge).
 /// `keys` are the `(col, row)` value slots in the input numbering, `inv`
 /// maps it to the postordered one.
 fn supernodes(
@@ -109,6 +110,7 @@ fn supernodes(
     lpat: &[Vec<usize>],
     keys: &[(usize, usize)],
     inv: &[usize],
+    force: &[bool],
 ) -> Result<Vec<Node>, KktError> {
     let n = parent.len();
     let mut starts = Vec::new();
@@ -157,7 +159,8 @@ fn supernodes(
         let nc = (end[s] - first[s]) + (end[p] - first[p]);
         let stored = nc * (nc + 1) / 2 + nc * rows_len[p];
         let zeros = stored.saturating_sub(nnz[s] + nnz[p]) as f64 / stored as f64;
-        if nc <= 4 || (nc <= 16 && zeros < 0.8) || (nc <= 48 && zeros < 0.1) {
+        let forced = end[s] - first[s] == 1 && force[first[s]];
+        if forced || nc <= 4 || (nc <= 16 && zeros < 0.8) || (nc <= 48 && zeros < 0.1) {
             first[p] = first[s];
             nnz[p] += nnz[s];
             rep[s] = p;
@@ -235,6 +238,11 @@ pub struct KktFactor {
     /// Input triplet `k` adds its value to `values[slot[k]]`.
     slot: Vec<usize>,
     values: Vec<f64>,
+    /// The value slots `(col, row)`, `row ≥ col`, sorted.
+    keys: Vec<(usize, usize)>,
+    /// The full symmetric pattern, by column.
+    fptr: Vec<usize>,
+    frow: Vec<usize>,
     /// `order[new] = old`.
     order: Vec<usize>,
     nodes: Vec<Node>,
@@ -246,6 +254,7 @@ pub struct KktFactor {
     /// `(value offset, index offset, size, delayed, node)` of each stacked block.
     stack: Vec<(usize, usize, usize, usize, usize)>,
     map: Vec<usize>,
+    wcb: Vec<f64>,
     work: Vec<f64>,
     x: Vec<f64>,
     factored: bool,
@@ -308,7 +317,6 @@ impl KktFactor {
             .iter()
             .map(|&(r, c)| keys.partition_point(|&k| k < (c, r)))
             .collect();
-        // AMD on the full symmetric pattern.
         let mut full: Vec<(usize, usize)> = Vec::with_capacity(2 * keys.len());
         for &(c, r) in &keys {
             full.push((c, r));
@@ -318,7 +326,47 @@ impl KktFactor {
         }
         full.sort_unstable();
         let (fptr, frow) = compress(n, &full);
-        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &fptr, None, &frow);
+        Ok(Self {
+            n,
+            slot,
+            values: vec![0.0; keys.len()],
+            keys,
+            fptr,
+            frow,
+            order: (0..n).collect(),
+            nodes: Vec::new(),
+            factors: Vec::new(),
+            front: Vec::new(),
+            map: Vec::new(),
+            wcb: Vec::new(),
+            stack_val: Vec::new(),
+            stack_idx: Vec::new(),
+            stack: Vec::new(),
+            work: Vec::new(),
+            x: vec![0.0; n],
+            factored: false,
+            delayed: 0,
+        })
+    }
+
+    /// The ordering and the assembly tree, built at the first
+    /// factorization because they use its values. AMD orders the pattern;
+    /// the elimination tree is postordered with each leaf whose diagonal is
+    /// zero (a constraint row AMD eliminates first) visited last among its
+    /// siblings, so it sits just before its parent and [`supernodes`]
+    /// merges it into the parent's front. A zero 1×1 pivot alone in a leaf
+    /// could only be delayed: on paper-two-by-two such leaves made 875 of
+    /// the first factorization's 1,038 delayed pivots. (Pairing each
+    /// constraint row with a variable before AMD, as matching orderings
+    /// do, also avoids the delays, but gave AMD 20–30% more fill here.)
+    fn order_and_tree(&mut self) -> Result<(), KktError> {
+        let n = self.n;
+        let (keys, fptr, frow) = (&self.keys, &self.fptr, &self.frow);
+        let value = |i: usize, j: usize| {
+            let key = (i.min(j), i.max(j));
+            keys.binary_search(&key).map_or(0.0, |k| self.values[k])
+        };
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, fptr, None, frow);
         let mut amd_order = vec![0usize; n];
         let mut amd_inv = vec![0usize; n];
         amd::order(
@@ -333,9 +381,18 @@ impl KktFactor {
         )
         .map_err(|e| KktError::Analysis(format!("{e:?}")))?;
         // Elimination tree in the AMD numbering (Liu's algorithm).
-        let parent_amd = etree(n, &fptr, &frow, &amd_order, &amd_inv);
+        let parent_amd = etree(n, fptr, frow, &amd_order, &amd_inv);
         // Postorder it: order[new] = old.
-        let post = postorder(&parent_amd);
+        let mut has_child = vec![false; n];
+        for &p in &parent_amd {
+            if p != NONE {
+                has_child[p] = true;
+            }
+        }
+        let zleaf_amd: Vec<bool> = (0..n)
+            .map(|a| !has_child[a] && value(amd_order[a], amd_order[a]) == 0.0)
+            .collect();
+        let post = postorder(&parent_amd, &zleaf_amd);
         let order: Vec<usize> = post.iter().map(|&a| amd_order[a]).collect();
         let mut inv = vec![0usize; n];
         for (new, &old) in order.iter().enumerate() {
@@ -372,44 +429,11 @@ impl KktFactor {
             }
             lpat[j] = pat;
         }
-        let nodes = supernodes(&parent, &children, &lpat, &keys, &inv)?;
-        let count = nodes.len();
-        if std::env::var("VOLLEY_KKT_STATS").is_ok() {
-            let mut flops = 0.0;
-            let mut sq = 0usize;
-            let mut maxm = 0;
-            let mut hist = [0usize; 8];
-            for nd in &nodes {
-                let k = nd.end - nd.first;
-                let m = k + nd.rows.len();
-                sq += m * m;
-                maxm = maxm.max(m);
-                hist[((usize::BITS - k.leading_zeros()) as usize).min(7)] += 1;
-                for c in 0..k {
-                    let r = (m - c - 1) as f64;
-                    flops += r * r;
-                }
-            }
-            let lnz: usize = lpat.iter().map(Vec::len).sum();
-            eprintln!("kkt: n {n} nodes {count} nnz(L) {lnz} flops {flops:.3e} sum m^2 {sq} max m {maxm} cols-hist(log2) {hist:?}");
-        }
-        Ok(Self {
-            n,
-            slot,
-            values: vec![0.0; keys.len()],
-            order,
-            nodes,
-            factors: vec![FrontFactor::default(); count],
-            front: Vec::new(),
-            map: Vec::new(),
-            stack_val: Vec::new(),
-            stack_idx: Vec::new(),
-            stack: Vec::new(),
-            work: Vec::new(),
-            x: vec![0.0; n],
-            factored: false,
-            delayed: 0,
-        })
+        let force: Vec<bool> = post.iter().map(|&a| zleaf_amd[a]).collect();
+        self.nodes = supernodes(&parent, &children, &lpat, keys, &inv, &force)?;
+        self.factors = vec![FrontFactor::default(); self.nodes.len()];
+        self.order = order;
+        Ok(())
     }
 
     /// The dimension `n`.
@@ -459,13 +483,15 @@ impl KktFactor {
             scale = scale.max(v.abs());
         }
         let zero = ZERO_PIVOT * scale.max(f64::MIN_POSITIVE);
+        if self.nodes.is_empty() {
+            self.order_and_tree()?;
+        }
         self.stack.clear();
         self.stack_val.clear();
         self.stack_idx.clear();
         self.delayed = 0;
         let mut negative = 0;
         let mut rank = 0;
-        let t0 = std::time::Instant::now();
         for s in 0..self.nodes.len() {
             let (neg, piv) = self.factor_node(s, u, zero);
             negative += neg;
@@ -473,11 +499,6 @@ impl KktFactor {
         }
         // What is left on the stack are roots' undelayable rows: none, as
         // roots eliminate everything or fail.
-        if std::env::var("VOLLEY_KKT_STATS").is_ok() {
-            let sq: usize = self.factors.iter().map(|f| f.index.len().pow(2)).sum();
-            let mx = self.factors.iter().map(|f| f.index.len()).max().unwrap_or(0);
-            eprintln!("kkt factor: {:.3} ms delayed {} sum m^2 {sq} max m {mx} neg {negative} rank {rank}", t0.elapsed().as_secs_f64() * 1e3, self.delayed);
-        }
         if rank < self.n {
             return Err(KktError::Singular { rank, n: self.n });
         }
@@ -533,7 +554,7 @@ impl KktFactor {
             self.stack_idx.truncate(io);
         }
         let root = node.rows.is_empty();
-        let (neg, ne) = partial_factor(f, m, nfs, u, zero, root, &mut ff.index, &mut ff.pivots, &mut self.work);
+        let (neg, ne) = partial_factor(f, m, nfs, u, zero, root, &mut ff.index, &mut ff.pivots, &mut self.work, &mut self.wcb);
         ff.eliminated = ne;
         self.delayed += nfs - ne;
         // Keep L (columns 0..ne, all rows) and push the contribution block.
@@ -633,14 +654,17 @@ fn etree(n: usize, ptr: &[usize], row: &[usize], order: &[usize], inv: &[usize])
 }
 
 /// A postorder of the forest `parent`: `post[k]` is the k-th node visited.
-fn postorder(parent: &[usize]) -> Vec<usize> {
+fn postorder(parent: &[usize], last: &[bool]) -> Vec<usize> {
     let n = parent.len();
     let mut head = vec![NONE; n];
     let mut next = vec![NONE; n];
-    for j in (0..n).rev() {
-        if parent[j] != NONE {
-            next[j] = head[parent[j]];
-            head[parent[j]] = j;
+    // Children lists in ascending order, those flagged `last` after the rest.
+    for pass in [true, false] {
+        for j in (0..n).rev() {
+            if parent[j] != NONE && last[j] == pass {
+                next[j] = head[parent[j]];
+                head[parent[j]] = j;
+            }
         }
     }
     let mut post = Vec::with_capacity(n);
@@ -664,7 +688,6 @@ fn postorder(parent: &[usize]) -> Vec<usize> {
 /// Swaps rows and columns `p < q` of the symmetric front `f` (lower
 /// triangle, column-major, order `m`), including the computed `L` columns
 /// before `p`.
-#[inline(never)]
 fn swap_sym(f: &mut [f64], m: usize, p: usize, q: usize, index: &mut [usize]) {
     if p == q {
         return;
@@ -693,7 +716,6 @@ fn at(f: &[f64], m: usize, i: usize, j: usize) -> f64 {
 }
 
 /// Largest `|f(i, j)|` over rows `i ≥ k`, `i ∉ {j, skip}`, and where it is.
-#[inline(never)]
 fn column_max(f: &[f64], m: usize, k: usize, j: usize, skip: usize) -> (f64, usize) {
     let mut best = (0.0f64, NONE);
     for i in k..j {
@@ -717,7 +739,6 @@ fn column_max(f: &[f64], m: usize, k: usize, j: usize, skip: usize) -> (f64, usi
 /// pivot passes the threshold, the largest available one is taken. Returns
 /// (negative eigenvalues, pivots eliminated).
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
 fn partial_factor(
     f: &mut [f64],
     m: usize,
@@ -728,8 +749,10 @@ fn partial_factor(
     index: &mut [usize],
     pivots: &mut Vec<(usize, usize, [f64; 3])>,
     work: &mut Vec<f64>,
+    w: &mut Vec<f64>,
 ) -> (usize, usize) {
     pivots.clear();
+    w.clear();
     let mut k = 0;
     let mut negative = 0;
     while k < nfs {
@@ -781,7 +804,7 @@ fn partial_factor(
             if d < 0.0 {
                 negative += 1;
             }
-            eliminate1(f, m, k, d, work);
+            eliminate1(f, m, k, nfs, d, work, w);
             pivots.push((k, 1, [1.0 / d, 0.0, 0.0]));
             k += 1;
         } else {
@@ -797,18 +820,18 @@ fn partial_factor(
                 negative += 2;
             }
             let inv = [c / det, -b / det, a / det];
-            eliminate2(f, m, k, inv, work);
+            eliminate2(f, m, k, nfs, inv, work, w);
             pivots.push((k, 2, inv));
             k += 2;
         }
     }
+    update_contribution(f, m, nfs, k, w);
     (negative, k)
 }
 
 /// The largest-magnitude 1×1 pivot, or the 2×2 pivot on the largest
 /// off-diagonal entry if that is larger (Bunch–Kaufman's choice with no
 /// threshold), among rows `k..nfs`; `None` if every entry is zero.
-#[inline(never)]
 fn best_pivot(f: &[f64], m: usize, k: usize, nfs: usize, zero: f64) -> Option<(usize, usize)> {
     let mut diag = (0.0f64, NONE);
     let mut off = (0.0f64, NONE, NONE);
@@ -837,22 +860,23 @@ fn best_pivot(f: &[f64], m: usize, k: usize, nfs: usize, zero: f64) -> Option<(u
     None
 }
 
-/// Eliminates the 1×1 pivot `d` at `k`: `L(:, k) = f(:, k) / d` and the
-/// rank-1 update of the trailing front.
-#[inline(never)]
-fn eliminate1(f: &mut [f64], m: usize, k: usize, d: f64, work: &mut Vec<f64>) {
+/// Eliminates the 1×1 pivot `d` at `k`: `L(:, k) = f(:, k) / d`, the
+/// rank-1 update of the fully summed columns `k + 1..nfs`, and the original
+/// column's rows `nfs..m` appended to `w` (for [`update_contribution`]).
+fn eliminate1(f: &mut [f64], m: usize, k: usize, nfs: usize, d: f64, work: &mut Vec<f64>, w: &mut Vec<f64>) {
     work.clear();
     work.extend_from_slice(&f[k + 1 + k * m..(k + 1) * m]);
+    w.extend_from_slice(&f[nfs + k * m..(k + 1) * m]);
     let inv = 1.0 / d;
-    for (t, j) in (k + 1..m).enumerate() {
+    for (t, j) in (k + 1..nfs).enumerate() {
         let wj = work[t];
         if wj == 0.0 {
             continue;
         }
         let lj = wj * inv;
         let col = &mut f[j + j * m..(j + 1) * m];
-        for (x, &w) in col.iter_mut().zip(&work[t..]) {
-            *x -= w * lj;
+        for (x, &v) in col.iter_mut().zip(&work[t..]) {
+            *x -= v * lj;
         }
     }
     for x in &mut f[k + 1 + k * m..(k + 1) * m] {
@@ -860,15 +884,19 @@ fn eliminate1(f: &mut [f64], m: usize, k: usize, d: f64, work: &mut Vec<f64>) {
     }
 }
 
-/// Eliminates the 2×2 pivot at `k, k + 1` with inverse `inv = [a, b, c]`.
-#[inline(never)]
-fn eliminate2(f: &mut [f64], m: usize, k: usize, inv: [f64; 3], work: &mut Vec<f64>) {
+/// Eliminates the 2×2 pivot at `k, k + 1` with inverse `inv = [a, b, c]`,
+/// updating the fully summed columns `k + 2..nfs`; the original columns'
+/// rows `nfs..m` are appended to `w`.
+#[allow(clippy::too_many_arguments)]
+fn eliminate2(f: &mut [f64], m: usize, k: usize, nfs: usize, inv: [f64; 3], work: &mut Vec<f64>, w: &mut Vec<f64>) {
     let rest = m - k - 2;
     work.clear();
     work.extend_from_slice(&f[k + 2 + k * m..(k + 1) * m]);
     work.extend_from_slice(&f[k + 2 + (k + 1) * m..(k + 2) * m]);
+    w.extend_from_slice(&f[nfs + k * m..(k + 1) * m]);
+    w.extend_from_slice(&f[nfs + (k + 1) * m..(k + 2) * m]);
     let (w0, w1) = work.split_at(rest);
-    for t in 0..rest {
+    for t in 0..nfs.saturating_sub(k + 2) {
         let j = k + 2 + t;
         let (a0, a1) = (w0[t], w1[t]);
         if a0 == 0.0 && a1 == 0.0 {
@@ -888,6 +916,41 @@ fn eliminate2(f: &mut [f64], m: usize, k: usize, inv: [f64; 3], work: &mut Vec<f
         f[k + 2 + t + (k + 1) * m] = a0 * inv[1] + a1 * inv[2];
     }
     f[k + 1 + k * m] = 0.0;
+}
+
+/// The Schur complement update of the rows and columns `nfs..m` by the
+/// `ne` eliminated columns: `C −= L₂ W₂ᵀ`, where `L₂` holds rows `nfs..m`
+/// of `L` and `W₂ = L₂ D` (the original columns, saved in `w`, `m − nfs`
+/// values per pivot column). Four pivot columns at a time.
+fn update_contribution(f: &mut [f64], m: usize, nfs: usize, ne: usize, w: &[f64]) {
+    let r = m - nfs;
+    if r == 0 || ne == 0 {
+        return;
+    }
+    let (lpart, cpart) = f.split_at_mut(nfs * m);
+    let lcol = |c: usize| &lpart[nfs + c * m..(c + 1) * m];
+    let wcol = |c: usize| &w[c * r..(c + 1) * r];
+    for j in 0..r {
+        let col = &mut cpart[(j * m) + nfs + j..(j + 1) * m];
+        let mut c = 0;
+        while c + 4 <= ne {
+            let (l0, l1, l2, l3) = (&lcol(c)[j..], &lcol(c + 1)[j..], &lcol(c + 2)[j..], &lcol(c + 3)[j..]);
+            let (a0, a1, a2, a3) = (wcol(c)[j], wcol(c + 1)[j], wcol(c + 2)[j], wcol(c + 3)[j]);
+            for (i, x) in col.iter_mut().enumerate() {
+                *x -= l0[i] * a0 + l1[i] * a1 + l2[i] * a2 + l3[i] * a3;
+            }
+            c += 4;
+        }
+        while c < ne {
+            let a = wcol(c)[j];
+            if a != 0.0 {
+                for (x, &l) in col.iter_mut().zip(&lcol(c)[j..]) {
+                    *x -= l * a;
+                }
+            }
+            c += 1;
+        }
+    }
 }
 
 #[cfg(test)]

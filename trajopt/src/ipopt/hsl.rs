@@ -6,8 +6,9 @@
 //! reporting the number of negative eigenvalues in `INFO(15)`) and
 //! `ma27cd_` (solve). `build.rs` compiles `csrc/hsl_stub.c` into a
 //! `libhsl.so` whose entry points forward to the functions here, which run
-//! [`crate::kkt::KktFactor`]. [`ensure_loaded`] opens that stub by its
-//! absolute path before IPOPT is asked for MA27; its `DT_SONAME` is
+//! [`crate::kkt::KktFactor`]. The binary carries the stub;
+//! [`ensure_loaded`] writes it to the temporary directory, opens it and
+//! removes the file, before IPOPT is asked for MA27. Its `DT_SONAME` is
 //! `libhsl.so`, so IPOPT's own `dlopen("libhsl.so")` gets the loaded copy.
 //!
 //! State between the calls: the analysis stores a key in `IKEEP(1..2)`
@@ -24,19 +25,23 @@
 
 use std::collections::VecDeque;
 use std::slice;
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use crate::kkt::{KktError, KktFactor};
 
-/// Factors kept at once (one per live IPOPT solve; older ones are dropped).
-pub const CAPACITY: usize = 8;
+/// Factors kept at once (one per live IPOPT solve; older ones are
+/// dropped: MA27 has no call that ends a solve).
+pub const CAPACITY: usize = 32;
 
 type Fint = i32;
 
+/// One factor, locked on its own so that parallel IPOPT solves do not
+/// wait for each other.
+type Shared = Arc<Mutex<KktFactor>>;
 
 struct Table {
     next_key: u64,
-    entries: VecDeque<(u64, KktFactor)>,
+    entries: VecDeque<(u64, Shared)>,
 }
 
 static TABLE: Mutex<Table> = Mutex::new(Table {
@@ -46,6 +51,19 @@ static TABLE: Mutex<Table> = Mutex::new(Table {
 
 fn table() -> std::sync::MutexGuard<'static, Table> {
     TABLE.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The factor stored under `key`, if it is still in the table.
+fn lookup(key: u64) -> Option<Shared> {
+    table()
+        .entries
+        .iter()
+        .find(|(k, _)| *k == key)
+        .map(|(_, f)| Arc::clone(f))
+}
+
+fn lock(f: &Shared) -> std::sync::MutexGuard<'_, KktFactor> {
+    f.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 fn split(key: u64) -> [Fint; 2] {
@@ -114,21 +132,34 @@ type Register = unsafe extern "C" fn(
     ),
 );
 
+/// The stub, built by `build.rs` and carried inside the binary, so that a
+/// copied or installed `volley` does not depend on the build tree.
+static STUB: &[u8] = include_bytes!(env!("VOLLEY_HSL_STUB"));
+
 fn load() -> Result<(), String> {
-    let path = env!("VOLLEY_HSL_STUB");
+    // A private copy in the temporary directory, removed once mapped.
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let path = std::env::temp_dir().join(format!(
+        "volley-libhsl-{}-{nanos}.so",
+        std::process::id()
+    ));
+    std::fs::write(&path, STUB).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     // SAFETY: the stub has no initialisers; RTLD_GLOBAL makes its soname
     // visible to IPOPT's later dlopen("libhsl.so").
-    let lib = unsafe {
+    let opened = unsafe {
         libloading::os::unix::Library::open(
-            Some(path),
+            Some(&path),
             libloading::os::unix::RTLD_NOW | libloading::os::unix::RTLD_GLOBAL,
         )
-    }
-    .map_err(|e| format!("cannot load {path}: {e}"))?;
+    };
+    let _ = std::fs::remove_file(&path);
+    let lib = opened.map_err(|e| format!("cannot load {}: {e}", path.display()))?;
     // SAFETY: volley_hsl_register has the C signature `Register` (csrc/hsl_stub.c).
     let register: libloading::os::unix::Symbol<Register> =
         unsafe { lib.get(b"volley_hsl_register\0") }
-            .map_err(|e| format!("{path} has no volley_hsl_register: {e}"))?;
+            .map_err(|e| format!("the stub has no volley_hsl_register: {e}"))?;
     // SAFETY: the four functions match the stub's typedefs.
     unsafe { register(ma27id, ma27ad, ma27bd, ma27cd) };
     // The stub must stay loaded for the life of the process.
@@ -179,7 +210,7 @@ unsafe extern "C" fn ma27ad(
                 if t.entries.len() >= CAPACITY {
                     t.entries.pop_front();
                 }
-                t.entries.push_back((key, f));
+                t.entries.push_back((key, Arc::new(Mutex::new(f))));
                 let ikeep = unsafe { slice::from_raw_parts_mut(ikeep, 3 * n) };
                 ikeep[..2].copy_from_slice(&split(key));
                 // NRLNEC / NIRNEC: IPOPT sizes A (≥ NZ values) and IW (≥ 2 words) from these.
@@ -228,11 +259,11 @@ unsafe extern "C" fn ma27bd(
         let key = join(unsafe { slice::from_raw_parts(ikeep, 2) });
         let nz = usize::try_from(unsafe { *nz }).unwrap_or(0);
         let values = unsafe { slice::from_raw_parts(a, nz) };
-        let mut t = table();
-        let Some((_, f)) = t.entries.iter_mut().find(|(k, _)| *k == key) else {
+        let Some(shared) = lookup(key) else {
             info[0] = -1;
             return;
         };
+        let mut f = lock(&shared);
         // CNTL(1) is the pivot threshold u: IPOPT's ma27_pivtol, which it
         // raises when a solve is inaccurate.
         // SAFETY: CNTL holds 5 values.
@@ -280,12 +311,7 @@ unsafe extern "C" fn ma27cd(
         let key = join(unsafe { slice::from_raw_parts(iw, 2) });
         let n = usize::try_from(unsafe { *n }).unwrap_or(0);
         let rhs = unsafe { slice::from_raw_parts_mut(rhs, n) };
-        let mut t = table();
-        let solved = t
-            .entries
-            .iter_mut()
-            .find(|(k, _)| *k == key)
-            .is_some_and(|(_, f)| f.solve(rhs));
+        let solved = lookup(key).is_some_and(|f| lock(&f).solve(rhs));
         if !solved {
             // MA27CD cannot report failure: poison the step so IPOPT rejects it.
             rhs.fill(f64::NAN);
