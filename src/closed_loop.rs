@@ -25,8 +25,9 @@ use trajopt::{
 /// IPOPT settings of a warm-started re-plan, from those of the run (the
 /// user's `--ipopt` options, applied last, still override them): start
 /// close to the central path of the previous solution, skip MUMPS's matrix
-/// scalings (their analysis costs 19 of the first re-plan's 55 ms on
-/// paper-two-by-two, for no fewer iterations), and stop at feasibility 1e-6
+/// scalings if MUMPS is the linear solver (their analysis cost 19 of the
+/// first re-plan's 55 ms on paper-two-by-two, for no fewer iterations;
+/// Volley's own solver, the default, has none), and stop at feasibility 1e-6
 /// (defects, resets, guards: the plan's dynamics stay exact to that) with a
 /// scaled optimality error of 1e-5 instead of the cold solve's 1e-8, as an
 /// MPC step does: the next re-plan replaces the plan after the next impacts

@@ -200,9 +200,15 @@ fn supernodes(
         };
         let pt = node_of[p];
         nodes[pt].children += 1;
-        let up: Option<Vec<usize>> = nodes[t].rows.iter().map(|&g| local(&nodes[pt], g)).collect();
+        let up: Option<Vec<usize>> = nodes[t]
+            .rows
+            .iter()
+            .map(|&g| local(&nodes[pt], g))
+            .collect();
         nodes[t].up = up.ok_or_else(|| {
-            KktError::Analysis(format!("supernode {t}'s rows are not in its parent's front"))
+            KktError::Analysis(format!(
+                "supernode {t}'s rows are not in its parent's front"
+            ))
         })?;
     }
     // Each value slot is assembled at the node of its earlier column.
@@ -472,7 +478,11 @@ impl KktFactor {
                 expected: self.slot.len(),
             });
         }
-        let u = if u.is_finite() { u.clamp(0.0, 0.5) } else { 0.0 };
+        let u = if u.is_finite() {
+            u.clamp(0.0, 0.5)
+        } else {
+            0.0
+        };
         self.values.fill(0.0);
         let mut scale = 0.0f64;
         for (&s, &v) in self.slot.iter().zip(values) {
@@ -554,7 +564,18 @@ impl KktFactor {
             self.stack_idx.truncate(io);
         }
         let root = node.rows.is_empty();
-        let (neg, ne) = partial_factor(f, m, nfs, u, zero, root, &mut ff.index, &mut ff.pivots, &mut self.work, &mut self.wcb);
+        let (neg, ne) = partial_factor(
+            f,
+            m,
+            nfs,
+            u,
+            zero,
+            root,
+            &mut ff.index,
+            &mut ff.pivots,
+            &mut self.work,
+            &mut self.wcb,
+        );
         ff.eliminated = ne;
         self.delayed += nfs - ne;
         // Keep L (columns 0..ne, all rows) and push the contribution block.
@@ -863,7 +884,15 @@ fn best_pivot(f: &[f64], m: usize, k: usize, nfs: usize, zero: f64) -> Option<(u
 /// Eliminates the 1×1 pivot `d` at `k`: `L(:, k) = f(:, k) / d`, the
 /// rank-1 update of the fully summed columns `k + 1..nfs`, and the original
 /// column's rows `nfs..m` appended to `w` (for [`update_contribution`]).
-fn eliminate1(f: &mut [f64], m: usize, k: usize, nfs: usize, d: f64, work: &mut Vec<f64>, w: &mut Vec<f64>) {
+fn eliminate1(
+    f: &mut [f64],
+    m: usize,
+    k: usize,
+    nfs: usize,
+    d: f64,
+    work: &mut Vec<f64>,
+    w: &mut Vec<f64>,
+) {
     work.clear();
     work.extend_from_slice(&f[k + 1 + k * m..(k + 1) * m]);
     w.extend_from_slice(&f[nfs + k * m..(k + 1) * m]);
@@ -888,7 +917,15 @@ fn eliminate1(f: &mut [f64], m: usize, k: usize, nfs: usize, d: f64, work: &mut 
 /// updating the fully summed columns `k + 2..nfs`; the original columns'
 /// rows `nfs..m` are appended to `w`.
 #[allow(clippy::too_many_arguments)]
-fn eliminate2(f: &mut [f64], m: usize, k: usize, nfs: usize, inv: [f64; 3], work: &mut Vec<f64>, w: &mut Vec<f64>) {
+fn eliminate2(
+    f: &mut [f64],
+    m: usize,
+    k: usize,
+    nfs: usize,
+    inv: [f64; 3],
+    work: &mut Vec<f64>,
+    w: &mut Vec<f64>,
+) {
     let rest = m - k - 2;
     work.clear();
     work.extend_from_slice(&f[k + 2 + k * m..(k + 1) * m]);
@@ -934,7 +971,12 @@ fn update_contribution(f: &mut [f64], m: usize, nfs: usize, ne: usize, w: &[f64]
         let col = &mut cpart[(j * m) + nfs + j..(j + 1) * m];
         let mut c = 0;
         while c + 4 <= ne {
-            let (l0, l1, l2, l3) = (&lcol(c)[j..], &lcol(c + 1)[j..], &lcol(c + 2)[j..], &lcol(c + 3)[j..]);
+            let (l0, l1, l2, l3) = (
+                &lcol(c)[j..],
+                &lcol(c + 1)[j..],
+                &lcol(c + 2)[j..],
+                &lcol(c + 3)[j..],
+            );
             let (a0, a1, a2, a3) = (wcol(c)[j], wcol(c + 1)[j], wcol(c + 2)[j], wcol(c + 3)[j]);
             for (i, x) in col.iter_mut().enumerate() {
                 *x -= l0[i] * a0 + l1[i] * a1 + l2[i] * a2 + l3[i] * a3;
@@ -973,7 +1015,9 @@ mod tests {
     }
 
     fn mul(a: &[Vec<f64>], x: &[f64]) -> Vec<f64> {
-        a.iter().map(|row| row.iter().zip(x).map(|(p, q)| p * q).sum()).collect()
+        a.iter()
+            .map(|row| row.iter().zip(x).map(|(p, q)| p * q).sum())
+            .collect()
     }
 
     /// A KKT matrix `[H Jᵀ; Jᵀ 0]` with a zero-diagonal constraint block
@@ -990,8 +1034,8 @@ mod tests {
             vec![0.0, 1.0, 0.0, 1.0, 0.0, 0.0],
         ];
         let (r, c, v) = triplets(&a);
-        let mut f = KktFactor::analyze(6, &r, &c).unwrap();
-        assert_eq!(f.factorize(&v, 1e-8).unwrap(), 2);
+        let mut f = KktFactor::analyze(6, &r, &c).expect("analysis");
+        assert_eq!(f.factorize(&v, 1e-8).expect("factorization"), 2);
         let x = [1.0, -2.0, 0.5, 3.0, -1.0, 2.0];
         let mut b = mul(&a, &x);
         assert!(f.solve(&mut b));

@@ -50,8 +50,7 @@ pub mod transcription;
 pub mod tvlqr;
 
 pub use ipopt::{
-    solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution,
-    SolveStatus,
+    solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution, SolveStatus,
 };
 pub use nlp::Nlp;
 pub use optimize::{optimize, ImpactRecord, Outcome, Trajectory, WarmStart};

@@ -343,3 +343,55 @@ fn per_segment_steps_solve_recheck_and_tie_the_steps() {
         }
     }
 }
+
+/// Volley's multifrontal solver and MUMPS behind IPOPT reach the same
+/// optimum on both paper tasks: objectives equal to 1e-7 relative and
+/// every knot value within 1e-4 (both stop at tolerance 1e-8).
+#[test]
+fn both_linear_solvers_reach_the_same_optimum() {
+    for (name, (task, impacts)) in [
+        ("paper-single-ball", common::single_ball(0.05 * 0.75)),
+        ("paper-two-by-two", common::two_by_two(0.05 * 0.75)),
+    ] {
+        let run = |solver| {
+            let ipopt = IpoptSettings {
+                ipopt_linear_solver: solver,
+                ..IpoptSettings::default()
+            };
+            let out = optimize(
+                &task,
+                &impacts,
+                &CollocationSettings::default(),
+                &ipopt,
+                None,
+            )
+            .expect("runs");
+            assert_eq!(
+                out.solution.status,
+                SolveStatus::Solved,
+                "{name} {solver:?}"
+            );
+            println!(
+                "{name} {solver:?}: {} iterations, {:.3} s",
+                out.solution.iterations, out.solution.seconds
+            );
+            out.solution
+        };
+        let ours = run(trajopt::LinearSolver::Multifrontal);
+        let mumps = run(trajopt::LinearSolver::Mumps);
+        let rel = (ours.objective - mumps.objective).abs() / mumps.objective.abs();
+        assert!(
+            rel < 1e-7,
+            "{name}: objectives {} vs {}",
+            ours.objective,
+            mumps.objective
+        );
+        let worst = ours
+            .x
+            .iter()
+            .zip(&mumps.x)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-4, "{name}: decision vectors differ by {worst}");
+    }
+}

@@ -67,7 +67,10 @@ fn lock(f: &Shared) -> std::sync::MutexGuard<'_, KktFactor> {
 }
 
 fn split(key: u64) -> [Fint; 2] {
-    [(key & 0xffff_ffff) as u32 as Fint, (key >> 32) as u32 as Fint]
+    [
+        (key & 0xffff_ffff) as u32 as Fint,
+        (key >> 32) as u32 as Fint,
+    ]
 }
 
 fn join(words: &[Fint]) -> u64 {
@@ -141,10 +144,8 @@ fn load() -> Result<(), String> {
     let nanos = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
-    let path = std::env::temp_dir().join(format!(
-        "volley-libhsl-{}-{nanos}.so",
-        std::process::id()
-    ));
+    let path =
+        std::env::temp_dir().join(format!("volley-libhsl-{}-{nanos}.so", std::process::id()));
     std::fs::write(&path, STUB).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     // SAFETY: the stub has no initialisers; RTLD_GLOBAL makes its soname
     // visible to IPOPT's later dlopen("libhsl.so").
@@ -170,7 +171,12 @@ fn load() -> Result<(), String> {
 /// `MA27ID(ICNTL, CNTL)`: default controls (only read back by IPOPT).
 unsafe extern "C" fn ma27id(icntl: *mut Fint, cntl: *mut f64) {
     // SAFETY: IPOPT passes ICNTL(30) and CNTL(5).
-    let (icntl, cntl) = unsafe { (slice::from_raw_parts_mut(icntl, 30), slice::from_raw_parts_mut(cntl, 5)) };
+    let (icntl, cntl) = unsafe {
+        (
+            slice::from_raw_parts_mut(icntl, 30),
+            slice::from_raw_parts_mut(cntl, 5),
+        )
+    };
     icntl.fill(0);
     cntl.copy_from_slice(&[0.1, 1.0, 0.0, 0.0, 0.0]);
 }
@@ -197,8 +203,16 @@ unsafe extern "C" fn ma27ad(
         // SAFETY: scalars from IPOPT; IRN/ICN hold NZ entries, IKEEP 3N,
         // INFO 20.
         let (n, nz) = unsafe { (*n, *nz) };
-        let (n, nz) = (usize::try_from(n).unwrap_or(0), usize::try_from(nz).unwrap_or(0));
-        let (rows, cols) = unsafe { (slice::from_raw_parts(irn, nz), slice::from_raw_parts(icn, nz)) };
+        let (n, nz) = (
+            usize::try_from(n).unwrap_or(0),
+            usize::try_from(nz).unwrap_or(0),
+        );
+        let (rows, cols) = unsafe {
+            (
+                slice::from_raw_parts(irn, nz),
+                slice::from_raw_parts(icn, nz),
+            )
+        };
         let factor = KktFactor::analyze(n, rows, cols);
         let info = unsafe { slice::from_raw_parts_mut(info, 20) };
         info.fill(0);
