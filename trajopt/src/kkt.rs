@@ -96,8 +96,20 @@ struct Node {
     entries: Vec<(usize, usize, usize)>,
 }
 
-/// Supernodes of the postordered elimination tree `parent` (with
-/// `children` and column patterns `lpat` of `L`): fundamental supernodes,
+/// Column patterns, flat: column `j` is `row[ptr[j]..ptr[j + 1]]`.
+struct Pattern {
+    ptr: Vec<usize>,
+    row: Vec<usize>,
+}
+
+impl Pattern {
+    fn col(&self, j: usize) -> &[usize] {
+        &self.row[self.ptr[j]..self.ptr[j + 1]]
+    }
+}
+
+/// Supernodes of the postordered elimination tree `parent` (with child
+/// counts `nchild` and column patterns `lpat` of `L`): fundamental supernodes,
 /// then CHOLMOD's relaxed amalgamation (a child whose columns precede its
 /// parent's merges into it when the merged front has at most 4 columns, or
 /// at most 16 with under 80% explicit zeros, or at most 48 with under 10%;
@@ -106,8 +118,8 @@ struct Node {
 /// maps it to the postordered one.
 fn supernodes(
     parent: &[usize],
-    children: &[Vec<usize>],
-    lpat: &[Vec<usize>],
+    nchild: &[usize],
+    lpat: &Pattern,
     keys: &[(usize, usize)],
     inv: &[usize],
     force: &[bool],
@@ -117,8 +129,8 @@ fn supernodes(
     for j in 0..n {
         let joins = j > 0
             && parent[j - 1] == j
-            && children[j].len() == 1
-            && lpat[j - 1].len() == lpat[j].len() + 1;
+            && nchild[j] == 1
+            && lpat.col(j - 1).len() == lpat.col(j).len() + 1;
         if !joins {
             starts.push(j);
         }
@@ -138,9 +150,9 @@ fn supernodes(
         })
         .collect();
     let mut nnz: Vec<usize> = (0..ns)
-        .map(|s| (first[s]..end[s]).map(|j| lpat[j].len() + 1).sum())
+        .map(|s| (first[s]..end[s]).map(|j| lpat.col(j).len() + 1).sum())
         .collect();
-    let rows_len: Vec<usize> = (0..ns).map(|s| lpat[end[s] - 1].len()).collect();
+    let rows_len: Vec<usize> = (0..ns).map(|s| lpat.col(end[s] - 1).len()).collect();
     let mut rep: Vec<usize> = (0..ns).collect();
     let find = |rep: &[usize], mut x: usize| {
         while rep[x] != x {
@@ -179,7 +191,7 @@ fn supernodes(
             first: first[s],
             end: end[s],
             children: 0,
-            rows: lpat[end[s] - 1].clone(),
+            rows: lpat.col(end[s] - 1).to_vec(),
             up: Vec::new(),
             entries: Vec::new(),
         })
@@ -279,18 +291,6 @@ impl std::fmt::Debug for KktFactor {
     }
 }
 
-/// Compressed columns of a list of `(col, row)` pairs, sorted and unique.
-fn compress(n: usize, keys: &[(usize, usize)]) -> (Vec<usize>, Vec<usize>) {
-    let mut ptr = vec![0usize; n + 1];
-    for &(c, _) in keys {
-        ptr[c + 1] += 1;
-    }
-    for c in 0..n {
-        ptr[c + 1] += ptr[c];
-    }
-    (ptr, keys.iter().map(|&(_, r)| r).collect())
-}
-
 impl KktFactor {
     /// Analyses the structure of an `n × n` symmetric matrix given by
     /// 1-based triplets of either triangle (duplicates are summed).
@@ -314,24 +314,66 @@ impl KktFactor {
             let (r, c) = (r as usize - 1, c as usize - 1);
             coords.push((r.max(c), r.min(c)));
         }
-        // Unique lower entries (plus the diagonal): the value slots.
-        let mut keys: Vec<(usize, usize)> = coords.iter().map(|&(r, c)| (c, r)).collect();
-        keys.extend((0..n).map(|i| (i, i)));
-        keys.sort_unstable();
-        keys.dedup();
-        let slot: Vec<usize> = coords
-            .iter()
-            .map(|&(r, c)| keys.partition_point(|&k| k < (c, r)))
-            .collect();
-        let mut full: Vec<(usize, usize)> = Vec::with_capacity(2 * keys.len());
-        for &(c, r) in &keys {
-            full.push((c, r));
-            if r != c {
-                full.push((r, c));
+        // Unique lower entries (plus the diagonal): the value slots, by
+        // column (a bucket pass, then a sort within each short column).
+        let mut ptr = vec![1usize; n + 1];
+        ptr[n] = 0;
+        for &(_, c) in &coords {
+            ptr[c] += 1;
+        }
+        let mut start = 0;
+        for p in ptr.iter_mut() {
+            let count = *p;
+            *p = start;
+            start += count;
+        }
+        let mut fill = ptr.clone();
+        let mut bucket = vec![(0usize, NONE); start];
+        for c in 0..n {
+            bucket[fill[c]] = (c, NONE);
+            fill[c] += 1;
+        }
+        for (entry, &(r, c)) in coords.iter().enumerate() {
+            bucket[fill[c]] = (r, entry);
+            fill[c] += 1;
+        }
+        let mut keys: Vec<(usize, usize)> = Vec::with_capacity(start);
+        let mut slot = vec![0usize; coords.len()];
+        for c in 0..n {
+            let column = &mut bucket[ptr[c]..ptr[c + 1]];
+            column.sort_unstable();
+            for &(r, entry) in column.iter() {
+                if keys.last() != Some(&(c, r)) {
+                    keys.push((c, r));
+                }
+                if entry != NONE {
+                    slot[entry] = keys.len() - 1;
+                }
             }
         }
-        full.sort_unstable();
-        let (fptr, frow) = compress(n, &full);
+        // The full symmetric pattern: in key order, column x receives its
+        // upper entries (ascending) before its diagonal and lower ones, so
+        // each column comes out sorted.
+        let mut fptr = vec![0usize; n + 1];
+        for &(c, r) in &keys {
+            fptr[c + 1] += 1;
+            if r != c {
+                fptr[r + 1] += 1;
+            }
+        }
+        for c in 0..n {
+            fptr[c + 1] += fptr[c];
+        }
+        let mut next = fptr.clone();
+        let mut frow = vec![0usize; fptr[n]];
+        for &(c, r) in &keys {
+            frow[next[c]] = r;
+            next[c] += 1;
+            if r != c {
+                frow[next[r]] = c;
+                next[r] += 1;
+            }
+        }
         Ok(Self {
             n,
             slot,
@@ -404,39 +446,51 @@ impl KktFactor {
         for (new, &old) in order.iter().enumerate() {
             inv[old] = new;
         }
-        // Column patterns of L in the new numbering (row-merge).
+        // Column patterns of L in the new numbering (row-merge), stored flat.
         let mut parent = vec![NONE; n];
-        let mut children: Vec<Vec<usize>> = vec![Vec::new(); n];
-        let mut lpat: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut nchild = vec![0usize; n];
+        let (mut head, mut next) = (vec![NONE; n], vec![NONE; n]);
+        let mut lptr = Vec::with_capacity(n + 1);
+        lptr.push(0);
+        let mut lrow: Vec<usize> = Vec::with_capacity(4 * frow.len());
         let mut mark = vec![NONE; n];
         for j in 0..n {
             let old = order[j];
-            let mut pat = Vec::new();
+            let begin = lrow.len();
             mark[j] = j;
             for &r in &frow[fptr[old]..fptr[old + 1]] {
                 let i = inv[r];
                 if i > j && mark[i] != j {
                     mark[i] = j;
-                    pat.push(i);
+                    lrow.push(i);
                 }
             }
-            for &c in &children[j] {
-                for &i in &lpat[c] {
+            let mut c = head[j];
+            while c != NONE {
+                for t in lptr[c]..lptr[c + 1] {
+                    let i = lrow[t];
                     if i > j && mark[i] != j {
                         mark[i] = j;
-                        pat.push(i);
+                        lrow.push(i);
                     }
                 }
+                c = next[c];
             }
-            pat.sort_unstable();
-            if let Some(&p) = pat.first() {
+            lrow[begin..].sort_unstable();
+            if let Some(&p) = lrow.get(begin) {
                 parent[j] = p;
-                children[p].push(j);
+                nchild[p] += 1;
+                next[j] = head[p];
+                head[p] = j;
             }
-            lpat[j] = pat;
+            lptr.push(lrow.len());
         }
+        let lpat = Pattern {
+            ptr: lptr,
+            row: lrow,
+        };
         let force: Vec<bool> = post.iter().map(|&a| zleaf_amd[a]).collect();
-        self.nodes = supernodes(&parent, &children, &lpat, keys, &inv, &force)?;
+        self.nodes = supernodes(&parent, &nchild, &lpat, keys, &inv, &force)?;
         self.factors = vec![FrontFactor::default(); self.nodes.len()];
         self.order = order;
         Ok(())
@@ -978,8 +1032,8 @@ fn update_contribution(f: &mut [f64], m: usize, nfs: usize, ne: usize, w: &[f64]
                 &lcol(c + 3)[j..],
             );
             let (a0, a1, a2, a3) = (wcol(c)[j], wcol(c + 1)[j], wcol(c + 2)[j], wcol(c + 3)[j]);
-            for (i, x) in col.iter_mut().enumerate() {
-                *x -= l0[i] * a0 + l1[i] * a1 + l2[i] * a2 + l3[i] * a3;
+            for ((((x, &p0), &p1), &p2), &p3) in col.iter_mut().zip(l0).zip(l1).zip(l2).zip(l3) {
+                *x -= p0 * a0 + p1 * a1 + p2 * a2 + p3 * a3;
             }
             c += 4;
         }
