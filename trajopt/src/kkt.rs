@@ -589,9 +589,14 @@ impl KktFactor {
         ff.index.extend_from_slice(&node.rows);
         let m = ff.index.len();
         let nfs = m - node.rows.len();
-        self.front.clear();
-        self.front.resize(m * m, 0.0);
-        let f = &mut self.front;
+        // Only the lower triangle is read: zero just that.
+        if self.front.len() < m * m {
+            self.front.resize(m * m, 0.0);
+        }
+        let f = &mut self.front[..m * m];
+        for j in 0..m {
+            f[j + j * m..(j + 1) * m].fill(0.0);
+        }
         for &(k, r, c) in &node.entries {
             f[delayed + r + (delayed + c) * m] += self.values[k];
         }
@@ -658,19 +663,26 @@ impl KktFactor {
         for (new, &old) in self.order.iter().enumerate() {
             x[new] = rhs[old];
         }
+        // Each front works on a gathered copy of its rows.
+        let local = &mut self.work;
         // Forward: L y = b.
         for ff in &self.factors {
             let m = ff.index.len();
+            local.clear();
+            local.extend(ff.index.iter().map(|&g| x[g]));
             for &(c, size, _) in &ff.pivots {
                 for q in c..c + size {
-                    let xq = x[ff.index[q]];
+                    let xq = local[q];
                     if xq != 0.0 {
-                        let col = &ff.l[q * m..(q + 1) * m];
-                        for i in c + size..m {
-                            x[ff.index[i]] -= col[i] * xq;
+                        let col = &ff.l[q * m + c + size..(q + 1) * m];
+                        for (y, &l) in local[c + size..].iter_mut().zip(col) {
+                            *y -= l * xq;
                         }
                     }
                 }
+            }
+            for (&g, &y) in ff.index.iter().zip(local.iter()) {
+                x[g] = y;
             }
         }
         // D z = y.
@@ -689,15 +701,17 @@ impl KktFactor {
         // Backward: Lᵀ x = z.
         for ff in self.factors.iter().rev() {
             let m = ff.index.len();
+            local.clear();
+            local.extend(ff.index.iter().map(|&g| x[g]));
             for &(c, size, _) in ff.pivots.iter().rev() {
                 for q in (c..c + size).rev() {
-                    let col = &ff.l[q * m..(q + 1) * m];
-                    let mut acc = 0.0;
-                    for i in c + size..m {
-                        acc += col[i] * x[ff.index[i]];
-                    }
-                    x[ff.index[q]] -= acc;
+                    let col = &ff.l[q * m + c + size..(q + 1) * m];
+                    let acc: f64 = col.iter().zip(&local[c + size..]).map(|(l, y)| l * y).sum();
+                    local[q] -= acc;
                 }
+            }
+            for (&g, &y) in ff.index[..ff.eliminated].iter().zip(local.iter()) {
+                x[g] = y;
             }
         }
         for (new, &old) in self.order.iter().enumerate() {
@@ -790,22 +804,29 @@ fn at(f: &[f64], m: usize, i: usize, j: usize) -> f64 {
     }
 }
 
-/// Largest `|f(i, j)|` over rows `i ≥ k`, `i ∉ {j, skip}`, and where it is.
-fn column_max(f: &[f64], m: usize, k: usize, j: usize, skip: usize) -> (f64, usize) {
-    let mut best = (0.0f64, NONE);
+/// Largest `|f(i, j)|` over rows `i ≥ k`, `i ∉ {j, skip}` (`skip` may be
+/// `NONE`).
+fn column_max(f: &[f64], m: usize, k: usize, j: usize, skip: usize) -> f64 {
+    let mut best = 0.0f64;
+    // Row j left of the diagonal (strided), then column j below it.
     for i in k..j {
         let v = f[j + i * m].abs();
-        if i != skip && v > best.0 {
-            best = (v, i);
+        if i != skip && v > best {
+            best = v;
         }
     }
-    for i in j + 1..m {
-        let v = f[i + j * m].abs();
-        if i != skip && v > best.0 {
-            best = (v, i);
-        }
+    let below = &f[j + 1 + j * m..(j + 1) * m];
+    let largest = |part: &[f64]| {
+        part.iter()
+            .fold(0.0f64, |a, &v| if v.abs() > a { v.abs() } else { a })
+    };
+    if skip > j && skip < m {
+        let cut = skip - j - 1;
+        best.max(largest(&below[..cut]))
+            .max(largest(&below[cut + 1..]))
+    } else {
+        best.max(largest(below))
     }
-    best
 }
 
 /// Partially factors the first `nfs` (fully summed) rows of the front
@@ -834,7 +855,7 @@ fn partial_factor(
         // Find a pivot among the fully summed rows k..nfs.
         let mut chosen: Option<(usize, usize)> = None; // (j, r) with r == NONE for 1×1
         for j in k..nfs {
-            let (cmax, _) = column_max(f, m, k, j, NONE);
+            let cmax = column_max(f, m, k, j, NONE);
             let d = f[j + j * m];
             if d.abs() > zero && d.abs() >= u * cmax {
                 chosen = Some((j, NONE));
@@ -858,8 +879,8 @@ fn partial_factor(
             if det.abs() <= zero * best {
                 continue;
             }
-            let (mj, _) = column_max(f, m, k, j, r);
-            let (mr, _) = column_max(f, m, k, r, j);
+            let mj = column_max(f, m, k, j, r);
+            let mr = column_max(f, m, k, r, j);
             let t1 = (c.abs() * mj + b.abs() * mr) / det.abs();
             let t2 = (b.abs() * mj + a.abs() * mr) / det.abs();
             if u * t1 <= 1.0 && u * t2 <= 1.0 {
