@@ -906,7 +906,6 @@ fn partial_factor(
         } else {
             let (lo, hi) = (j.min(r), j.max(r));
             swap_sym(f, m, k, lo, index);
-            let hi = if hi == k { lo } else { hi };
             swap_sym(f, m, k + 1, hi, index);
             let (a, b, c) = (f[k + k * m], f[k + 1 + k * m], f[k + 1 + (k + 1) * m]);
             let det = a * c - b * b;
