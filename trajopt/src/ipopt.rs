@@ -216,11 +216,11 @@ pub struct IpoptSettings {
     /// ~1e-6 on the defects next to them.
     pub ipopt_bound_relax_factor: f64,
     /// Barrier update (IPOPT `mu_strategy`): `"adaptive"` (default; on the
-    /// paper tasks 44/54 iterations against 50/85 for IPOPT's own
+    /// paper tasks 48/54 iterations against 50/85 for IPOPT's own
     /// `"monotone"`, same optimum) or `"monotone"`.
     pub ipopt_mu_strategy: String,
-    /// MUMPS fill-reducing ordering (IPOPT `mumps_pivot_order`, 0–7).
-    /// Default `0`, approximate minimum degree: on the paper tasks its
+    /// MUMPS fill-reducing ordering (IPOPT `mumps_pivot_order`, 0–7), used
+    /// when MUMPS is the linear solver. Default `0`, approximate minimum degree: on the paper tasks its
     /// factorizations are 10–13% faster than IPOPT's own `7` (automatic
     /// choice), and its analysis is the cheapest, which counts in re-plans.
     pub ipopt_mumps_pivot_order: i32,
