@@ -29,9 +29,13 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use crate::kkt::{KktError, KktFactor};
 
-/// Factors kept at once (one per live IPOPT solve; older ones are
-/// dropped: MA27 has no call that ends a solve).
-pub const CAPACITY: usize = 32;
+/// Factors kept at once; older ones are dropped, as MA27 has no call that
+/// ends a solve. [`crate::ipopt::solve`] runs one IPOPT solve at a time
+/// (its process-wide lock), and a solve analyses its structure once, so
+/// one entry is live; the others are margin. A factor of paper-two-by-two
+/// holds a few MB (its `L` and contribution blocks are under 0.5 M values
+/// each).
+pub const CAPACITY: usize = 4;
 
 type Fint = i32;
 
