@@ -587,3 +587,61 @@ fn default_solve_prints_nothing() {
         "no banner with sb=no: {banner:?}"
     );
 }
+
+/// The KKT solver: Volley's by default (IPOPT's log names it `ma27`, the
+/// interface it is served through), MUMPS by the typed setting or by an
+/// `ipopt_options` entry, which overrides the setting; both reach HS071's
+/// optimum.
+#[test]
+fn the_linear_solver_is_chosen_by_setting_or_option() {
+    use trajopt::LinearSolver;
+    let cases = [
+        (LinearSolver::Multifrontal, None, "ma27"),
+        (LinearSolver::Mumps, None, "mumps"),
+        (LinearSolver::Multifrontal, Some("mumps"), "mumps"),
+        (LinearSolver::Mumps, Some("ma27"), "ma27"),
+    ];
+    for (setting, option_value, logged) in cases {
+        let log = env::temp_dir().join(format!(
+            "volley_ipopt_solver_{}_{logged}_{setting:?}.txt",
+            std::process::id()
+        ));
+        let mut options = vec![
+            option("output_file", OptionValue::Str(log.display().to_string())),
+            option("file_print_level", OptionValue::Int(5)),
+        ];
+        if let Some(v) = option_value {
+            options.push(option("linear_solver", OptionValue::Str(v.to_owned())));
+        }
+        let settings = IpoptSettings {
+            ipopt_linear_solver: setting,
+            ipopt_options: options,
+            ..IpoptSettings::default()
+        };
+        let expected = if logged == "ma27" {
+            LinearSolver::Multifrontal
+        } else {
+            LinearSolver::Mumps
+        };
+        assert_eq!(settings.linear_solver(), Some(expected));
+        let solution = solve(&mut Hs071::new(), &settings).expect("IPOPT runs");
+        let report = fs::read_to_string(&log).expect("IPOPT wrote its output file");
+        let _ = fs::remove_file(&log);
+        assert!(
+            report.contains(&format!("running with linear solver {logged}.")),
+            "{setting:?} / {option_value:?}: {}",
+            report
+                .lines()
+                .find(|l| l.contains("linear solver"))
+                .unwrap_or("")
+        );
+        assert_eq!(solution.status, SolveStatus::Solved);
+        assert!((solution.objective - HS071_F).abs() < 1e-6);
+    }
+    // Another solver's name goes to IPOPT as given.
+    let other = IpoptSettings {
+        ipopt_options: vec![option("linear_solver", OptionValue::Str("ma57".into()))],
+        ..IpoptSettings::default()
+    };
+    assert_eq!(other.linear_solver(), None);
+}
