@@ -55,6 +55,39 @@ pub fn quad_corners_with_axes(p: &QuadParams, x: &QuadState, axes: &Axes) -> [Ve
     [c - a - b, c + a - b, c + a + b, c - a + b]
 }
 
+/// Height of one of a quad's lower corners and its derivatives, from
+/// [`quad_lower_corners`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CornerHeight {
+    /// The corner's `y`.
+    pub height: f64,
+    /// `∂y/∂θ` (`∂y/∂y_q` is 1).
+    pub d_theta: f64,
+    /// `∂²y/∂θ²` (the only second derivative that is not zero).
+    pub dd_theta: f64,
+}
+
+/// The heights of a quad's two lower corners, body-frame `(−w, −h)` and
+/// `(+w, −h)` (corners 0 and 1 of [`quad_corners`]), at height `y` and
+/// pitch `θ`: `y ∓ w sin θ − h cos θ`, with their derivatives. The
+/// trajectory optimizer keeps both above the ground.
+pub fn quad_lower_corners(p: &QuadParams, y: f64, theta: f64) -> [CornerHeight; 2] {
+    let (s, c) = theta.sin_cos();
+    let (w, h) = (p.half_width, p.half_height);
+    [
+        CornerHeight {
+            height: y - w * s - h * c,
+            d_theta: -w * c + h * s,
+            dd_theta: w * s + h * c,
+        },
+        CornerHeight {
+            height: y + w * s - h * c,
+            d_theta: w * c + h * s,
+            dd_theta: -w * s + h * c,
+        },
+    ]
+}
+
 /// Exact signed distance between a quad's rectangle (first body) and a ball's
 /// disc (second body).
 pub fn quad_ball(q: &QuadParams, xq: &QuadState, b: &BallParams, xb: &BallState) -> Contact {
@@ -416,6 +449,37 @@ pub fn overlaps(model: &Model, state: &SceneState) -> Vec<Overlap> {
 mod tests {
     use super::*;
     use nalgebra::{Vector4, Vector6};
+
+    /// The lower corners are corners 0 and 1 of `quad_corners`, and their
+    /// θ-derivatives match central differences.
+    #[test]
+    fn lower_corners_and_their_derivatives() {
+        let q = QuadParams::default();
+        for theta in [-2.0, -0.4, 0.0, 0.3, 1.2] {
+            let (y, eps) = (0.7, 1e-5);
+            let corners = quad_corners(&q, &Vector6::new(0.1, y, theta, 0.0, 0.0, 0.0));
+            let low = quad_lower_corners(&q, y, theta);
+            let (plus, minus) = (
+                quad_lower_corners(&q, y, theta + eps),
+                quad_lower_corners(&q, y, theta - eps),
+            );
+            for c in 0..2 {
+                assert!((low[c].height - corners[c][1]).abs() < 1e-15);
+                let d = (plus[c].height - minus[c].height) / (2.0 * eps);
+                assert!(
+                    (low[c].d_theta - d).abs() < 1e-9,
+                    "{d} vs {}",
+                    low[c].d_theta
+                );
+                let dd = (plus[c].d_theta - minus[c].d_theta) / (2.0 * eps);
+                assert!(
+                    (low[c].dd_theta - dd).abs() < 1e-9,
+                    "{dd} vs {}",
+                    low[c].dd_theta
+                );
+            }
+        }
+    }
 
     #[test]
     fn ball_above_level_quad() {

@@ -21,6 +21,7 @@ use crate::layout::{Layout, Row};
 use crate::nlp::Nlp;
 use crate::problem::{CollocationSettings, Impact, StepMode, Task, TerminalMode};
 use nalgebra::SVector;
+use sim::geometry::quad_lower_corners;
 use sim::reset::{quad_ball_face_reset_hessian, quad_ball_face_reset_jacobian};
 use std::collections::HashMap;
 
@@ -592,10 +593,9 @@ impl Nlp for Transcription<'_> {
         for k in 1..=self.layout.knots {
             for (i, q) in model.quads.iter().enumerate() {
                 let xi = self.layout.quad_x(k, i);
-                let (y, th) = (x[xi + 1], x[xi + 2]);
-                let (s, c) = th.sin_cos();
-                g[row] = y - q.half_width * s - q.half_height * c;
-                g[row + 1] = y + q.half_width * s - q.half_height * c;
+                let corners = quad_lower_corners(q, x[xi + 1], x[xi + 2]);
+                g[row] = corners[0].height;
+                g[row + 1] = corners[1].height;
                 row += 2;
             }
         }
@@ -678,12 +678,12 @@ impl Nlp for Transcription<'_> {
         }
         for k in 1..=self.layout.knots {
             for (i, q) in model.quads.iter().enumerate() {
-                let th = x[self.layout.quad_x(k, i) + 2];
-                let (s, c) = th.sin_cos();
+                let xi = self.layout.quad_x(k, i);
+                let corners = quad_lower_corners(q, x[xi + 1], x[xi + 2]);
                 values[e] = 1.0;
-                values[e + 1] = -q.half_width * c + q.half_height * s;
+                values[e + 1] = corners[0].d_theta;
                 values[e + 2] = 1.0;
-                values[e + 3] = q.half_width * c + q.half_height * s;
+                values[e + 3] = corners[1].d_theta;
                 e += 4;
             }
         }
@@ -787,11 +787,10 @@ impl Nlp for Transcription<'_> {
         let mut gn = 0;
         for k in 1..=l.knots {
             for (i, q) in model.quads.iter().enumerate() {
-                let th = x[l.quad_x(k, i) + 2];
-                let (s, c) = th.sin_cos();
-                let d1 = q.half_width * s + q.half_height * c;
-                let d2 = -q.half_width * s + q.half_height * c;
-                values[self.h_ground[gn]] += lambda[row] * d1 + lambda[row + 1] * d2;
+                let xi = l.quad_x(k, i);
+                let corners = quad_lower_corners(q, x[xi + 1], x[xi + 2]);
+                values[self.h_ground[gn]] +=
+                    lambda[row] * corners[0].dd_theta + lambda[row + 1] * corners[1].dd_theta;
                 gn += 1;
                 row += 2;
             }
