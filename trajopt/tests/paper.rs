@@ -157,6 +157,15 @@ fn recheck(task: &Task, tr: &Trajectory, tol: f64) -> f64 {
     worst
 }
 
+/// A cold solve with the default collocation settings.
+fn solve_default_steps(
+    task: &Task,
+    impacts: &[trajopt::Impact],
+    ipopt: &IpoptSettings,
+) -> trajopt::Outcome {
+    optimize(task, impacts, &CollocationSettings::default(), ipopt, None).expect("runs")
+}
+
 fn check(name: &str, task: &Task, impacts: &[trajopt::Impact]) {
     let ipopt = IpoptSettings::default();
     let out = optimize(task, impacts, &CollocationSettings::default(), &ipopt, None).expect("runs");
@@ -201,14 +210,7 @@ fn unreachable_goal_is_reported_not_solved() {
         ipopt_max_iter: 300,
         ..IpoptSettings::default()
     };
-    let out = optimize(
-        &task,
-        &impacts,
-        &CollocationSettings::default(),
-        &settings,
-        None,
-    )
-    .expect("runs");
+    let out = solve_default_steps(&task, &impacts, &settings);
     assert!(
         matches!(
             out.solution.status,
@@ -358,14 +360,7 @@ fn both_linear_solvers_reach_the_same_optimum() {
                 ipopt_linear_solver: solver,
                 ..IpoptSettings::default()
             };
-            let out = optimize(
-                &task,
-                &impacts,
-                &CollocationSettings::default(),
-                &ipopt,
-                None,
-            )
-            .expect("runs");
+            let out = solve_default_steps(&task, &impacts, &ipopt);
             assert_eq!(
                 out.solution.status,
                 SolveStatus::Solved,
