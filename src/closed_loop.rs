@@ -97,6 +97,17 @@ struct Current {
 }
 
 impl Current {
+    /// Marks the first planned impact of quad `quad` on ball `ball` that
+    /// has not happened yet as done; `None` if the plan has none (an
+    /// unplanned contact).
+    fn claim(&mut self, quad: usize, ball: usize) -> Option<usize> {
+        let m = (0..self.impacts.len()).find(|&m| {
+            !self.done[m] && self.impacts[m].quad == quad && self.impacts[m].ball == ball
+        })?;
+        self.done[m] = true;
+        Some(m)
+    }
+
     fn end(&self) -> f64 {
         self.t0 + self.trajectory.t[self.trajectory.t.len() - 1]
     }
@@ -172,15 +183,12 @@ pub fn run(
         {
             if let Some((_, mut tr, mut c)) = pending.take() {
                 // Impacts during the delay belong to the new plan too.
-                for e in sim.log().events.iter().filter(|e| e.t >= c.t0) {
+                let t0 = c.t0;
+                for e in sim.log().events.iter().filter(|e| e.t >= t0) {
                     if let (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) =
                         (e.kind, &e.bodies[..])
                     {
-                        let hit = (0..c.impacts.len()).find(|&m| {
-                            !c.done[m] && c.impacts[m].quad == *i && c.impacts[m].ball == *j
-                        });
-                        if let Some(m) = hit {
-                            c.done[m] = true;
+                        if c.claim(*i, *j).is_some() {
                             sim::hybrid::Controller::on_event(&mut tr, e);
                         }
                     }
@@ -194,33 +202,25 @@ pub fn run(
         let events = &sim.log().events;
         for e in &events[seen_events..] {
             match (e.kind, &e.bodies[..]) {
-                (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => {
-                    let hit = (0..cur.impacts.len()).find(|&m| {
-                        !cur.done[m] && cur.impacts[m].quad == *i && cur.impacts[m].ball == *j
-                    });
-                    match hit {
-                        Some(m) => {
-                            cur.done[m] = true;
-                            match s.plan.replan {
-                                crate::scenario::Replan::Impact => replan_due = true,
-                                crate::scenario::Replan::Round => {
-                                    round_balls.push(*j);
-                                    let next = (0..cur.impacts.len()).find(|&m| !cur.done[m]);
-                                    if let Some(n) = next {
-                                        if round_balls.contains(&cur.impacts[n].ball) {
-                                            replan_due = true;
-                                        }
-                                    }
+                (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => match cur.claim(*i, *j) {
+                    Some(_) => match s.plan.replan {
+                        crate::scenario::Replan::Impact => replan_due = true,
+                        crate::scenario::Replan::Round => {
+                            round_balls.push(*j);
+                            let next = (0..cur.impacts.len()).find(|&m| !cur.done[m]);
+                            if let Some(n) = next {
+                                if round_balls.contains(&cur.impacts[n].ball) {
+                                    replan_due = true;
                                 }
-                                crate::scenario::Replan::Never => {}
                             }
                         }
-                        None => unplanned.push(format!(
-                            "quad {i} hit ball {j} at t = {:.3} s, which the plan did not have",
-                            e.t
-                        )),
-                    }
-                }
+                        crate::scenario::Replan::Never => {}
+                    },
+                    None => unplanned.push(format!(
+                        "quad {i} hit ball {j} at t = {:.3} s, which the plan did not have",
+                        e.t
+                    )),
+                },
                 (EventKind::BallBall, [Body::Ball(a), Body::Ball(b)]) => unplanned.push(format!(
                     "balls {a} and {b} collided at t = {:.3} s, which the plan did not have",
                     e.t
