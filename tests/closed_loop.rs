@@ -342,6 +342,43 @@ fn a_rejected_ipopt_option_is_bad_input() {
     }
 }
 
+/// Where Volley's KKT solver cannot be loaded (its stub is written to the
+/// temporary directory first), `optimize` says so and names the way out,
+/// exits 2 and writes nothing; with MUMPS the same run solves.
+#[test]
+fn an_unloadable_kkt_solver_is_reported_and_mumps_still_works() {
+    let out = tmp("no-tmpdir");
+    let target = out.join("out");
+    let run = |extra: &[&str]| {
+        Command::new(bin())
+            .env("TMPDIR", "/nonexistent/volley-test")
+            .args(["optimize", "scenarios/paper-single-ball.toml"])
+            .args(extra)
+            .arg("--out")
+            .arg(&target)
+            .output()
+            .expect("runs")
+    };
+    let o = run(&[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("could not be loaded")
+            && err.contains("/nonexistent/volley-test")
+            && err.contains("--ipopt linear_solver=mumps"),
+        "{err}"
+    );
+    assert!(!target.exists(), "nothing written");
+    let o = run(&["--ipopt", "linear_solver=mumps"]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(target.join("plan.json").exists());
+}
+
 #[test]
 fn a_failed_replan_keeps_the_previous_plan_and_is_recorded() {
     let s = volley::scenario::load(Path::new("scenarios/paper-single-ball.toml")).expect("loads");

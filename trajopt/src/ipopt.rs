@@ -656,7 +656,10 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
     if settings.linear_solver() == Some(LinearSolver::Multifrontal) {
         hsl::ensure_loaded().map_err(|reason| IpoptError::InvalidSetting {
             name: "ipopt_linear_solver",
-            reason,
+            reason: format!(
+                "Volley's KKT solver could not be loaded ({reason}); \
+                 `ipopt_linear_solver = mumps` (`--ipopt linear_solver=mumps`) uses MUMPS"
+            ),
         })?;
         problem.set("linear_solver", &OptionValue::Str("ma27".into()))?;
         // MC19 (IPOPT's scaling for the HSL solvers) is not in the stub.
