@@ -18,8 +18,8 @@ use crate::scenario::Scenario;
 use sim::hybrid::{Body, EventKind, SimLog, SimSettings, SimStatus, Simulator};
 use trajopt::layout::Layout;
 use trajopt::{
-    optimize, Impact, IpoptOption, IpoptSettings, OptionValue, Outcome, SolveStatus, Tracker,
-    Trajectory, TvlqrSettings, WarmStart,
+    optimize, Impact, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Outcome, SolveStatus,
+    Tracker, Trajectory, TvlqrSettings, WarmStart,
 };
 
 /// IPOPT settings of a warm-started re-plan, from those of the run (the
@@ -40,19 +40,20 @@ pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
     s.ipopt_tol = 1e-5;
     s.ipopt_constr_viol_tol = 1e-6;
     s.ipopt_mu_strategy = "monotone".to_owned();
+    let mumps = s.linear_solver() == Some(LinearSolver::Mumps);
     let extra = [
-        ("mumps_permuting_scaling", OptionValue::Int(0)),
-        ("mumps_scaling", OptionValue::Int(0)),
-        ("mu_init", OptionValue::Num(1e-7)),
-        ("warm_start_bound_push", OptionValue::Num(1e-6)),
-        ("warm_start_mult_bound_push", OptionValue::Num(1e-6)),
-        ("warm_start_slack_bound_push", OptionValue::Num(1e-6)),
+        ("mumps_permuting_scaling", OptionValue::Int(0), mumps),
+        ("mumps_scaling", OptionValue::Int(0), mumps),
+        ("mu_init", OptionValue::Num(1e-7), true),
+        ("warm_start_bound_push", OptionValue::Num(1e-6), true),
+        ("warm_start_mult_bound_push", OptionValue::Num(1e-6), true),
+        ("warm_start_slack_bound_push", OptionValue::Num(1e-6), true),
     ];
     let given: Vec<String> = s.ipopt_options.iter().map(|o| o.key.clone()).collect();
     let ours = extra
         .into_iter()
-        .filter(|(key, _)| !given.iter().any(|g| g == key))
-        .map(|(key, value)| IpoptOption {
+        .filter(|(key, _, applies)| *applies && !given.iter().any(|g| g == key))
+        .map(|(key, value, _)| IpoptOption {
             key: key.to_owned(),
             value,
         });

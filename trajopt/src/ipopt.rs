@@ -220,9 +220,10 @@ pub struct IpoptSettings {
     /// `"monotone"`, same optimum) or `"monotone"`.
     pub ipopt_mu_strategy: String,
     /// MUMPS fill-reducing ordering (IPOPT `mumps_pivot_order`, 0–7), used
-    /// when MUMPS is the linear solver. Default `0`, approximate minimum degree: on the paper tasks its
-    /// factorizations are 10–13% faster than IPOPT's own `7` (automatic
-    /// choice), and its analysis is the cheapest, which counts in re-plans.
+    /// when MUMPS is the linear solver. Default `0`, approximate minimum
+    /// degree: on the paper tasks its factorizations are 10–13% faster than
+    /// IPOPT's own `7` (automatic choice), and its analysis is the
+    /// cheapest, which counts in re-plans.
     pub ipopt_mumps_pivot_order: i32,
     /// The sparse linear solver for IPOPT's KKT systems. Default
     /// [`LinearSolver::Multifrontal`].
@@ -608,10 +609,13 @@ impl Problem {
 /// Solves `nlp` with IPOPT.
 ///
 /// Holds a process-wide lock for the whole run (MUMPS is not thread-safe),
-/// so concurrent calls are serialised. Options are set in this order:
-/// `print_level`, `sb=yes` (no banner), `tol`, `max_iter`, `max_cpu_time`,
+/// so concurrent calls are serialised. Options are set from the typed
+/// settings first (`print_level`, `sb=yes` (no banner), the tolerances,
+/// `mu_strategy`, `bound_relax_factor`, `mumps_pivot_order`, and for
+/// Volley's KKT solver `linear_solver=ma27` with
+/// `linear_system_scaling=none`, `max_iter`, `max_cpu_time`,
 /// `warm_start_init_point=yes` if [`Nlp::initial_multipliers`] gives
-/// multipliers, then `settings.ipopt_options`.
+/// multipliers), then `settings.ipopt_options`, which override them.
 ///
 /// # Errors
 /// Only if IPOPT could not be run: invalid settings, an option IPOPT

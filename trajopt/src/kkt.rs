@@ -496,16 +496,6 @@ impl KktFactor {
         Ok(())
     }
 
-    /// The dimension `n`.
-    pub fn dim(&self) -> usize {
-        self.n
-    }
-
-    /// The number of input triplets the structure was analysed with.
-    pub fn entries(&self) -> usize {
-        self.slot.len()
-    }
-
     /// The number of supernodes (fronts).
     pub fn supernodes(&self) -> usize {
         self.nodes.len()
@@ -561,8 +551,8 @@ impl KktFactor {
             negative += neg;
             rank += piv;
         }
-        // What is left on the stack are roots' undelayable rows: none, as
-        // roots eliminate everything or fail.
+        // A root eliminates all its rows unless they are zero to working
+        // precision; those are the missing rank.
         if rank < self.n {
             return Err(KktError::Singular { rank, n: self.n });
         }

@@ -25,7 +25,7 @@
 
 use std::collections::VecDeque;
 use std::slice;
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Mutex, OnceLock};
 
 use crate::kkt::{KktError, KktFactor};
 
@@ -39,13 +39,9 @@ pub const CAPACITY: usize = 4;
 
 type Fint = i32;
 
-/// One factor, locked on its own so that parallel IPOPT solves do not
-/// wait for each other.
-type Shared = Arc<Mutex<KktFactor>>;
-
 struct Table {
     next_key: u64,
-    entries: VecDeque<(u64, Shared)>,
+    entries: VecDeque<(u64, KktFactor)>,
 }
 
 static TABLE: Mutex<Table> = Mutex::new(Table {
@@ -57,17 +53,14 @@ fn table() -> std::sync::MutexGuard<'static, Table> {
     TABLE.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-/// The factor stored under `key`, if it is still in the table.
-fn lookup(key: u64) -> Option<Shared> {
+/// Runs `work` on the factor stored under `key`, if it is still in the
+/// table (under the table's lock: solves are serialised anyway).
+fn with_factor<R>(key: u64, work: impl FnOnce(&mut KktFactor) -> R) -> Option<R> {
     table()
         .entries
-        .iter()
+        .iter_mut()
         .find(|(k, _)| *k == key)
-        .map(|(_, f)| Arc::clone(f))
-}
-
-fn lock(f: &Shared) -> std::sync::MutexGuard<'_, KktFactor> {
-    f.lock().unwrap_or_else(|p| p.into_inner())
+        .map(|(_, f)| work(f))
 }
 
 fn split(key: u64) -> [Fint; 2] {
@@ -228,7 +221,7 @@ unsafe extern "C" fn ma27ad(
                 if t.entries.len() >= CAPACITY {
                     t.entries.pop_front();
                 }
-                t.entries.push_back((key, Arc::new(Mutex::new(f))));
+                t.entries.push_back((key, f));
                 let ikeep = unsafe { slice::from_raw_parts_mut(ikeep, 3 * n) };
                 ikeep[..2].copy_from_slice(&split(key));
                 // NRLNEC / NIRNEC: IPOPT sizes A (≥ NZ values) and IW (≥ 2 words) from these.
@@ -277,16 +270,14 @@ unsafe extern "C" fn ma27bd(
         let key = join(unsafe { slice::from_raw_parts(ikeep, 2) });
         let nz = usize::try_from(unsafe { *nz }).unwrap_or(0);
         let values = unsafe { slice::from_raw_parts(a, nz) };
-        let Some(shared) = lookup(key) else {
-            info[0] = -1;
-            return;
-        };
-        let mut f = lock(&shared);
         // CNTL(1) is the pivot threshold u: IPOPT's ma27_pivtol, which it
         // raises when a solve is inaccurate.
         // SAFETY: CNTL holds 5 values.
         let u = unsafe { *cntl };
-        let res = f.factorize(values, u);
+        let Some(res) = with_factor(key, |f| f.factorize(values, u)) else {
+            info[0] = -1;
+            return;
+        };
         match res {
             Ok(negative) => {
                 info[14] = Fint::try_from(negative).unwrap_or(Fint::MAX);
@@ -329,7 +320,7 @@ unsafe extern "C" fn ma27cd(
         let key = join(unsafe { slice::from_raw_parts(iw, 2) });
         let n = usize::try_from(unsafe { *n }).unwrap_or(0);
         let rhs = unsafe { slice::from_raw_parts_mut(rhs, n) };
-        let solved = lookup(key).is_some_and(|f| lock(&f).solve(rhs));
+        let solved = with_factor(key, |f| f.solve(rhs)).unwrap_or(false);
         if !solved {
             // MA27CD cannot report failure: poison the step so IPOPT rejects it.
             rhs.fill(f64::NAN);
