@@ -764,13 +764,13 @@ duration_max = 4.0
     fn judge_fails_terminated_runs_whatever_the_balls() {
         let s = scenario();
         let mut l = log([0.0, 1.0, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0]);
-        let q = vec![0.0; 6];
+        let q = sim::hybrid::EventState::from_slice(&[0.0; 6]);
         l.events.push(Event {
             t: 0.75,
             kind: EventKind::QuadQuad,
-            bodies: vec![sim::hybrid::Body::Quad(0), sim::hybrid::Body::Quad(1)],
-            pre: vec![q.clone(), q.clone()],
-            post: vec![q.clone(), q],
+            bodies: [sim::hybrid::Body::Quad(0), sim::hybrid::Body::Quad(1)].into(),
+            pre: [q.clone(), q.clone()].into(),
+            post: [q.clone(), q].into(),
             distance: 0.0,
         });
         let status = SimStatus::Terminated {

@@ -95,6 +95,7 @@ use crate::reset::{ball_ball_reset, quad_ball_reset};
 use crate::state::{BallState, QuadInput, QuadState, SceneState};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+use smallvec::{smallvec, SmallVec};
 use std::fmt;
 
 /// Integrator settings.
@@ -243,7 +244,14 @@ impl Serialize for Body {
     }
 }
 
+/// A body's state in an [`Event`]: 6 numbers for a quad, 4 for a ball,
+/// stored inline (an event allocates nothing).
+pub type EventState = SmallVec<[f64; 6]>;
+
 /// One discrete event of a run.
+///
+/// Its lists hold one or two entries and are stored inline; they read as
+/// slices and serialize as arrays.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Event {
     /// Time of the event, s.
@@ -251,11 +259,11 @@ pub struct Event {
     /// Its kind.
     pub kind: EventKind,
     /// The bodies involved (one for a ground contact).
-    pub bodies: Vec<Body>,
+    pub bodies: SmallVec<[Body; 2]>,
     /// State of each body before the event.
-    pub pre: Vec<Vec<f64>>,
+    pub pre: SmallVec<[EventState; 2]>,
     /// State of each body after it (equal to `pre` when the run ends).
-    pub post: Vec<Vec<f64>>,
+    pub post: SmallVec<[EventState; 2]>,
     /// Signed distance at the event, m.
     pub distance: f64,
 }
@@ -1233,7 +1241,8 @@ impl<'m> Simulator<'m> {
     fn apply(&mut self, pair: Pair, w: &WitnessValue) -> Event {
         let m = self.model;
         let t = self.t;
-        let event = |kind, bodies: Vec<Body>, pre: Vec<Vec<f64>>, post: Vec<Vec<f64>>| Event {
+        type States = SmallVec<[EventState; 2]>;
+        let event = |kind, bodies: SmallVec<[Body; 2]>, pre: States, post: States| Event {
             t,
             kind,
             bodies,
@@ -1241,7 +1250,7 @@ impl<'m> Simulator<'m> {
             post,
             distance: w.distance,
         };
-        let v = |s: &[f64]| s.to_vec();
+        let v = |s: &[f64]| EventState::from_slice(s);
         match pair {
             Pair::QuadBall { quad, ball } => {
                 let (xq, xb) = (self.state.quads[quad], self.state.balls[ball]);
@@ -1265,9 +1274,9 @@ impl<'m> Simulator<'m> {
                 self.state.balls[ball] = b1;
                 event(
                     EventKind::QuadBall,
-                    vec![Body::Quad(quad), Body::Ball(ball)],
-                    vec![v(xq.as_slice()), v(xb.as_slice())],
-                    vec![v(q1.as_slice()), v(b1.as_slice())],
+                    smallvec![Body::Quad(quad), Body::Ball(ball)],
+                    smallvec![v(xq.as_slice()), v(xb.as_slice())],
+                    smallvec![v(q1.as_slice()), v(b1.as_slice())],
                 )
             }
             Pair::BallBall { a, b } => {
@@ -1278,30 +1287,30 @@ impl<'m> Simulator<'m> {
                 self.state.balls[b] = b1;
                 event(
                     EventKind::BallBall,
-                    vec![Body::Ball(a), Body::Ball(b)],
-                    vec![v(xa.as_slice()), v(xb.as_slice())],
-                    vec![v(a1.as_slice()), v(b1.as_slice())],
+                    smallvec![Body::Ball(a), Body::Ball(b)],
+                    smallvec![v(xa.as_slice()), v(xb.as_slice())],
+                    smallvec![v(a1.as_slice()), v(b1.as_slice())],
                 )
             }
             Pair::QuadQuad { a, b } => {
-                let s = vec![
+                let s: States = smallvec![
                     v(self.state.quads[a].as_slice()),
                     v(self.state.quads[b].as_slice()),
                 ];
                 event(
                     EventKind::QuadQuad,
-                    vec![Body::Quad(a), Body::Quad(b)],
+                    smallvec![Body::Quad(a), Body::Quad(b)],
                     s.clone(),
                     s,
                 )
             }
             Pair::QuadGround { quad } => {
-                let s = vec![v(self.state.quads[quad].as_slice())];
-                event(EventKind::Ground, vec![Body::Quad(quad)], s.clone(), s)
+                let s: States = smallvec![v(self.state.quads[quad].as_slice())];
+                event(EventKind::Ground, smallvec![Body::Quad(quad)], s.clone(), s)
             }
             Pair::BallGround { ball } => {
-                let s = vec![v(self.state.balls[ball].as_slice())];
-                event(EventKind::Ground, vec![Body::Ball(ball)], s.clone(), s)
+                let s: States = smallvec![v(self.state.balls[ball].as_slice())];
+                event(EventKind::Ground, smallvec![Body::Ball(ball)], s.clone(), s)
             }
         }
     }
