@@ -1,6 +1,13 @@
 //! Simulator throughput: 3 quads and 3 balls for 10 s of simulated time at
 //! 200 Hz control, balls bouncing on quads held up by a PD controller.
 //! Real-time factor = 10 s / wall time of one run.
+//!
+//! Two ways to run it repeatedly: `restarted` runs one simulator again and
+//! again ([`Simulator::restart`], the log's memory kept), `fresh` builds a
+//! new simulator for every run. They do the same simulation; `fresh` also
+//! pays for allocating the log (about 0.6 MB) anew, which on glibc includes
+//! the page faults of memory that the allocator handed back to the OS when
+//! the previous log was freed.
 
 use criterion::{criterion_group, Criterion};
 use sim::hybrid::{SimSettings, SimStatus, Simulator};
@@ -16,9 +23,13 @@ fn scene() -> (Model, SceneState) {
     bench_scene::scene([0.0; 3])
 }
 
-fn run(model: &Model, start: &SceneState) -> usize {
-    let mut sim =
-        Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid");
+fn simulator<'m>(model: &'m Model, start: &SceneState) -> Simulator<'m> {
+    Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid")
+}
+
+/// One run of `sim` from `start` to 10 s; returns its number of events.
+fn run(sim: &mut Simulator, model: &Model, start: &SceneState) -> usize {
+    sim.restart(start.clone()).expect("valid");
     let mut ctl = Hold::new(model, start);
     let status = sim.advance_to(10.0, &mut ctl);
     assert_eq!(
@@ -29,26 +40,48 @@ fn run(model: &Model, start: &SceneState) -> usize {
     sim.log().events.len()
 }
 
+/// One run with a new simulator.
+fn run_fresh(model: &Model, start: &SceneState) -> usize {
+    run(&mut simulator(model, start), model, start)
+}
+
+/// Mean wall time of `reps` calls of `f`, s.
+fn mean_wall(reps: usize, mut f: impl FnMut() -> usize) -> f64 {
+    let t0 = std::time::Instant::now();
+    for _ in 0..reps {
+        std::hint::black_box(f());
+    }
+    t0.elapsed().as_secs_f64() / reps as f64
+}
+
 fn bench(c: &mut Criterion) {
     let (model, start) = scene();
-    let events = run(&model, &start);
+    let mut sim = simulator(&model, &start);
+    let events = run(&mut sim, &model, &start);
     assert!(events >= 20, "the bench scene must have impacts ({events})");
-    let t0 = std::time::Instant::now();
-    let reps = 20;
-    for _ in 0..reps {
-        std::hint::black_box(run(&model, &start));
+    let reps = 200;
+    let restarted = mean_wall(reps, || run(&mut sim, &model, &start));
+    let fresh = mean_wall(reps, || run_fresh(&model, &start));
+    for (how, wall) in [("restarted", restarted), ("fresh", fresh)] {
+        println!(
+            "3 quads + 3 balls, 10 s at 200 Hz, {how}: {events} events, {:.3} ms per run, real-time factor {:.0}x",
+            wall * 1e3,
+            10.0 / wall
+        );
     }
-    let wall = t0.elapsed().as_secs_f64() / reps as f64;
-    println!("3 quads + 3 balls, 10 s at 200 Hz: {events} events, {:.3} ms per run, real-time factor {:.0}x", wall * 1e3, 10.0 / wall);
-    c.bench_function("sim_3x3_10s_200hz", |b| b.iter(|| run(&model, &start)));
+    c.bench_function("sim_3x3_10s_200hz", |b| {
+        b.iter(|| run(&mut sim, &model, &start))
+    });
+    c.bench_function("sim_3x3_10s_200hz_fresh", |b| {
+        b.iter(|| run_fresh(&model, &start))
+    });
 }
 
 /// `SIM_BENCH_EVENTS=1`: prints the bench scene's events (time, kind,
 /// bodies, distance, post-impact states) and final state, for before/after
 /// comparisons of the simulator.
 fn print_events(model: &Model, start: &SceneState) {
-    let mut sim =
-        Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid");
+    let mut sim = simulator(model, start);
     let mut ctl = Hold::new(model, start);
     sim.advance_to(10.0, &mut ctl);
     for e in &sim.log().events {
@@ -72,16 +105,24 @@ mod group {
 }
 
 /// `SIM_BENCH_RUNS=n`: run the scene `n` times and exit, without criterion
-/// (for instruction counts under `valgrind --tool=callgrind`).
+/// (for instruction counts under `valgrind --tool=callgrind`), with one
+/// simulator restarted, or a new one each time with `SIM_BENCH_FRESH=1`.
 fn main() {
     if let Some(n) = std::env::var("SIM_BENCH_RUNS")
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
     {
         let (model, start) = scene();
+        let fresh = std::env::var_os("SIM_BENCH_FRESH").is_some();
+        let mut sim = simulator(&model, &start);
         let mut events = 0;
         for _ in 0..n {
-            events = std::hint::black_box(run(&model, &start));
+            events = if fresh {
+                run_fresh(&model, &start)
+            } else {
+                run(&mut sim, &model, &start)
+            };
+            std::hint::black_box(events);
         }
         println!("{n} runs, {events} events each");
         return;

@@ -364,6 +364,17 @@ pub struct SimLog {
     pub events: Vec<Event>,
 }
 
+impl SimLog {
+    /// Empties the record, keeping its per-body lists and their capacity.
+    pub fn clear(&mut self) {
+        self.t.clear();
+        self.quads.iter_mut().for_each(Vec::clear);
+        self.inputs.iter_mut().for_each(Vec::clear);
+        self.balls.iter_mut().for_each(Vec::clear);
+        self.events.clear();
+    }
+}
+
 /// A witness's value and rate (the contact itself is recomputed, from the
 /// same axes, only when a reset needs it).
 #[derive(Debug, Clone, Copy)]
@@ -470,6 +481,7 @@ const WATCH_STEPS: f64 = 16.0;
 pub struct Simulator<'m> {
     model: &'m Model,
     settings: SimSettings,
+    control_rate: f64,
     period: f64,
     t: f64,
     samples: u64,
@@ -648,6 +660,7 @@ impl<'m> Simulator<'m> {
             },
             h_nominal,
             settings,
+            control_rate,
             period: 1.0 / control_rate,
             t: 0.0,
             samples: 0,
@@ -674,6 +687,21 @@ impl<'m> Simulator<'m> {
             pairs_of,
             log,
         })
+    }
+
+    /// Starts a new run from `start` at `t = 0`, with the same model,
+    /// control rate and settings, as a new simulator would; the log is
+    /// cleared but keeps its memory. Repeated runs (Monte Carlo studies,
+    /// re-plans, benchmarks) then write their samples into memory already
+    /// mapped instead of asking the allocator, and the OS, for it again.
+    /// On an error the simulator is left as it was.
+    pub fn restart(&mut self, start: SceneState) -> Result<(), SimError> {
+        let mut fresh =
+            Simulator::new(self.model, start, self.control_rate, self.settings.clone())?;
+        std::mem::swap(&mut fresh.log, &mut self.log);
+        fresh.log.clear();
+        *self = fresh;
+        Ok(())
     }
 
     /// Current time, s.

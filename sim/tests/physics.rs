@@ -458,6 +458,37 @@ fn broad_phase_leaves_a_long_3x3_run_unchanged() {
 }
 
 #[test]
+fn a_restarted_simulator_repeats_a_fresh_run_exactly() {
+    // A run that ends on the ground (the falling quad), then the tilted
+    // 3x3 bench scene restarted twice: each restarted log must equal,
+    // bit for bit, the log of a new simulator from the same start.
+    let (m, start) = bench_scene::scene([-0.002, 0.0, 0.003]);
+    let hold = || bench_scene::Hold::new(&m, &start);
+    let (status_fresh, fresh) = run_with(&m, start.clone(), 3.0, true, &mut hold());
+    assert_eq!(status_fresh, SimStatus::ReachedEnd);
+    assert!(fresh.events.len() >= 20, "{} events", fresh.events.len());
+    let mut falling = start.clone();
+    falling.quads[0][1] = 0.1;
+    let mut sim = Simulator::new(&m, falling, 200.0, SimSettings::default()).expect("valid");
+    let ended = sim.advance_to(3.0, &mut Cut);
+    assert!(matches!(ended, SimStatus::Terminated { .. }), "{ended:?}");
+    for _ in 0..2 {
+        sim.restart(start.clone()).expect("valid");
+        assert_eq!(sim.time(), 0.0);
+        let status = sim.advance_to(3.0, &mut hold());
+        assert_eq!(status, status_fresh);
+        assert_eq!(sim.log(), &fresh);
+    }
+    // A start that does not match the model is refused, the simulator kept.
+    let bad = SceneState {
+        quads: vec![],
+        balls: vec![],
+    };
+    assert!(sim.restart(bad).is_err());
+    assert_eq!(sim.log(), &fresh);
+}
+
+#[test]
 fn regression_resumed_runs_do_not_duplicate_samples() {
     // The closed loop advances one control period per call; the log must be
     // the same as one call over the whole run, with strictly increasing times.
