@@ -1547,6 +1547,7 @@ fn rk4_step(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState
 /// A witness function's value, rate (`ḋ`, the normal relative velocity)
 /// and contact, for one pair at a state whose quads have body axes `axes`
 /// and bounding radii `radius`.
+#[inline(always)]
 fn witness(
     model: &Model,
     state: &SceneState,
