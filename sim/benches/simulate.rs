@@ -10,34 +10,28 @@
 //! the previous log was freed.
 
 use criterion::{criterion_group, Criterion};
-use sim::hybrid::{SimSettings, SimStatus, Simulator};
+use sim::bench::Hold;
+use sim::hybrid::{SimStatus, Simulator};
 use sim::{Model, SceneState};
-
-#[path = "../tests/common/bench_scene.rs"]
-mod bench_scene;
-
-use bench_scene::Hold;
 
 /// The bench scene: every ball starts above its quad's centre.
 fn scene() -> (Model, SceneState) {
-    bench_scene::scene([0.0; 3])
+    sim::bench::scene([0.0; 3])
 }
 
 fn simulator<'m>(model: &'m Model, start: &SceneState) -> Simulator<'m> {
-    Simulator::new(model, start.clone(), 200.0, SimSettings::default()).expect("valid")
+    sim::bench::simulator(model, start).expect("valid")
 }
 
 /// One run of `sim` from `start` to 10 s; returns its number of events.
 fn run(sim: &mut Simulator, model: &Model, start: &SceneState) -> usize {
-    sim.restart(start.clone()).expect("valid");
-    let mut ctl = Hold::new(model, start);
-    let status = sim.advance_to(10.0, &mut ctl);
+    let (status, events) = sim::bench::run(sim, model, start).expect("valid");
     assert_eq!(
         status,
         SimStatus::ReachedEnd,
         "the bench scene must run to the end"
     );
-    sim.log().events.len()
+    events
 }
 
 /// One run with a new simulator.

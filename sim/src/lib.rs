@@ -18,6 +18,7 @@ pub mod state;
 
 pub use model::{BallParams, Model, QuadParams, World};
 pub use state::{BallState, QuadInput, QuadState, SceneState};
+pub mod bench;
 pub mod dynamics;
 pub mod geometry;
 pub mod hybrid;

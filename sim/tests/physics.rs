@@ -428,8 +428,7 @@ fn skipping_far_pairs_still_catches_a_fast_ball() {
     }
 }
 
-#[path = "common/bench_scene.rs"]
-mod bench_scene;
+use sim::bench as bench_scene;
 
 #[test]
 fn broad_phase_leaves_a_long_3x3_run_unchanged() {

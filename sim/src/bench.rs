@@ -1,9 +1,10 @@
-//! The simulator benchmark's scene and controller, shared by
-//! `benches/simulate.rs` and `tests/physics.rs` (included by `#[path]`).
+//! The simulator benchmark's scene and controller: 3 quads held by a PD
+//! law, a ball bouncing on each. `cargo bench -p sim`, `volley bench` and
+//! the simulator's tests share it.
 
+use crate::hybrid::{Controller, SimError, SimSettings, SimStatus, Simulator};
+use crate::{BallParams, Model, QuadInput, QuadParams, SceneState, World};
 use nalgebra::{Vector4, Vector6};
-use sim::hybrid::Controller;
-use sim::{BallParams, Model, QuadInput, QuadParams, SceneState, World};
 
 /// Altitude-and-attitude PD hold at each quad's start position.
 pub struct Hold {
@@ -58,4 +59,28 @@ pub fn scene(offsets: [f64; 3]) -> (Model, SceneState) {
             .collect(),
     };
     (model, start)
+}
+
+/// Duration of one benchmark run, s.
+pub const DURATION: f64 = 10.0;
+
+/// Control rate of the benchmark, Hz.
+pub const CONTROL_RATE: f64 = 200.0;
+
+/// A simulator of the benchmark scene `(model, start)` with default settings.
+pub fn simulator<'m>(model: &'m Model, start: &SceneState) -> Result<Simulator<'m>, SimError> {
+    Simulator::new(model, start.clone(), CONTROL_RATE, SimSettings::default())
+}
+
+/// One benchmark run of `sim` from `start` ([`Simulator::restart`], so the
+/// log's memory is reused) under [`Hold`]: its status and number of events.
+pub fn run(
+    sim: &mut Simulator,
+    model: &Model,
+    start: &SceneState,
+) -> Result<(SimStatus, usize), SimError> {
+    sim.restart(start.clone())?;
+    let mut ctl = Hold::new(model, start);
+    let status = sim.advance_to(DURATION, &mut ctl);
+    Ok((status, sim.log().events.len()))
 }
