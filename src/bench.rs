@@ -255,7 +255,8 @@ fn simulator_rows() -> anyhow::Result<Vec<Row>> {
             seconds: wall,
             iterations: None,
             note: format!(
-                "median of {runs} runs, {events} events each; real-time factor {:.0}x",
+                "median of {runs} runs, {events} events each: {:.3} ms per run, real-time factor {:.0}x",
+                wall * 1e3,
                 sim::bench::DURATION / wall
             ),
         });
