@@ -65,19 +65,42 @@
 //!   cancels between bodies, two balls have `A = 0` and a ball nears the
 //!   ground at most at `max(−ẏ, 0) + g τ`.
 //!
-//! The same bound holds for the RK4 states (its position increment is
+//! (`d` may be a lower bound of the distance: the bounding circles', or
+//! what an earlier bound still guarantees.)
+//!
+//! Where the pair's exact distance `d` and its rate `ḋ` (the witness) are
+//! known, a second speed bound may replace `V`, negative when the pair
+//! opens: the signed distance of a point to a convex set is a convex
+//! function of the point, whose gradient outside is the contact normal `n`.
+//! In the frame that falls freely and moves with the quad's centre velocity,
+//! the ball moves on a straight line, so its distance to the rectangle as it
+//! was at `t_e` is at least `d + n·(v_b − v_c) τ`; the rectangle itself
+//! strays from there by the `A τ²/2` and `|θ̇| ρ τ` of above. With
+//! `n·(v_b − v_c) ≥ ḋ − |θ̇| ρ` (`ḋ` is the normal velocity of the contact
+//! point, within `|θ̇| ρ` of the centre's), `V' = −ḋ + 2 |θ̇| ρ` serves for a
+//! quad and a ball; the ground (a half-plane: linear in the quad's
+//! translation) gives the same for a quad, and `V' = −ḋ` is exact for two
+//! balls and for a ball and the ground. A rising ball thus stays skipped
+//! until the quad could catch up with it, not until it could have turned
+//! round at `|v|`.
+//!
+//! The same bounds hold for the RK4 states (its position increment is
 //! `h v + h²/6 (a₁ + a₂ + a₃)` and its velocity increment `h/6 (a₁ + 2a₂ +
 //! 2a₃ + a₄)`, each stage acceleration within the bound, and it integrates
-//! `θ` exactly). A pair is skipped on the substep `[t, t + h]` only when its
-//! bound reaches `t + 2h`: the cubic Hermite interpolant the event search
-//! uses inside a substep moves a point by at most `1.3 h |v| + 0.65 h² A`
-//! from the substep's start, which the extra `h` covers. A reset restarts the
+//! `θ` exactly). The event search also evaluates the cubic Hermite
+//! interpolant of a substep; from a substep's start state `(x, v)` it strays
+//! from `x + v s` by at most `(1/2 + 4/27) A h²` (the Hermite basis reproduces
+//! straight lines; the endpoint's deviation enters with a weight ≤ 1, the
+//! velocity change `≤ A h` with `h·h₁₁ ≤ 4h/27`), and `θ`'s interpolant is
+//! exact. So a bound is started with `room = d − margin − 0.65 A h²` (`h`
+//! the nominal substep), it then holds for the interpolant too, and a pair
+//! is skipped on the substep `[t, t + h]` when its bound reaches `t + h`. A reset restarts the
 //! bound of every pair sharing a body from the distance the old bound still
 //! guarantees at that instant, with the new velocities. Before a full witness
 //! is evaluated for a pair coming out of a skip, its bound is first restarted
 //! from a cheap lower bound of its distance (bounding circles, or the exact
 //! ground and ball–ball distances), then, if that does not reach past the
-//! next substep, from the exact distance of the witness evaluated at the
+//! substep, from the exact distance of the witness evaluated at the
 //! substep's start (for a ball near its own quad the bounding circle is
 //! useless, the exact distance often suffices). Skipped pairs' cached values are stale
 //! and never used. The events are the same as without skipping, only the
@@ -438,36 +461,52 @@ struct Slot {
 struct SkipParams {
     /// `sim_event_distance_tol + SKIP_MARGIN`.
     margin: f64,
-    /// Two nominal substeps, s.
-    h2: f64,
+    /// The nominal substep, s.
+    h: f64,
+    /// `HERMITE_EXCURSION` times the nominal substep squared, s².
+    excursion: f64,
     /// `sim_broad_phase`.
     enabled: bool,
 }
 
 impl SkipParams {
     /// Starts a slot's bound at time `t` from a distance (or a lower bound
-    /// of it) `d` and closing speed `v`, and returns the earliest time the
-    /// distance could reach `margin` (`t` itself when that is less than two
-    /// substeps away, `-∞` when `d` is within the margin or skipping is off):
-    /// the slot's new `safe_until`.
+    /// of it) `d` and closing speed bound `v` (negative when the pair
+    /// provably opens at first), and returns the earliest time the distance
+    /// of the states or of the event search's interpolant could reach
+    /// `margin`: the slot's new `safe_until` (`t` itself when that is less
+    /// than a substep away, `-∞` when `d` leaves no room or skipping is off).
     #[inline]
     fn start(&self, slot: &mut Slot, t: f64, d: f64, v: f64) -> f64 {
-        let room = d - self.margin;
+        let a = slot.accel;
+        // The interpolant may stray `excursion · A` beyond the bound's model.
+        let room = d - self.margin - self.excursion * a;
         if !(self.enabled && room > 0.0) {
             return f64::NEG_INFINITY;
         }
         slot.bound = Bound { t, d, v };
-        let a = slot.accel;
-        let h2 = self.h2;
-        if room < h2 * (v + 0.5 * a * h2) {
+        let h = self.h;
+        if room < h * (v + 0.5 * a * h) {
             // Too short to skip a substep: not worth a square root.
             t
-        } else {
+        } else if v >= 0.0 {
             // The root of V τ + A τ²/2 = room, in its cancellation-free form.
             t + 2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
+        } else if a > 0.0 {
+            // An opening pair: the root past the bound's maximum (no
+            // cancellation with V < 0).
+            t + (-v + (v * v + 2.0 * a * room).sqrt()) / a
+        } else {
+            // Two free-falling balls moving apart never meet.
+            f64::INFINITY
         }
     }
 }
+
+/// How far the cubic Hermite interpolant of a substep strays from the
+/// quadratic model of the bounds, in units of `A h²` (module documentation):
+/// `1/2 + 4/27`, rounded up.
+const HERMITE_EXCURSION: f64 = 0.65;
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
@@ -655,7 +694,8 @@ impl<'m> Simulator<'m> {
             model,
             skip: SkipParams {
                 margin: settings.sim_event_distance_tol + SKIP_MARGIN,
-                h2: 2.0 * h_nominal,
+                h: h_nominal,
+                excursion: HERMITE_EXCURSION * h_nominal * h_nominal,
                 enabled: settings.sim_broad_phase,
             },
             h_nominal,
@@ -1014,10 +1054,9 @@ impl<'m> Simulator<'m> {
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
     fn earliest_crossing(&mut self, h: f64) -> Option<(f64, usize)> {
         let (t0, t1) = (self.t, self.t + h);
-        // A pair is skipped when its bound holds to `t0 + 2h`: the extra
-        // step covers the cubic interpolant's excursion inside the step
-        // (module documentation).
-        let horizon = t0 + 2.0 * h;
+        // A pair is skipped when its bound holds over the whole step (the
+        // bound covers the interpolant too: module documentation).
+        let horizon = t1;
         if !(horizon <= self.watch_until) {
             // Pairs are watched for a few substeps at a time.
             self.rebuild_watch(horizon + WATCH_STEPS * self.h_nominal);
@@ -1054,7 +1093,8 @@ impl<'m> Simulator<'m> {
                 let w0 = witness(self.model, &self.state, &self.axes, &self.radius, pair);
                 slot.cache[c0] = Cache::new(w0, self.state_id);
                 // Then from the exact distance (far tighter than the
-                // bounding circles for a ball near its quad).
+                // bounding circles for a ball near its quad) and its rate.
+                let v = v.min(opening_bound(pair, &self.state, &self.radius, &w0));
                 slot.safe_until = skip.start(slot, t0, w0.distance, v);
                 self.watch_t[n] = slot.safe_until;
                 if slot.safe_until >= horizon {
@@ -1065,7 +1105,12 @@ impl<'m> Simulator<'m> {
             slot.cache[c1] = Cache::new(w1, self.next_id);
             // The bound from the end of the step (undone if an event
             // shortens the step).
-            let v = closing_speed(pair, &self.next, &self.radius);
+            let v = closing_speed(pair, &self.next, &self.radius).min(opening_bound(
+                pair,
+                &self.next,
+                &self.radius,
+                &w1,
+            ));
             slot.safe_until = skip.start(slot, t1, w1.distance, v);
             self.watch_t[n] = slot.safe_until;
             near |= w1.distance <= tol;
@@ -1198,7 +1243,12 @@ impl<'m> Simulator<'m> {
                 } else {
                     let w = witness(self.model, &self.state, &self.axes, &self.radius, pair);
                     self.slots[k].cache[c0] = Cache::new(w, self.state_id);
-                    let v = closing_speed(pair, &self.state, &self.radius);
+                    let v = closing_speed(pair, &self.state, &self.radius).min(opening_bound(
+                        pair,
+                        &self.state,
+                        &self.radius,
+                        &w,
+                    ));
                     self.start_bound(k, self.t, w.distance, v);
                     w
                 };
@@ -1390,6 +1440,22 @@ fn closing_speed(pair: Pair, state: &SceneState, radius: &[f64]) -> f64 {
         }
         // Only falling closes the gap to the ground.
         Pair::BallGround { ball } => (-state.balls[ball][3]).max(0.0),
+    }
+}
+
+/// A second closing speed bound `V` of a pair at a state where its exact
+/// witness `w` is known, from the witness's rate: negative when the pair
+/// opens (module documentation). `+∞` for two quads (not derived).
+#[inline(always)]
+fn opening_bound(pair: Pair, state: &SceneState, radius: &[f64], w: &WitnessValue) -> f64 {
+    match pair {
+        // The rate is the normal velocity of the contact point, which is
+        // within `|θ̇| ρ` of the centre's.
+        Pair::QuadBall { quad, .. } | Pair::QuadGround { quad } => {
+            -w.rate + 2.0 * state.quads[quad][5].abs() * radius[quad]
+        }
+        Pair::BallBall { .. } | Pair::BallGround { .. } => -w.rate,
+        Pair::QuadQuad { .. } => f64::INFINITY,
     }
 }
 

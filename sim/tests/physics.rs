@@ -428,6 +428,60 @@ fn skipping_far_pairs_still_catches_a_fast_ball() {
     }
 }
 
+/// Full thrust on rotor 1, none on rotor 2: the quad spins up at its
+/// largest angular acceleration, its +x end rising.
+struct SpinUp;
+
+impl Controller for SpinUp {
+    fn control(&mut self, _t: f64, _s: &SceneState, inputs: &mut [QuadInput]) {
+        inputs
+            .iter_mut()
+            .for_each(|u| *u = QuadInput::new(QuadParams::default().thrust_max, 0.0));
+    }
+}
+
+#[test]
+fn a_spinning_quad_catches_a_rising_ball_that_was_skipped() {
+    // A ball just above the quad's +x end, rising; the quad spins up at
+    // its largest angular acceleration and its top face swings up after
+    // the ball. The opening pair's bound skips it for tens of ms; the
+    // events must be those of the run that evaluates every witness, and
+    // the face must catch the ball while it still rises.
+    let m = model(1, 1);
+    let top = 0.6 + m.quads[0].half_height + m.balls[0].radius;
+    let mut caught = 0;
+    for (x, gap, vy) in [
+        (0.15, 0.002, 1.0),
+        (0.15, 0.002, 2.0),
+        (0.22, 0.002, 2.0),
+        (0.22, 0.002, 2.5),
+        (0.22, 0.01, 1.5),
+        (0.24, 0.0005, 2.0),
+    ] {
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, 0.6, 0.0, 0.0, 0.0, 0.0)],
+            balls: vec![Vector4::new(x, top + gap, 0.0, vy)],
+        };
+        let (status_on, on) = run_with(&m, start.clone(), 0.15, true, &mut SpinUp);
+        let (status_off, off) = run_with(&m, start, 0.15, false, &mut SpinUp);
+        assert_eq!(status_on, status_off, "x {x} gap {gap} vy {vy}");
+        assert_eq!(on.events.len(), off.events.len(), "x {x} gap {gap} vy {vy}");
+        for (a, b) in on.events.iter().zip(&off.events) {
+            assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies));
+            assert!((a.t - b.t).abs() < 1e-9, "{} vs {}", a.t, b.t);
+            for (p, q) in a.post.iter().flatten().zip(b.post.iter().flatten()) {
+                assert!((p - q).abs() < 1e-9);
+            }
+        }
+        if let Some(e) = on.events.iter().find(|e| e.kind == EventKind::QuadBall) {
+            assert!(e.pre[1][3] > 0.0, "caught while rising (x {x} vy {vy})");
+            assert!(e.t > 0.01, "after a skip (t = {})", e.t);
+            caught += 1;
+        }
+    }
+    assert_eq!(caught, 6, "balls caught");
+}
+
 use sim::bench as bench_scene;
 
 #[test]
