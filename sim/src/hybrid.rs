@@ -1581,15 +1581,7 @@ fn rk4_step(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState
             e0 + (e0 * F2::splat(ms4.lo()) + ie0 * F2::splat(ms4.hi())),
         )
     } else {
-        let (s2, c2) = (x[2] + d.lo()).sin_cos();
-        let (s3, c3) = (x[2] + d.hi()).sin_cos();
-        let (s4, c4) = th1.sin_cos();
-        // (−sin, cos) of the sums: −((a + b) + c) = (−a − b) − c exactly.
-        (
-            F2::new(-s0 - s2 - s3, c0 + c2 + c3),
-            F2::new(-s0 - 2.0 * (s2 + s3) - s4, c0 + 2.0 * (c2 + c3) + c4),
-            F2::new(c4, s4),
-        )
+        large_angle_sums(x[2], c0, s0, d, th1)
     };
     let q = h * (1.0 / 6.0);
     let p = h * q;
@@ -1607,6 +1599,23 @@ fn rk4_step(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState
             Vector2::new(e4.lo(), e4.hi()),
             Vector2::new(-e4.hi(), e4.lo()),
         ),
+    )
+}
+
+/// The sums of [`rk4_step`] for stage angles beyond [`SMALL_ANGLE`], by
+/// libm: `(i Σ₁, i Σ₂, e^{iθ₄})` as `(cos, sin)` pairs. Out of line and
+/// cold, so that the common path keeps its values in registers.
+#[cold]
+#[inline(never)]
+fn large_angle_sums(theta: f64, c0: f64, s0: f64, d: F2, th1: f64) -> (F2, F2, F2) {
+    let (s2, c2) = (theta + d.lo()).sin_cos();
+    let (s3, c3) = (theta + d.hi()).sin_cos();
+    let (s4, c4) = th1.sin_cos();
+    // (−sin, cos) of the sums: −((a + b) + c) = (−a − b) − c exactly.
+    (
+        F2::new(-s0 - s2 - s3, c0 + c2 + c3),
+        F2::new(-s0 - 2.0 * (s2 + s3) - s4, c0 + 2.0 * (c2 + c3) + c4),
+        F2::new(c4, s4),
     )
 }
 
