@@ -445,6 +445,10 @@ struct Slot {
     /// The bound `A` on the relative acceleration of the pair's closest
     /// points (module documentation, "Time-of-impact skipping").
     accel: f64,
+    /// A distance below which the pair's cheap distance bound (bounding
+    /// circles) is not tried: the radius of a quad's circle for a quad and
+    /// a ball, `-∞` for the others.
+    near_below: f64,
     /// A time up to which the pair's distance provably stays above
     /// `margin` (`-∞` when unknown), and what that bound started from.
     safe_until: f64,
@@ -683,6 +687,10 @@ impl<'m> Simulator<'m> {
             .map(|(k, (&pair, &accel))| Slot {
                 pair,
                 accel,
+                near_below: match pair {
+                    Pair::QuadBall { quad, .. } => radius[quad],
+                    _ => f64::NEG_INFINITY,
+                },
                 safe_until: f64::NEG_INFINITY,
                 bound: Bound::default(),
                 in_watch: true,
@@ -1080,8 +1088,13 @@ impl<'m> Simulator<'m> {
                 // Not checked on the last substep: first try to extend the
                 // bound from a cheap lower bound of the distance now.
                 // (A lower bound within the margin cannot extend it.)
-                let cheap =
-                    cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius);
+                // (Not for a ball that was near a quad, within the quad's
+                // bounding circle: there it cannot succeed.)
+                let cheap = if slot.bound.d > slot.near_below {
+                    cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius)
+                } else {
+                    None
+                };
                 let v = closing_speed(pair, &self.state, &self.radius);
                 if let Some(d) = cheap.filter(|&d| d > skip.margin) {
                     slot.safe_until = skip.start(slot, t0, d, v);
@@ -1124,7 +1137,8 @@ impl<'m> Simulator<'m> {
                 self.grazing_dip(w0, w1, h, k)
             };
             if let Some(hi) = hi {
-                let s = self.isolate(k, hi, h);
+                let model = (hi == h).then_some([w0, w1]);
+                let s = self.isolate(k, hi, h, model);
                 if best.is_none_or(|(b, _)| s < b) {
                     best = Some((s, k));
                 }
@@ -1136,6 +1150,9 @@ impl<'m> Simulator<'m> {
 
     /// For a witness positive at both ends, the time of a dip below zero of
     /// its cubic Hermite model, confirmed on the interpolant.
+    // Out of line (as `isolate`): the scan of `earliest_crossing` that
+    // calls them then keeps its values in registers.
+    #[inline(never)]
     fn grazing_dip(&mut self, w0: WitnessValue, w1: WitnessValue, h: f64, k: usize) -> Option<f64> {
         let (p0, p1) = (w0.distance, w1.distance);
         let (m0, m1) = (w0.rate * h, w1.rate * h);
@@ -1170,8 +1187,14 @@ impl<'m> Simulator<'m> {
         (d <= 0.0).then_some(th * h)
     }
 
-    /// Illinois iteration on the interpolant for the root of witness `k` in `(0, hi]`.
-    fn isolate(&mut self, k: usize, hi: f64, h: f64) -> f64 {
+    /// Illinois iteration on the interpolant for the root of witness `k` in
+    /// `(0, hi]`. With `model` (the witness at both ends of a step whose
+    /// end is inside), the first two trial points come from the cubic
+    /// Hermite model of `d(t)` (its root, then a Newton step with its slope),
+    /// which the interpolant's distance matches to `O(h⁴)`; the bracket
+    /// keeps the iteration safe either way.
+    #[inline(never)]
+    fn isolate(&mut self, k: usize, hi: f64, h: f64, model: Option<[WitnessValue; 2]>) -> f64 {
         let tol_t = self.settings.sim_event_time_tol;
         let tol_d = self.settings.sim_event_distance_tol;
         let mut a = 0.0;
@@ -1179,13 +1202,17 @@ impl<'m> Simulator<'m> {
         let mut b = hi;
         let mut fb = self.interpolated_distance(k, b, h);
         let mut side = 0i8;
+        let mut guess = model.and_then(|[w0, w1]| hermite_root(w0, w1, h));
         for _ in 0..200 {
             // Refine well past the tolerances: Illinois converges
             // superlinearly, and the post-impact velocities inherit the error.
             if b - a <= 1e-3 * tol_t || fb.abs() <= 1e-3 * tol_d {
                 break;
             }
-            let c = (a * fb - b * fa) / (fb - fa);
+            let (c, slope) = match guess.take().filter(|&(g, _)| g > a && g < b) {
+                Some((g, slope)) => (g, Some(slope)),
+                None => ((a * fb - b * fa) / (fb - fa), None),
+            };
             let c = if c.is_finite() && c > a && c < b {
                 c
             } else {
@@ -1195,6 +1222,8 @@ impl<'m> Simulator<'m> {
             if fc.abs() <= 1e-3 * tol_d {
                 return c;
             }
+            // After the model's root, a Newton step with the model's slope.
+            guess = slope.map(|m| (c - fc / m, m));
             if fc > 0.0 {
                 a = c;
                 fa = fc;
@@ -1403,6 +1432,29 @@ fn bodies(pair: Pair) -> (Option<Body>, Option<Body>) {
         Pair::QuadGround { quad } => (Some(Body::Quad(quad)), None),
         Pair::BallGround { ball } => (Some(Body::Ball(ball)), None),
     }
+}
+
+/// The root in `(0, h)` of the cubic Hermite model of a witness over a
+/// step from its values and rates at both ends (`w0` positive, `w1` not),
+/// by Newton's method from the secant, and the model's slope there (per
+/// second); `None` if Newton leaves the interval or the slope vanishes.
+fn hermite_root(w0: WitnessValue, w1: WitnessValue, h: f64) -> Option<(f64, f64)> {
+    let (p0, p1) = (w0.distance, w1.distance);
+    let (m0, m1) = (w0.rate * h, w1.rate * h);
+    // p(θ) = ((a θ + b) θ + m0) θ + p0 (as in `grazing_dip`).
+    let a = 2.0 * p0 + m0 - 2.0 * p1 + m1;
+    let b = -3.0 * p0 - 2.0 * m0 + 3.0 * p1 - m1;
+    let mut th = p0 / (p0 - p1);
+    let mut slope = f64::NAN;
+    for _ in 0..4 {
+        let p = ((a * th + b) * th + m0) * th + p0;
+        slope = (3.0 * a * th + 2.0 * b) * th + m0;
+        th -= p / slope;
+        if !(th > 0.0 && th < 1.0) {
+            return None;
+        }
+    }
+    (slope.is_finite() && slope != 0.0).then_some((th * h, slope / h))
 }
 
 /// Where a time-of-impact bound started: at time `t`, distance (at least)
