@@ -1310,7 +1310,10 @@ impl<'m> Simulator<'m> {
 
     /// Drops what the reset of `pair` made stale: the witnesses (but not
     /// their distances: a reset moves no body) and bounds of every pair
-    /// sharing one of its bodies.
+    /// sharing one of its bodies. A bound started at `t_b` from `(d, V)`
+    /// is, from the reset at `t` on, the bound from `(d − V e − A e²/2,
+    /// V + A e)` (`e = t − t_b`); it is kept when the new closing speed is
+    /// within `V + A e`, restarted from that distance otherwise.
     fn forget(&mut self, pair: Pair) {
         let nq = self.model.quads.len();
         let index = |b: Body| match b {
@@ -1335,8 +1338,13 @@ impl<'m> Simulator<'m> {
                 let (t, b) = (self.t, slot.bound);
                 let e = t - b.t;
                 if slot.safe_until >= t && e >= 0.0 {
-                    let d = b.d - e * (b.v + 0.5 * slot.accel * e);
                     let v = closing_speed(slot.pair, &self.state, &self.radius);
+                    if v <= b.v + slot.accel * e {
+                        // From now on the old bound allows a closing speed
+                        // of `b.v + A e` at least, so it still holds.
+                        continue;
+                    }
+                    let d = b.d - e * (b.v + 0.5 * slot.accel * e);
                     self.start_bound(k, t, d, v);
                 } else {
                     self.set_safe_until(k, f64::NEG_INFINITY);
