@@ -1095,8 +1095,8 @@ impl<'m> Simulator<'m> {
                 } else {
                     None
                 };
-                let v = closing_speed(pair, &self.state, &self.radius);
                 if let Some(d) = cheap.filter(|&d| d > skip.margin) {
+                    let v = closing_speed(pair, &self.state, &self.radius);
                     slot.safe_until = skip.start(slot, t0, d, v);
                     self.watch_t[n] = slot.safe_until;
                     if slot.safe_until >= horizon {
@@ -1107,7 +1107,7 @@ impl<'m> Simulator<'m> {
                 slot.cache[c0] = Cache::new(w0, self.state_id);
                 // Then from the exact distance (far tighter than the
                 // bounding circles for a ball near its quad) and its rate.
-                let v = v.min(opening_bound(pair, &self.state, &self.radius, &w0));
+                let v = exact_closing_speed(pair, &self.state, &self.radius, &w0);
                 slot.safe_until = skip.start(slot, t0, w0.distance, v);
                 self.watch_t[n] = slot.safe_until;
                 if slot.safe_until >= horizon {
@@ -1118,12 +1118,7 @@ impl<'m> Simulator<'m> {
             slot.cache[c1] = Cache::new(w1, self.next_id);
             // The bound from the end of the step (undone if an event
             // shortens the step).
-            let v = closing_speed(pair, &self.next, &self.radius).min(opening_bound(
-                pair,
-                &self.next,
-                &self.radius,
-                &w1,
-            ));
+            let v = exact_closing_speed(pair, &self.next, &self.radius, &w1);
             slot.safe_until = skip.start(slot, t1, w1.distance, v);
             self.watch_t[n] = slot.safe_until;
             near |= w1.distance <= tol;
@@ -1272,12 +1267,7 @@ impl<'m> Simulator<'m> {
                 } else {
                     let w = witness(self.model, &self.state, &self.axes, &self.radius, pair);
                     self.slots[k].cache[c0] = Cache::new(w, self.state_id);
-                    let v = closing_speed(pair, &self.state, &self.radius).min(opening_bound(
-                        pair,
-                        &self.state,
-                        &self.radius,
-                        &w,
-                    ));
+                    let v = exact_closing_speed(pair, &self.state, &self.radius, &w);
                     self.start_bound(k, self.t, w.distance, v);
                     w
                 };
@@ -1503,11 +1493,12 @@ fn closing_speed(pair: Pair, state: &SceneState, radius: &[f64]) -> f64 {
     }
 }
 
-/// A second closing speed bound `V` of a pair at a state where its exact
-/// witness `w` is known, from the witness's rate: negative when the pair
-/// opens (module documentation). `+∞` for two quads (not derived).
+/// The closing speed bound `V` of a pair at a state where its exact
+/// witness `w` is known: from the witness's rate, negative when the pair
+/// opens (module documentation); [`closing_speed`] for two quads. It
+/// exceeds `closing_speed` by at most `2 |θ̇| ρ`, and needs no square root.
 #[inline(always)]
-fn opening_bound(pair: Pair, state: &SceneState, radius: &[f64], w: &WitnessValue) -> f64 {
+fn exact_closing_speed(pair: Pair, state: &SceneState, radius: &[f64], w: &WitnessValue) -> f64 {
     match pair {
         // The rate is the normal velocity of the contact point, which is
         // within `|θ̇| ρ` of the centre's.
@@ -1515,7 +1506,7 @@ fn opening_bound(pair: Pair, state: &SceneState, radius: &[f64], w: &WitnessValu
             -w.rate + 2.0 * state.quads[quad][5].abs() * radius[quad]
         }
         Pair::BallBall { .. } | Pair::BallGround { .. } => -w.rate,
-        Pair::QuadQuad { .. } => f64::INFINITY,
+        Pair::QuadQuad { .. } => closing_speed(pair, state, radius),
     }
 }
 
