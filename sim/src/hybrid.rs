@@ -857,14 +857,14 @@ impl<'m> Simulator<'m> {
             }
             return;
         }
-        log.t.push(self.t);
+        push(&mut log.t, self.t);
         let quads = log.quads.iter_mut().zip(log.inputs.iter_mut());
         for ((lx, lu), (x, u)) in quads.zip(self.state.quads.iter().zip(&self.inputs)) {
-            lx.push(*x);
-            lu.push(*u);
+            push(lx, *x);
+            push(lu, *u);
         }
         for (l, x) in log.balls.iter_mut().zip(&self.state.balls) {
-            l.push(*x);
+            push(l, *x);
         }
     }
 
@@ -1419,6 +1419,24 @@ impl<'m> Simulator<'m> {
             }
         }
     }
+}
+
+/// `v.push(x)`, with the growth of `v` out of line: the log is reserved
+/// for a run's samples, and the common path then needs no spills around a
+/// call.
+#[inline(always)]
+fn push<T>(v: &mut Vec<T>, x: T) {
+    if v.len() < v.capacity() {
+        v.push(x);
+    } else {
+        push_growing(v, x);
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn push_growing<T>(v: &mut Vec<T>, x: T) {
+    v.push(x);
 }
 
 /// The bodies of a pair (the ground is none).
