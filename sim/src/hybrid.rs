@@ -1304,6 +1304,7 @@ impl<'m> Simulator<'m> {
     /// is, from the reset at `t` on, the bound from `(d − V e − A e²/2,
     /// V + A e)` (`e = t − t_b`); it is kept when the new closing speed is
     /// within `V + A e`, restarted from that distance otherwise.
+    #[inline(never)]
     fn forget(&mut self, pair: Pair) {
         let nq = self.model.quads.len();
         let index = |b: Body| match b {
@@ -1343,6 +1344,7 @@ impl<'m> Simulator<'m> {
         }
     }
 
+    #[inline(never)]
     fn apply(&mut self, pair: Pair, w: &WitnessValue) -> Event {
         let m = self.model;
         let t = self.t;
