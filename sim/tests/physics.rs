@@ -428,6 +428,19 @@ fn skipping_far_pairs_still_catches_a_fast_ball() {
     }
 }
 
+/// The two logs have the same events: kinds and bodies equal, times and
+/// post-event states within 1e-9.
+fn assert_same_events(on: &sim::hybrid::SimLog, off: &sim::hybrid::SimLog) {
+    assert_eq!(on.events.len(), off.events.len());
+    for (a, b) in on.events.iter().zip(&off.events) {
+        assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies));
+        assert!((a.t - b.t).abs() < 1e-9, "{} vs {}", a.t, b.t);
+        for (x, y) in a.post.iter().flatten().zip(b.post.iter().flatten()) {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y} at t = {}", a.t);
+        }
+    }
+}
+
 /// Full thrust on rotor 1, none on rotor 2: the quad spins up at its
 /// largest angular acceleration, its +x end rising.
 struct SpinUp;
@@ -465,14 +478,7 @@ fn a_spinning_quad_catches_a_rising_ball_that_was_skipped() {
         let (status_on, on) = run_with(&m, start.clone(), 0.15, true, &mut SpinUp);
         let (status_off, off) = run_with(&m, start, 0.15, false, &mut SpinUp);
         assert_eq!(status_on, status_off, "x {x} gap {gap} vy {vy}");
-        assert_eq!(on.events.len(), off.events.len(), "x {x} gap {gap} vy {vy}");
-        for (a, b) in on.events.iter().zip(&off.events) {
-            assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies));
-            assert!((a.t - b.t).abs() < 1e-9, "{} vs {}", a.t, b.t);
-            for (p, q) in a.post.iter().flatten().zip(b.post.iter().flatten()) {
-                assert!((p - q).abs() < 1e-9);
-            }
-        }
+        assert_same_events(&on, &off);
         if let Some(e) = on.events.iter().find(|e| e.kind == EventKind::QuadBall) {
             assert!(e.pre[1][3] > 0.0, "caught while rising (x {x} vy {vy})");
             assert!(e.t > 0.01, "after a skip (t = {})", e.t);
@@ -497,14 +503,7 @@ fn broad_phase_leaves_a_long_3x3_run_unchanged() {
     assert_eq!(status_on, SimStatus::ReachedEnd);
     assert_eq!(status_off, SimStatus::ReachedEnd);
     assert!(on.events.len() >= 100, "{} events", on.events.len());
-    assert_eq!(on.events.len(), off.events.len());
-    for (a, b) in on.events.iter().zip(&off.events) {
-        assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies));
-        assert!((a.t - b.t).abs() < 1e-9, "{} vs {}", a.t, b.t);
-        for (x, y) in a.post.iter().flatten().zip(b.post.iter().flatten()) {
-            assert!((x - y).abs() < 1e-9);
-        }
-    }
+    assert_same_events(&on, &off);
     assert_eq!(on.t.len(), off.t.len());
     let last = |log: &sim::hybrid::SimLog| log.quads[1].last().copied();
     assert_eq!(last(&on), last(&off));
