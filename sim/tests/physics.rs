@@ -479,6 +479,16 @@ fn a_spinning_quad_catches_a_rising_ball_that_was_skipped() {
         let (status_off, off) = run_with(&m, start, 0.15, false, &mut SpinUp);
         assert_eq!(status_on, status_off, "x {x} gap {gap} vy {vy}");
         assert_same_events(&on, &off);
+        // Each event's state (an RK4 step to the root found on the cubic
+        // interpolant) touches to physics.md's 1e-9 m, even at full spin.
+        for e in &on.events {
+            assert!(
+                e.distance.abs() <= 1e-9,
+                "distance {} at t = {}",
+                e.distance,
+                e.t
+            );
+        }
         if let Some(e) = on.events.iter().find(|e| e.kind == EventKind::QuadBall) {
             assert!(e.pre[1][3] > 0.0, "caught while rising (x {x} vy {vy})");
             assert!(e.t > 0.01, "after a skip (t = {})", e.t);
