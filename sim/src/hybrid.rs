@@ -92,11 +92,18 @@
 //! from `x + v s` by at most `(1/2 + 4/27) A h²` (the Hermite basis reproduces
 //! straight lines; the endpoint's deviation enters with a weight ≤ 1, the
 //! velocity change `≤ A h` with `h·h₁₁ ≤ 4h/27`), and `θ`'s interpolant is
-//! exact. So a bound is started with `room = d − margin − 0.65 A h²` (`h`
-//! the nominal substep), it then holds for the interpolant too, and a pair
-//! is skipped on the substep `[t, t + h]` when its bound reaches `t + h`. A reset restarts the
-//! bound of every pair sharing a body from the distance the old bound still
-//! guarantees at that instant, with the new velocities. Before a full witness
+//! exact. The substep's start state itself is within the bound's model
+//! from `t_e` (position `A (t − t_e)²/2`, velocity `A (t − t_e)` off the
+//! straight line), and `A (t − t_e)²/2 + A (t − t_e)(s − t) ≤ A (s − t_e)²/2`.
+//! So a bound is started with `room = d − margin − 0.65 A h²` (`h` the
+//! nominal substep), it then holds for the interpolant too, and a pair is
+//! skipped on the substep `[t, t + h]` when its bound reaches `t + h`.
+//!
+//! A reset at `t` changes velocities: a bound started at `t_b` from
+//! `(d, V)` is, from `t` on, the bound from `(d − V e − A e²/2, V + A e)`
+//! (`e = t − t_b`), so it is kept for every pair sharing a body whose new
+//! closing speed is within `V + A e`, and restarted from that distance
+//! with the new closing speed otherwise. Before a full witness
 //! is evaluated for a pair coming out of a skip, its bound is first restarted
 //! from a cheap lower bound of its distance (bounding circles, or the exact
 //! ground and ball–ball distances), then, if that does not reach past the
