@@ -227,29 +227,15 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
 /// 200 Hz), run 50 times by one restarted simulator and 50 times by a new
 /// simulator each: median wall time per run and real-time factor.
 fn simulator_rows() -> anyhow::Result<Vec<Row>> {
+    use sim::bench::Repeat;
     let (model, start) = sim::bench::scene([0.0; 3]);
-    let mut kept = sim::bench::simulator(&model, &start)?;
-    let (_, events) = sim::bench::run(&mut kept, &model, &start)?;
     let runs = 50;
     let mut rows = Vec::new();
-    for fresh in [false, true] {
-        let mut walls = Vec::with_capacity(runs);
-        for _ in 0..runs {
-            let started = Instant::now();
-            if fresh {
-                let mut sim = sim::bench::simulator(&model, &start)?;
-                sim::bench::run(&mut sim, &model, &start)?;
-            } else {
-                sim::bench::run(&mut kept, &model, &start)?;
-            }
-            walls.push(started.elapsed().as_secs_f64());
-        }
-        let wall = median(&mut walls);
-        let how = if fresh {
-            "a new simulator per run"
-        } else {
-            "one simulator restarted"
-        };
+    for (repeat, how) in [
+        (Repeat::Restarted, "one simulator restarted"),
+        (Repeat::Fresh, "a new simulator per run"),
+    ] {
+        let (wall, events) = sim::bench::median_run_time(&model, &start, runs, repeat)?;
         rows.push(Row {
             case: format!("simulator, 3 quads + 3 balls, 10 s at 200 Hz ({how})"),
             seconds: wall,

@@ -10,7 +10,7 @@
 //! the previous log was freed.
 
 use criterion::{criterion_group, Criterion};
-use sim::bench::Hold;
+use sim::bench::{median_run_time, Hold, Repeat};
 use sim::hybrid::{SimStatus, Simulator};
 use sim::{Model, SceneState};
 
@@ -39,29 +39,13 @@ fn run_fresh(model: &Model, start: &SceneState) -> usize {
     run(&mut simulator(model, start), model, start)
 }
 
-/// Median wall time of `reps` calls of `f`, s (the median, not the mean:
-/// this machine's speed drifts, and a few slow calls should not decide).
-fn median_wall(reps: usize, mut f: impl FnMut() -> usize) -> f64 {
-    let mut walls: Vec<f64> = (0..reps)
-        .map(|_| {
-            let t0 = std::time::Instant::now();
-            std::hint::black_box(f());
-            t0.elapsed().as_secs_f64()
-        })
-        .collect();
-    walls.sort_by(f64::total_cmp);
-    walls[reps / 2]
-}
-
 fn bench(c: &mut Criterion) {
     let (model, start) = scene();
     let mut sim = simulator(&model, &start);
     let events = run(&mut sim, &model, &start);
     assert!(events >= 20, "the bench scene must have impacts ({events})");
-    let reps = 200;
-    let restarted = median_wall(reps, || run(&mut sim, &model, &start));
-    let fresh = median_wall(reps, || run_fresh(&model, &start));
-    for (how, wall) in [("restarted", restarted), ("fresh", fresh)] {
+    for (how, repeat) in [("restarted", Repeat::Restarted), ("fresh", Repeat::Fresh)] {
+        let (wall, _) = median_run_time(&model, &start, 200, repeat).expect("valid");
         println!(
             "3 quads + 3 balls, 10 s at 200 Hz, {how}: {events} events, median {:.3} ms per run, real-time factor {:.0}x",
             wall * 1e3,

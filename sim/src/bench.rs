@@ -84,3 +84,37 @@ pub fn run(
     let status = sim.advance_to(DURATION, &mut ctl);
     Ok((status, sim.log().events.len()))
 }
+
+/// How [`median_run_time`] repeats the benchmark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Repeat {
+    /// One simulator, restarted for each run (its log's memory kept).
+    Restarted,
+    /// A new simulator for each run.
+    Fresh,
+}
+
+/// The median wall time of `runs` benchmark runs (s; the median, because
+/// a machine's speed drifts and a few slow runs should not decide), and
+/// the number of events of a run.
+pub fn median_run_time(
+    model: &Model,
+    start: &SceneState,
+    runs: usize,
+    repeat: Repeat,
+) -> Result<(f64, usize), SimError> {
+    let mut kept = simulator(model, start)?;
+    let (_, events) = run(&mut kept, model, start)?;
+    let mut walls = Vec::with_capacity(runs.max(1));
+    for _ in 0..runs.max(1) {
+        let started = std::time::Instant::now();
+        let result = match repeat {
+            Repeat::Restarted => run(&mut kept, model, start)?,
+            Repeat::Fresh => run(&mut simulator(model, start)?, model, start)?,
+        };
+        std::hint::black_box(result);
+        walls.push(started.elapsed().as_secs_f64());
+    }
+    walls.sort_by(f64::total_cmp);
+    Ok((walls[walls.len() / 2], events))
+}

@@ -452,10 +452,6 @@ struct Slot {
     /// The bound `A` on the relative acceleration of the pair's closest
     /// points (module documentation, "Time-of-impact skipping").
     accel: f64,
-    /// A distance below which the pair's cheap distance bound (bounding
-    /// circles) is not tried: the radius of a quad's circle for a quad and
-    /// a ball, `-∞` for the others.
-    near_below: f64,
     /// A time up to which the pair's distance provably stays above
     /// `margin` (`-∞` when unknown), and what that bound started from.
     safe_until: f64,
@@ -694,10 +690,6 @@ impl<'m> Simulator<'m> {
             .map(|(k, (&pair, &accel))| Slot {
                 pair,
                 accel,
-                near_below: match pair {
-                    Pair::QuadBall { quad, .. } => radius[quad],
-                    _ => f64::NEG_INFINITY,
-                },
                 safe_until: f64::NEG_INFINITY,
                 bound: Bound::default(),
                 in_watch: true,
@@ -1097,10 +1089,12 @@ impl<'m> Simulator<'m> {
                 // (A lower bound within the margin cannot extend it.)
                 // (Not for a ball that was near a quad, within the quad's
                 // bounding circle: there it cannot succeed.)
-                let cheap = if slot.bound.d > slot.near_below {
-                    cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius)
-                } else {
+                let near = matches!(pair, Pair::QuadBall { quad, .. }
+                    if slot.bound.d <= self.radius[quad]);
+                let cheap = if near {
                     None
+                } else {
+                    cheap_distance_bound(self.model, pair, &self.state, &self.axes, &self.radius)
                 };
                 if let Some(d) = cheap.filter(|&d| d > skip.margin) {
                     let v = closing_speed(pair, &self.state, &self.radius);
@@ -1161,9 +1155,7 @@ impl<'m> Simulator<'m> {
         if p0.min(p1) - (4.0 / 27.0) * (m0.abs() + m1.abs()) > 0.0 {
             return None;
         }
-        // p(θ) = a θ³ + b θ² + m0 θ + p0.
-        let a = 2.0 * p0 + m0 - 2.0 * p1 + m1;
-        let b = -3.0 * p0 - 2.0 * m0 + 3.0 * p1 - m1;
+        let [a, b, m0, p0] = hermite_cubic(w0, w1, h);
         let cubic = |th: f64| ((a * th + b) * th + m0) * th + p0;
         // p'(θ) = 3a θ² + 2b θ + m0.
         let mut candidates = [f64::NAN; 2];
@@ -1459,17 +1451,28 @@ fn bodies(pair: Pair) -> (Option<Body>, Option<Body>) {
     }
 }
 
+/// The cubic Hermite model of a witness over a step of length `h` from
+/// its values and rates at both ends, in the step's fraction `θ ∈ [0, 1]`:
+/// `p(θ) = a θ³ + b θ² + m₀ θ + p₀`, returned as `[a, b, m₀, p₀]`
+/// (`p'(θ) = 3a θ² + 2b θ + m₀`).
+fn hermite_cubic(w0: WitnessValue, w1: WitnessValue, h: f64) -> [f64; 4] {
+    let (p0, p1) = (w0.distance, w1.distance);
+    let (m0, m1) = (w0.rate * h, w1.rate * h);
+    [
+        2.0 * p0 + m0 - 2.0 * p1 + m1,
+        -3.0 * p0 - 2.0 * m0 + 3.0 * p1 - m1,
+        m0,
+        p0,
+    ]
+}
+
 /// The root in `(0, h)` of the cubic Hermite model of a witness over a
 /// step from its values and rates at both ends (`w0` positive, `w1` not),
 /// by Newton's method from the secant, and the model's slope there (per
 /// second); `None` if Newton leaves the interval or the slope vanishes.
 fn hermite_root(w0: WitnessValue, w1: WitnessValue, h: f64) -> Option<(f64, f64)> {
-    let (p0, p1) = (w0.distance, w1.distance);
-    let (m0, m1) = (w0.rate * h, w1.rate * h);
-    // p(θ) = ((a θ + b) θ + m0) θ + p0 (as in `grazing_dip`).
-    let a = 2.0 * p0 + m0 - 2.0 * p1 + m1;
-    let b = -3.0 * p0 - 2.0 * m0 + 3.0 * p1 - m1;
-    let mut th = p0 / (p0 - p1);
+    let [a, b, m0, p0] = hermite_cubic(w0, w1, h);
+    let mut th = p0 / (p0 - w1.distance);
     let mut slope = f64::NAN;
     for _ in 0..4 {
         let p = ((a * th + b) * th + m0) * th + p0;
