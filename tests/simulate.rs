@@ -1273,7 +1273,7 @@ fn the_checker_rejects_corrupted_documents() {
 
 #[test]
 fn fast_ball_does_not_tunnel_through_the_quad() {
-    // 200 m/s: 25 cm per RK4 substep, more than quad + ball (15 cm).
+    // 200 m/s: 1 m per 5 ms step, far more than quad + ball (15 cm).
     let case = Case::new(
         "fast",
         vec![hover_quad(0.0)],

@@ -1,24 +1,28 @@
 //! The hybrid integrator: continuous flight, witness functions, impact resets.
 //!
-//! Inputs are held over each control period (`1 / control_rate`); inside it
-//! the quads are integrated by classical RK4 substeps and the balls exactly
-//! (ballistic flight is a polynomial in time). Every witness function (see
-//! [`crate::geometry`]) is watched on every substep:
+//! Inputs are held over each control period (`1 / control_rate`), by
+//! default one step (`sim_substeps` divides it); over a step a quad flies
+//! with its attitude exact and its centre by three-point Gauss–Legendre
+//! quadrature ([`crate::flight`], order 6: more accurate at one 5 ms step
+//! than classical RK4 at two), and a ball exactly (ballistic flight is a
+//! polynomial in time). The flight over any part of a step is the dense
+//! output. Every witness function (see [`crate::geometry`]) is watched on
+//! every step:
 //!
-//! 1. a sign change `d > 0 → d ≤ 0` between the ends of a substep, or a dip
+//! 1. a sign change `d > 0 → d ≤ 0` between the ends of a step, or a dip
 //!    below zero of the cubic Hermite model of `d(t)` built from the values
 //!    and rates `ḋ` (the normal relative velocity) at both ends — this
-//!    catches fast balls that would cross the 5 cm quad inside one substep
+//!    catches fast balls that would cross the 5 cm quad inside one step
 //!    and grazing contacts;
-//! 2. the bracket is refined by the Illinois method on the dense-output
-//!    interpolant of the substep (cubic Hermite in the quad states, exact
-//!    flight for the balls), to `sim_event_time_tol` in time or
-//!    `sim_event_distance_tol` in distance — no re-integration inside the
-//!    root finder;
-//! 3. the state is advanced to the earliest event by one RK4 step of that
-//!    length, every pair that touches there (`d ≤ sim_event_distance_tol`)
-//!    while approaching (`ḋ < 0`) is reset, and the substep goes on from
-//!    there. Simultaneous events are all applied, one after the other in
+//! 2. the bracket is refined by the Illinois method on the dense output
+//!    (the two bodies' flights to the trial time: a closed form of the
+//!    step's start, not a re-integration from the bracket's ends), to
+//!    `sim_event_time_tol` in time or `sim_event_distance_tol` in distance;
+//! 3. the state is advanced to the earliest event by a step of that
+//!    length (the same function, so the event's state is the root finder's
+//!    last point), every pair that touches there
+//!    (`d ≤ sim_event_distance_tol`) while approaching (`ḋ < 0`) is reset,
+//!    and the step goes on from there. Simultaneous events are all applied, one after the other in
 //!    pair order, each with the reset of physics.md on the state the previous
 //!    one left, until no touching pair approaches: every event is then an
 //!    exact two-body impact (momenta, and energy for `e = 1`, conserved per
@@ -27,23 +31,21 @@
 //!
 //! # Cost
 //!
-//! The work per substep is kept small without changing what is computed:
+//! The work per step is kept small without changing what is computed:
 //!
-//! * witness values at the end of a substep are those at the start of the
+//! * witness values at the end of a step are those at the start of the
 //!   next (no body moves in between, and inputs do not enter witnesses);
 //!   they are invalidated when a step is cut short by an event, and a reset
 //!   invalidates the rates (not the distances: it moves no body) of the pairs
 //!   sharing a body with it;
-//! * each quad's body axes (`cos θ`, `sin θ`) are carried with its state. The
-//!   RK4 step is written out for the held input: `θ̈` is then constant, the
-//!   stage angles are `θ + δ₂`, `θ + δ₃`, `θ + 2δ₃` (the last the end angle)
-//!   and their sines and cosines follow from those at `θ` by angle addition
-//!   with short Taylor series of `δ` (libm beyond `|δ| = 0.04`); the axes are
-//!   recomputed from `θ` by libm every few control periods so that rounding
-//!   cannot drift. The step's arithmetic runs on pairs of lanes (`(cos, sin)`,
-//!   `(x, y)`), each lane doing exactly the scalar operations;
-//! * the pairs whose time-of-impact bound (below) ends within a few substeps
-//!   are kept in a watch list, with copies of their bounds, so a substep
+//! * each quad's body axes (`cos θ`, `sin θ`) are carried with its state, and
+//!   the flight takes the sines and cosines of its node and end angles from
+//!   them by angle addition ([`crate::flight`]); the axes are recomputed from
+//!   `θ` by libm every few control periods so that rounding cannot drift
+//!   (the witnesses cached at that state are then dropped, so that every
+//!   pair sees the same axes);
+//! * the pairs whose time-of-impact bound (below) ends within a few steps
+//!   are kept in a watch list, with copies of their bounds, so a step
 //!   scans only those.
 //!
 //! # Time-of-impact skipping
@@ -84,20 +86,17 @@
 //! until the quad could catch up with it, not until it could have turned
 //! round at `|v|`.
 //!
-//! The same bounds hold for the RK4 states (its position increment is
-//! `h v + h²/6 (a₁ + a₂ + a₃)` and its velocity increment `h/6 (a₁ + 2a₂ +
-//! 2a₃ + a₄)`, each stage acceleration within the bound, and it integrates
-//! `θ` exactly). The event search also evaluates the cubic Hermite
-//! interpolant of a substep; from a substep's start state `(x, v)` it strays
-//! from `x + v s` by at most `(1/2 + 4/27) A h²` (the Hermite basis reproduces
-//! straight lines; the endpoint's deviation enters with a weight ≤ 1, the
-//! velocity change `≤ A h` with `h·h₁₁ ≤ 4h/27`), and `θ`'s interpolant is
-//! exact. The substep's start state itself is within the bound's model
-//! from `t_e` (position `A (t − t_e)²/2`, velocity `A (t − t_e)` off the
-//! straight line), and `A (t − t_e)²/2 + A (t − t_e)(s − t) ≤ A (s − t_e)²/2`.
-//! So a bound is started with `room = d − margin − 0.65 A h²` (`h` the
-//! nominal substep), it then holds for the interpolant too, and a pair is
-//! skipped on the substep `[t, t + h]` when its bound reaches `t + h`.
+//! The same bounds hold for the integrator's states, at the ends of steps
+//! and inside them (the event search's dense output): a flight over `τ`
+//! from `(x, v)` strays from free fall along `x + v τ` by at most `σ τ²/2`
+//! in position and `σ τ` in velocity (positive quadrature weights summing
+//! to `τ²/2` and `τ`, [`crate::flight`]), with its attitude exact. A step's
+//! start state is within the bound's model from `t_e` (position
+//! `A (t − t_e)²/2`, velocity `A (t − t_e)` off the straight line), and
+//! `A (t − t_e)²/2 + A (t − t_e)(s − t) + A (s − t)²/2 = A (s − t_e)²/2`. So
+//! a bound started with `room = d − margin` holds for every state the
+//! search evaluates, and a pair is skipped on the step `[t, t + h]` when its
+//! bound reaches `t + h`.
 //!
 //! A reset at `t` changes velocities: a bound started at `t_b` from
 //! `(d, V)` is, from `t` on, the bound from `(d − V e − A e²/2, V + A e)`
@@ -107,23 +106,39 @@
 //! is evaluated for a pair coming out of a skip, its bound is first restarted
 //! from a cheap lower bound of its distance (bounding circles, or the exact
 //! ground and ball–ball distances), then, if that does not reach past the
-//! substep, from the exact distance of the witness evaluated at the
-//! substep's start (for a ball near its own quad the bounding circle is
+//! step, from the exact distance of the witness evaluated at the
+//! step's start (for a ball near its own quad the bounding circle is
 //! useless, the exact distance often suffices). Skipped pairs' cached values are stale
 //! and never used. The events are the same as without skipping, only the
 //! work differs.
+//!
+//! # Tunnelling
+//!
+//! A pair positive at both ends of a step may still have touched in
+//! between: a ball fast enough to cross the quad inside a step (30 m/s
+//! crosses the 15 cm of quad and ball in one 5 ms step), or one clipping a
+//! corner. The cubic Hermite model of `d(t)` sees a dip only where `d` is
+//! smooth; a central pass makes `d` V-shaped, and the model misses it in
+//! the middle of a step. So where the model shows no dip, the same bounds
+//! prove the step clear: from the start, `d` stays positive for the
+//! bound's time from `(d₀ − margin, V₀)`; from the end, backwards in time,
+//! for the time from `(d₁ − margin, V₁)` with the witness's rate reversed
+//! (a pair just reset, touching and opening, for the time its bound takes
+//! to return to zero). If the two spans cover the step, it is clear;
+//! otherwise it is halved at a witness of the dense output, earliest half
+//! first, until every part is clear or a point with `d ≤ 0` brackets the
+//! contact for the root finder (at most 16 halvings, 76 ns at 200 Hz).
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
 //! ([`SimStatus::ReachedEnd`]), as Drake's `SimulatorStatus` reports.
 
 use crate::dynamics::{ball_derivative, ball_flight};
+use crate::flight::{held_input_flight, Thrust};
 use crate::geometry::{self, quad_axes, Axes, Pair};
-use crate::lanes::F2;
 use crate::model::Model;
 use crate::reset::{ball_ball_reset, quad_ball_reset};
 use crate::state::{BallState, QuadInput, QuadState, SceneState};
-use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use smallvec::{smallvec, SmallVec};
 use std::fmt;
@@ -132,7 +147,8 @@ use std::fmt;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
-    /// RK4 substeps per control period (default 2).
+    /// Integration steps per control period (default 1: one order-6 flight,
+    /// [`crate::flight`], per period).
     pub sim_substeps: usize,
     /// Event isolation tolerance in time, s (default 1e-9).
     pub sim_event_time_tol: f64,
@@ -144,14 +160,14 @@ pub struct SimSettings {
     /// distance cannot reach zero before a proven time bound is neither
     /// evaluated nor checked until then (see the module documentation).
     /// It changes no result, only the work done; `false` evaluates every
-    /// witness on every substep.
+    /// witness on every step.
     pub sim_broad_phase: bool,
 }
 
 impl Default for SimSettings {
     fn default() -> Self {
         Self {
-            sim_substeps: 2,
+            sim_substeps: 1,
             sim_event_time_tol: 1e-9,
             sim_event_distance_tol: 1e-9,
             sim_max_events: 10_000,
@@ -468,10 +484,8 @@ struct Slot {
 struct SkipParams {
     /// `sim_event_distance_tol + SKIP_MARGIN`.
     margin: f64,
-    /// The nominal substep, s.
+    /// The nominal step, s.
     h: f64,
-    /// `HERMITE_EXCURSION` times the nominal substep squared, s².
-    excursion: f64,
     /// `sim_broad_phase`.
     enabled: bool,
 }
@@ -480,46 +494,96 @@ impl SkipParams {
     /// Starts a slot's bound at time `t` from a distance (or a lower bound
     /// of it) `d` and closing speed bound `v` (negative when the pair
     /// provably opens at first), and returns the earliest time the distance
-    /// of the states or of the event search's interpolant could reach
+    /// of the states (those of the event search included) could reach
     /// `margin`: the slot's new `safe_until` (`t` itself when that is less
-    /// than a substep away, `-∞` when `d` leaves no room or skipping is off).
+    /// than a step away, `-∞` when `d` leaves no room or skipping is off).
     #[inline]
     fn start(&self, slot: &mut Slot, t: f64, d: f64, v: f64) -> f64 {
         let a = slot.accel;
-        // The interpolant may stray `excursion · A` beyond the bound's model.
-        let room = d - self.margin - self.excursion * a;
+        let room = d - self.margin;
         if !(self.enabled && room > 0.0) {
             return f64::NEG_INFINITY;
         }
         slot.bound = Bound { t, d, v };
         let h = self.h;
         if room < h * (v + 0.5 * a * h) {
-            // Too short to skip a substep: not worth a square root.
+            // Too short to skip a step: not worth a square root.
             t
-        } else if v >= 0.0 {
-            // The root of V τ + A τ²/2 = room, in its cancellation-free form.
-            t + 2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
-        } else if a > 0.0 {
-            // An opening pair: the root past the bound's maximum (no
-            // cancellation with V < 0).
-            t + (-v + (v * v + 2.0 * a * room).sqrt()) / a
         } else {
-            // Two free-falling balls moving apart never meet.
-            f64::INFINITY
+            t + time_to_cover(room, v, a)
         }
     }
 }
 
-/// How far the cubic Hermite interpolant of a substep strays from the
-/// quadratic model of the bounds, in units of `A h²` (module documentation):
-/// `1/2 + 4/27`, rounded up.
-const HERMITE_EXCURSION: f64 = 0.65;
+/// The first `τ > 0` at which `V τ + A τ²/2` reaches `room > 0` (`A ≥ 0`;
+/// `V` may be negative), `∞` if never: how long a bound from distance
+/// `room` above a level and closing speed `V` keeps the distance above it.
+#[inline(always)]
+fn time_to_cover(room: f64, v: f64, a: f64) -> f64 {
+    if v >= 0.0 {
+        // The root in its cancellation-free form (`∞` when V = A = 0).
+        2.0 * room / (v + (v * v + 2.0 * a * room).sqrt())
+    } else if a > 0.0 {
+        // An opening pair: the root past the bound's maximum (no
+        // cancellation with V < 0).
+        (-v + (v * v + 2.0 * a * room).sqrt()) / a
+    } else {
+        // Two free-falling balls moving apart never meet.
+        f64::INFINITY
+    }
+}
+
+/// A witness of a pair at a time `s` of a step, with the closing speed
+/// bounds forward (`fwd`, as [`exact_closing_speed`]) and backward in time
+/// (`back`: the same with the rate reversed) from there.
+#[derive(Debug, Clone, Copy)]
+struct Probe {
+    s: f64,
+    d: f64,
+    fwd: f64,
+    back: f64,
+}
+
+impl Probe {
+    fn new(pair: Pair, s: f64, state: &SceneState, radius: &[f64], w: &WitnessValue) -> Self {
+        let reversed = WitnessValue {
+            distance: w.distance,
+            rate: -w.rate,
+        };
+        Probe {
+            s,
+            d: w.distance,
+            fwd: exact_closing_speed(pair, state, radius, w),
+            back: exact_closing_speed(pair, state, radius, &reversed),
+        }
+    }
+
+    /// How long after this probe its pair's distance provably stays
+    /// positive, in the direction of closing speed `v`, with relative
+    /// acceleration bound `a` (module documentation, "Tunnelling").
+    fn clear_for(&self, v: f64, a: f64, margin: f64) -> f64 {
+        if self.d > margin {
+            time_to_cover(self.d - margin, v, a)
+        } else if v < 0.0 && self.d > 0.0 {
+            // Touching and opening (just reset): positive until the
+            // bound turns back to zero.
+            time_to_cover(self.d, v, a)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Halvings of a step the tunnelling check may take before it gives up on
+/// an interval (then taken as free of contact, as the Hermite model saw it):
+/// 5 ms / 2¹⁶ ≈ 76 ns.
+const TUNNEL_DEPTH: u32 = 16;
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
 const SKIP_MARGIN: f64 = 1e-6;
 
-/// Nominal substeps past a substep's horizon for which the watch list of
+/// Nominal steps past a step's horizon for which the watch list of
 /// the time-of-impact skipping is built.
 const WATCH_STEPS: f64 = 16.0;
 
@@ -542,7 +606,7 @@ pub struct Simulator<'m> {
     radius: Vec<f64>,
     /// The constants of the time-of-impact bounds.
     skip: SkipParams,
-    /// The nominal substep, s.
+    /// The nominal step, s.
     h_nominal: f64,
     // Caches and scratch (allocated once).
     /// Body axes of each quad at `state` / `next` / `interp`.
@@ -563,16 +627,16 @@ pub struct Simulator<'m> {
     /// The pairs that may be due before `watch_until`, in index order:
     /// every pair whose `safe_until` is not `>= watch_until` is in it
     /// (its slot's `in_watch` marks it), so the others need no look on a
-    /// substep whose horizon is within `watch_until`.
+    /// step whose horizon is within `watch_until`.
     watch: Vec<usize>,
     /// The `safe_until` of each pair of `watch`, in the same order (a copy
-    /// that the substep's scan reads without touching the slots).
+    /// that the step's scan reads without touching the slots).
     watch_t: Vec<f64>,
     watch_until: f64,
     /// False when no pair can be due at `state` (every pair is either
     /// proven apart or its cached distance exceeds the tolerance).
     near: bool,
-    /// The same for `next`, from the last substep's checks.
+    /// The same for `next`, from the last step's checks.
     near_next: bool,
     /// Per body (quads, then balls), the indices of the pairs it is in.
     pairs_of: Vec<Vec<usize>>,
@@ -702,7 +766,6 @@ impl<'m> Simulator<'m> {
             skip: SkipParams {
                 margin: settings.sim_event_distance_tol + SKIP_MARGIN,
                 h: h_nominal,
-                excursion: HERMITE_EXCURSION * h_nominal * h_nominal,
                 enabled: settings.sim_broad_phase,
             },
             h_nominal,
@@ -837,6 +900,12 @@ impl<'m> Simulator<'m> {
             for (a, x) in self.axes.iter_mut().zip(&self.state.quads) {
                 *a = quad_axes(x[2]);
             }
+            // The witnesses cached at this state saw the carried axes,
+            // which may differ from these in the last bit: they are of
+            // another state now (every pair then sees the same axes,
+            // whether it was skipped or not).
+            self.last_id += 1;
+            self.state_id = self.last_id;
             self.anchor_in = ANCHOR_PERIODS;
         }
         self.anchor_in -= 1;
@@ -932,7 +1001,7 @@ impl<'m> Simulator<'m> {
         let (xs, axes, thrust) = (&self.state.quads[..n], &self.axes[..n], &self.thrust[..n]);
         let (ys, next_axes) = (&mut self.next.quads[..n], &mut self.next_axes[..n]);
         for i in 0..n {
-            (ys[i], next_axes[i]) = rk4_step(g, &xs[i], &axes[i], thrust[i], h);
+            (ys[i], next_axes[i]) = held_input_flight(g, &xs[i], &axes[i], thrust[i], h);
         }
         // `dynamics::ball_flight`, with its operations in the same order.
         let (fall, dv) = (0.5 * g * h * h, g * h);
@@ -945,70 +1014,25 @@ impl<'m> Simulator<'m> {
     }
 
     /// Dense output at `s ∈ [0, h]` of the last step, for the bodies of pair
-    /// `k` only (cubic Hermite for the quads, exact flight for the balls),
-    /// and the pair's witness distance there. Only positions enter a
-    /// distance, so only the quads' positions (`x`, `y`, `θ`, whose rates are
-    /// the state's own velocities) are interpolated; the velocities of the
-    /// interpolated quad states are left at zero.
-    fn interpolated_distance(&mut self, k: usize, s: f64, h: f64) -> f64 {
-        let th = s / h;
-        let th2 = th * th;
-        let th3 = th2 * th;
-        let h00 = 2.0 * th3 - 3.0 * th2 + 1.0;
-        let h10 = (th3 - 2.0 * th2 + th) * h;
-        let h01 = -2.0 * th3 + 3.0 * th2;
-        let h11 = (th3 - th2) * h;
-        let pair = self.slots[k].pair;
-        let (state, next) = (&self.state, &self.next);
-        let quad = |i: usize| {
-            let (x0, x1) = (&state.quads[i], &next.quads[i]);
-            let c = |j: usize| x0[j] * h00 + x0[j + 3] * h10 + x1[j] * h01 + x1[j + 3] * h11;
-            QuadState::new(c(0), c(1), c(2), 0.0, 0.0, 0.0)
-        };
-        let world = &self.model.world;
-        if let Pair::QuadBall { quad: i, ball: j } = pair {
-            // The common case, without the scratch state.
-            let xq = quad(i);
-            let xb = ball_flight(world, &state.balls[j], s);
+    /// `k` only (the quads' flight over `s`, [`held_input_flight`], the
+    /// same function the step takes; exact flight for the balls), and the
+    /// pair's witness distance there.
+    fn interpolated_distance(&mut self, k: usize, s: f64) -> f64 {
+        if let Pair::QuadBall { quad: i, ball: j } = self.slots[k].pair {
+            // The common case, without the scratch state or the rate.
+            let g = self.model.world.gravity;
+            let (xq, aq) =
+                held_input_flight(g, &self.state.quads[i], &self.axes[i], self.thrust[i], s);
+            let xb = ball_flight(&self.model.world, &self.state.balls[j], s);
             return geometry::quad_ball_distance_with_axes(
                 &self.model.quads[i],
                 &xq,
-                &quad_axes(xq[2]),
+                &aq,
                 &self.model.balls[j],
                 &xb,
             );
         }
-        match pair {
-            Pair::QuadGround { quad: i } => {
-                self.interp.quads[i] = quad(i);
-                self.interp_axes[i] = quad_axes(self.interp.quads[i][2]);
-            }
-            Pair::QuadQuad { a, b } => {
-                for i in [a, b] {
-                    self.interp.quads[i] = quad(i);
-                    self.interp_axes[i] = quad_axes(self.interp.quads[i][2]);
-                }
-            }
-            Pair::QuadBall { .. } | Pair::BallBall { .. } | Pair::BallGround { .. } => {}
-        }
-        match pair {
-            Pair::BallGround { ball: j } => {
-                self.interp.balls[j] = ball_flight(world, &self.state.balls[j], s);
-            }
-            Pair::BallBall { a, b } => {
-                self.interp.balls[a] = ball_flight(world, &self.state.balls[a], s);
-                self.interp.balls[b] = ball_flight(world, &self.state.balls[b], s);
-            }
-            Pair::QuadBall { .. } | Pair::QuadQuad { .. } | Pair::QuadGround { .. } => {}
-        }
-        witness(
-            self.model,
-            &self.interp,
-            &self.interp_axes,
-            &self.radius,
-            pair,
-        )
-        .distance
+        self.dense_witness(k, s).distance
     }
 
     /// Starts pair `k`'s time-of-impact bound at time `t` from a distance
@@ -1062,10 +1086,10 @@ impl<'m> Simulator<'m> {
     fn earliest_crossing(&mut self, h: f64) -> Option<(f64, usize)> {
         let (t0, t1) = (self.t, self.t + h);
         // A pair is skipped when its bound holds over the whole step (the
-        // bound covers the interpolant too: module documentation).
+        // bound covers the dense output too: module documentation).
         let horizon = t1;
         if !(horizon <= self.watch_until) {
-            // Pairs are watched for a few substeps at a time.
+            // Pairs are watched for a few steps at a time.
             self.rebuild_watch(horizon + WATCH_STEPS * self.h_nominal);
         }
         let mut best: Option<(f64, usize)> = None;
@@ -1084,7 +1108,7 @@ impl<'m> Simulator<'m> {
             let slot = &mut self.slots[k];
             let pair = slot.pair;
             if slot.cache[c0].w_id != self.state_id {
-                // Not checked on the last substep: first try to extend the
+                // Not checked on the last step: first try to extend the
                 // bound from a cheap lower bound of the distance now.
                 // (A lower bound within the margin cannot extend it.)
                 // (Not for a ball that was near a quad, within the quad's
@@ -1127,14 +1151,16 @@ impl<'m> Simulator<'m> {
             if w0.distance <= 0.0 {
                 continue; // touching and separating (approaching ones were resolved)
             }
-            let hi = if w1.distance <= 0.0 {
-                Some(h)
+            let bracket = if w1.distance <= 0.0 {
+                Some((0.0, w0.distance, h))
+            } else if let Some(hi) = self.grazing_dip(w0, w1, h, k) {
+                Some((0.0, w0.distance, hi))
             } else {
-                self.grazing_dip(w0, w1, h, k)
+                self.tunnel(k, w0, w1, h)
             };
-            if let Some(hi) = hi {
-                let model = (hi == h).then_some([w0, w1]);
-                let s = self.isolate(k, hi, h, model);
+            if let Some((lo, f_lo, hi)) = bracket {
+                let model = (lo == 0.0 && hi == h).then_some([w0, w1]);
+                let s = self.isolate(k, (lo, f_lo), hi, h, model);
                 if best.is_none_or(|(b, _)| s < b) {
                     best = Some((s, k));
                 }
@@ -1144,8 +1170,80 @@ impl<'m> Simulator<'m> {
         best
     }
 
+    /// For a witness positive at both ends of a step, with no dip in its
+    /// Hermite model: a proof that the pair does not touch in between, or
+    /// the first bracket `(lo, d(lo) > 0, hi)` with `d(hi) ≤ 0` of a contact
+    /// that a fast body made inside the step (module documentation,
+    /// "Tunnelling").
+    #[inline(never)]
+    fn tunnel(
+        &mut self,
+        k: usize,
+        w0: WitnessValue,
+        w1: WitnessValue,
+        h: f64,
+    ) -> Option<(f64, f64, f64)> {
+        let (pair, a) = (self.slots[k].pair, self.slots[k].accel);
+        let margin = self.skip.margin;
+        let clear = |p: &Probe, q: &Probe| {
+            p.clear_for(p.fwd, a, margin) + q.clear_for(q.back, a, margin) >= q.s - p.s
+        };
+        let p0 = Probe::new(pair, 0.0, &self.state, &self.radius, &w0);
+        let p1 = Probe::new(pair, h, &self.next, &self.radius, &w1);
+        if clear(&p0, &p1) {
+            return None;
+        }
+        // Halve, earliest half first, until every part is clear.
+        let mut stack: SmallVec<[(Probe, Probe, u32); 24]> = smallvec![(p0, p1, 0)];
+        while let Some((p, q, depth)) = stack.pop() {
+            if depth >= TUNNEL_DEPTH || clear(&p, &q) {
+                continue;
+            }
+            let s = 0.5 * (p.s + q.s);
+            let w = self.dense_witness(k, s);
+            if w.distance <= 0.0 {
+                return Some((p.s, p.d, s));
+            }
+            let m = Probe::new(pair, s, &self.interp, &self.radius, &w);
+            stack.push((m, q, depth + 1));
+            stack.push((p, m, depth + 1));
+        }
+        None
+    }
+
+    /// The full witness (distance and rate) of pair `k` at time `s` of the
+    /// last step, on the dense output; its bodies' states are left in
+    /// `interp`.
+    fn dense_witness(&mut self, k: usize, s: f64) -> WitnessValue {
+        let pair = self.slots[k].pair;
+        let g = self.model.world.gravity;
+        let world = &self.model.world;
+        let (x, y) = bodies(pair);
+        for body in [x, y].into_iter().flatten() {
+            match body {
+                Body::Quad(i) => {
+                    (self.interp.quads[i], self.interp_axes[i]) = held_input_flight(
+                        g,
+                        &self.state.quads[i],
+                        &self.axes[i],
+                        self.thrust[i],
+                        s,
+                    );
+                }
+                Body::Ball(j) => self.interp.balls[j] = ball_flight(world, &self.state.balls[j], s),
+            }
+        }
+        witness(
+            self.model,
+            &self.interp,
+            &self.interp_axes,
+            &self.radius,
+            pair,
+        )
+    }
+
     /// For a witness positive at both ends, the time of a dip below zero of
-    /// its cubic Hermite model, confirmed on the interpolant.
+    /// its cubic Hermite model, confirmed on the dense output.
     // Out of line (as `isolate`): the scan of `earliest_crossing` that
     // calls them then keeps its values in registers.
     #[inline(never)]
@@ -1177,24 +1275,29 @@ impl<'m> Simulator<'m> {
             }
         }
         let th = dip?;
-        let d = self.interpolated_distance(k, th * h, h);
+        let d = self.interpolated_distance(k, th * h);
         (d <= 0.0).then_some(th * h)
     }
 
-    /// Illinois iteration on the interpolant for the root of witness `k` in
-    /// `(0, hi]`. With `model` (the witness at both ends of a step whose
+    /// Illinois iteration on the dense output for the root of witness `k` in
+    /// `(lo, hi]` (`lo` and its positive distance given). With `model` (the witness at both ends of a step whose
     /// end is inside), the first two trial points come from the cubic
     /// Hermite model of `d(t)` (its root, then a Newton step with its slope),
-    /// which the interpolant's distance matches to `O(h⁴)`; the bracket
+    /// which the dense output's distance matches to `O(h⁴)`; the bracket
     /// keeps the iteration safe either way.
     #[inline(never)]
-    fn isolate(&mut self, k: usize, hi: f64, h: f64, model: Option<[WitnessValue; 2]>) -> f64 {
+    fn isolate(
+        &mut self,
+        k: usize,
+        (mut a, mut fa): (f64, f64),
+        hi: f64,
+        h: f64,
+        model: Option<[WitnessValue; 2]>,
+    ) -> f64 {
         let tol_t = self.settings.sim_event_time_tol;
         let tol_d = self.settings.sim_event_distance_tol;
-        let mut a = 0.0;
-        let mut fa = self.slots[k].cache[self.cur].w.distance;
         let mut b = hi;
-        let mut fb = self.interpolated_distance(k, b, h);
+        let mut fb = self.interpolated_distance(k, b);
         let mut side = 0i8;
         let mut guess = model.and_then(|[w0, w1]| hermite_root(w0, w1, h));
         for _ in 0..200 {
@@ -1212,7 +1315,7 @@ impl<'m> Simulator<'m> {
             } else {
                 0.5 * (a + b)
             };
-            let fc = self.interpolated_distance(k, c, h);
+            let fc = self.interpolated_distance(k, c);
             if fc.abs() <= 1e-3 * tol_d {
                 return c;
             }
@@ -1576,129 +1679,10 @@ fn cheap_distance_bound(
     })
 }
 
-/// A quad's held input, as it enters the dynamics.
-#[derive(Debug, Clone, Copy, Default)]
-struct Thrust {
-    /// `(u1 + u2) / m`, m/s².
-    sigma: f64,
-    /// `θ̈ = r (u1 − u2) / I`, rad/s².
-    alpha: f64,
-}
-
 /// How many control periods the axes are carried by angle addition before
 /// they are recomputed from `θ` (the rounding of each addition, ~1 ulp,
 /// would otherwise random-walk).
 const ANCHOR_PERIODS: u32 = 8;
-
-/// Largest angle increment [`small_sin_cosm1`] takes.
-const SMALL_ANGLE: f64 = 0.04;
-
-/// `(sin δ, cos δ − 1)` by their Taylor series, for `|δ| ≤ SMALL_ANGLE`:
-/// the first omitted terms, `δ⁹/9!` and `δ¹⁰/10!`, are below 1e-18 there,
-/// far under an ulp of the sums they enter. Two angles at once, lane-wise.
-#[inline(always)]
-fn small_sin_cosm1(d: F2) -> (F2, F2) {
-    const S3: F2 = F2::splat(-1.0 / 6.0);
-    const S5: F2 = F2::splat(1.0 / 120.0);
-    const S7: F2 = F2::splat(-1.0 / 5040.0);
-    const C2: F2 = F2::splat(-0.5);
-    const C4: F2 = F2::splat(1.0 / 24.0);
-    const C6: F2 = F2::splat(-1.0 / 720.0);
-    const C8: F2 = F2::splat(1.0 / 40_320.0);
-    let d2 = d * d;
-    let sd = d + d * d2 * (S3 + d2 * (S5 + d2 * S7));
-    let cm1 = d2 * (C2 + d2 * (C4 + d2 * (C6 + d2 * C8)));
-    (sd, cm1)
-}
-
-/// One classical RK4 step (`dynamics::quad_rk4_step`) of a quad with the
-/// input held, written out for these dynamics. With the input held, `θ̈ = α`
-/// is constant, so the stage angles are `θ + δ₂`, `θ + δ₃`, `θ + 2δ₃` (the
-/// last one the end angle) with `δ₂ = ω h/2`, `δ₃ = (ω + α h/2) h/2`; the
-/// stage accelerations `a_i = (−σ sin θ_i, σ cos θ_i − g)` enter RK4's
-/// position update `x + h v + h²/6 (a₁ + a₂ + a₃)` and velocity update
-/// `v + h/6 (a₁ + 2a₂ + 2a₃ + a₄)` only through sums of `e^{iθ_i}`, which
-/// are `e^{iθ}` times sums of `e^{iδ}` (angle addition). Returns the end
-/// state and its axes.
-///
-/// The arithmetic runs on lane pairs ([`F2`]): `(cos, sin)` of a sum, or
-/// `(x, y)` of a position or velocity. Each lane does exactly the scalar
-/// operations of the formulas, with `a − b` as `a + (−b)` where a negated
-/// factor is folded into a lane (exact in IEEE arithmetic), and `x + (−0)`,
-/// `x − 0` (the identity, signed zeros included) where a lane has nothing to
-/// add.
-#[inline(always)]
-fn rk4_step(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState, Axes) {
-    let (c0, s0) = (axes.0[0], axes.0[1]);
-    // e^{iθ} and i e^{iθ} as (cos, sin) pairs.
-    let (e0, ie0) = (F2::new(c0, s0), F2::new(-s0, c0));
-    let hh = 0.5 * h;
-    let (w0, al) = (x[5], u.alpha);
-    let w_mid = w0 + hh * al; // ω at stages 2 and 3
-    let d = F2::splat(hh) * F2::new(w0, w_mid); // (δ₂, δ₃)
-    let th1 = x[2] + h * w_mid; // θ + ω h + α h²/2
-                                // i Σ₁ and i Σ₂ with Σ₁ = Σ_{i≤3} e^{iθ_i},
-                                // Σ₂ = e^{iθ₁} + 2e^{iθ₂} + 2e^{iθ₃} + e^{iθ₄}, and e^{iθ₄}, as (cos, sin)
-                                // pairs: i (a + ib) = −b + ia.
-    let (rot1, rot2, e4) = if d.lo().abs() <= SMALL_ANGLE && d.hi().abs() <= SMALL_ANGLE {
-        // e^{iδ} − 1 = (cos δ − 1) + i sin δ.
-        let (sd, cm) = small_sin_cosm1(d);
-        let (s2, s3, m3) = (sd.lo(), sd.hi(), cm.hi());
-        // e^{2iδ₃} − 1: sin 2δ = 2 sin δ cos δ, cos 2δ − 1 = −2 sin² δ,
-        // as (m4, s4) = (−2 s3 s3, 2 s3 (1 + m3)).
-        let ms4 = F2::new(-2.0, 2.0) * F2::splat(s3) * F2::new(s3, 1.0 + m3);
-        // (m2 + m3, s2 + s3).
-        let sum = F2::new(cm.lo(), s2) + F2::new(m3, s3);
-        // (pr, pi) = (3 + (m2 + m3), s2 + s3),
-        // (qr, qi) = (6 + (2 (m2 + m3) + m4), 2 pi + s4).
-        let pp = F2::new(3.0, -0.0) + sum;
-        let qq = F2::new(6.0, -0.0) + (F2::splat(2.0) * sum + ms4);
-        // i e^{iθ} (r + i m) = ((−s0) r − c0 m, c0 r − s0 m).
-        let rot = |v: F2| ie0 * F2::splat(v.lo()) - e0 * F2::splat(v.hi());
-        (
-            rot(pp),
-            rot(qq),
-            // e^{iθ} + e^{iθ} (m4 + i s4).
-            e0 + (e0 * F2::splat(ms4.lo()) + ie0 * F2::splat(ms4.hi())),
-        )
-    } else {
-        large_angle_sums(x[2], c0, s0, d, th1)
-    };
-    let q = h * (1.0 / 6.0);
-    let p = h * q;
-    let sg = F2::splat(u.sigma);
-    // (x + h ẋ − p σ Σ₁ˢ, y + h ẏ + p (σ Σ₁ᶜ − 3g)) is, lane-wise,
-    // (x, y) + h (ẋ, ẏ) + p (σ i Σ₁ − (0, 3g)); the velocity likewise.
-    let pos = F2::new(x[0], x[1])
-        + F2::splat(h) * F2::new(x[3], x[4])
-        + F2::splat(p) * (sg * rot1 - F2::new(0.0, 3.0 * g));
-    let vel = F2::new(x[3], x[4]) + F2::splat(q) * (sg * rot2 - F2::new(0.0, 6.0 * g));
-    let next = QuadState::new(pos.lo(), pos.hi(), th1, vel.lo(), vel.hi(), w0 + h * al);
-    (
-        next,
-        (
-            Vector2::new(e4.lo(), e4.hi()),
-            Vector2::new(-e4.hi(), e4.lo()),
-        ),
-    )
-}
-
-/// The sums of [`rk4_step`] for stage angles beyond [`SMALL_ANGLE`], by
-/// libm: `(i Σ₁, i Σ₂, e^{iθ₄})` as `(cos, sin)` pairs. Out of line and
-/// cold, so that the common path keeps its values in registers.
-#[cold]
-#[inline(never)]
-fn large_angle_sums(theta: f64, c0: f64, s0: f64, d: F2, th1: f64) -> (F2, F2, F2) {
-    let (s2, c2) = (theta + d.lo()).sin_cos();
-    let (s3, c3) = (theta + d.hi()).sin_cos();
-    let (s4, c4) = th1.sin_cos();
-    // (−sin, cos) of the sums: −((a + b) + c) = (−a − b) − c exactly.
-    (
-        F2::new(-s0 - s2 - s3, c0 + c2 + c3),
-        F2::new(-s0 - 2.0 * (s2 + s3) - s4, c0 + 2.0 * (c2 + c3) + c4),
-        F2::new(c4, s4),
-    )
-}
 
 /// A witness function's value, rate (`ḋ`, the normal relative velocity)
 /// and contact, for one pair at a state whose quads have body axes `axes`
@@ -1772,112 +1756,6 @@ fn witness(
                 distance: geometry::ball_ground(&model.world, &model.balls[ball], x),
                 rate: ball_derivative(&model.world, x)[1],
             }
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The scalar form of [`rk4_step`] that the lane-paired one replaced.
-    fn rk4_step_scalar(g: f64, x: &QuadState, axes: &Axes, u: Thrust, h: f64) -> (QuadState, Axes) {
-        fn small(d: f64) -> (f64, f64) {
-            let d2 = d * d;
-            let sd = d + d * d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0)));
-            let cm1 = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40_320.0))));
-            (sd, cm1)
-        }
-        let (c0, s0) = (axes.0[0], axes.0[1]);
-        let hh = 0.5 * h;
-        let (w0, al) = (x[5], u.alpha);
-        let w_mid = w0 + hh * al;
-        let d2 = hh * w0;
-        let d3 = hh * w_mid;
-        let th1 = x[2] + h * w_mid;
-        let (sum1, sum2, (c4, s4)) = if d2.abs() <= SMALL_ANGLE && d3.abs() <= SMALL_ANGLE {
-            let (s2, m2) = small(d2);
-            let (s3, m3) = small(d3);
-            let (s4, m4) = (2.0 * s3 * (1.0 + m3), -2.0 * s3 * s3);
-            let (pr, pi) = (3.0 + (m2 + m3), s2 + s3);
-            let (qr, qi) = (6.0 + (2.0 * (m2 + m3) + m4), 2.0 * pi + s4);
-            (
-                (c0 * pr - s0 * pi, s0 * pr + c0 * pi),
-                (c0 * qr - s0 * qi, s0 * qr + c0 * qi),
-                (c0 + (c0 * m4 - s0 * s4), s0 + (s0 * m4 + c0 * s4)),
-            )
-        } else {
-            let (s2, c2) = (x[2] + d2).sin_cos();
-            let (s3, c3) = (x[2] + d3).sin_cos();
-            let (s4, c4) = th1.sin_cos();
-            (
-                (c0 + c2 + c3, s0 + s2 + s3),
-                (c0 + 2.0 * (c2 + c3) + c4, s0 + 2.0 * (s2 + s3) + s4),
-                (c4, s4),
-            )
-        };
-        let q = h * (1.0 / 6.0);
-        let p = h * q;
-        let sg = u.sigma;
-        let next = QuadState::new(
-            x[0] + h * x[3] - p * (sg * sum1.1),
-            x[1] + h * x[4] + p * (sg * sum1.0 - 3.0 * g),
-            th1,
-            x[3] - q * (sg * sum2.1),
-            x[4] + q * (sg * sum2.0 - 6.0 * g),
-            w0 + h * al,
-        );
-        (next, (Vector2::new(c4, s4), Vector2::new(-s4, c4)))
-    }
-
-    fn bits(x: &QuadState, a: &Axes) -> Vec<u64> {
-        x.iter()
-            .chain(a.0.iter())
-            .chain(a.1.iter())
-            .map(|v| v.to_bits())
-            .collect()
-    }
-
-    #[test]
-    fn lane_paired_rk4_step_is_bit_identical_to_the_scalar_one() {
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = |a: f64, b: f64| {
-            seed = seed
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            a + (b - a) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
-        };
-        let zero = [0.0, -0.0];
-        for n in 0..200_000 {
-            // Ranges from level hover (zeros of both signs) to fast spins
-            // (the libm branch), and both signs of everything.
-            let scale = [0.0, 1e-3, 1.0, 40.0, 400.0][n % 5];
-            let mut x = QuadState::new(
-                next(-3.0, 3.0),
-                next(-1.0, 3.0),
-                next(-4.0, 4.0),
-                next(-5.0, 5.0),
-                next(-5.0, 5.0),
-                next(-scale, scale),
-            );
-            let mut u = Thrust {
-                sigma: next(0.0, 25.0),
-                alpha: next(-scale * 10.0, scale * 10.0),
-            };
-            if n % 7 == 0 {
-                x[2] = zero[n % 2];
-                x[5] = zero[(n / 2) % 2];
-                u.alpha = zero[(n / 4) % 2];
-            }
-            let h = [2.5e-3, 5e-3, next(1e-12, 5e-3)][n % 3];
-            let axes = if n % 11 == 0 {
-                quad_axes(x[2])
-            } else {
-                quad_axes(x[2] + 1e-16)
-            };
-            let (a, aa) = rk4_step(9.81, &x, &axes, u, h);
-            let (b, ba) = rk4_step_scalar(9.81, &x, &axes, u, h);
-            assert_eq!(bits(&a, &aa), bits(&b, &ba), "case {n}: {x:?} {u:?} {h}");
         }
     }
 }

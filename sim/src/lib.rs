@@ -9,8 +9,10 @@
 //!   rectangles and the ground.
 //! * [`reset`]: frictionless impact resets with restitution `e`, which conserve
 //!   linear and angular momentum (and kinetic energy when `e = 1`).
-//! * [`hybrid`]: the hybrid integrator, RK4 with inputs held over a control
-//!   period, with event isolation on a dense-output interpolant.
+//! * [`flight`]: a quad's flight with its input held (exact attitude,
+//!   order-6 Gauss–Legendre translation), its own dense output.
+//! * [`hybrid`]: the hybrid integrator, inputs held over a control period,
+//!   with event isolation on the dense output.
 #![forbid(unsafe_code)]
 
 pub mod model;
@@ -20,6 +22,7 @@ pub use model::{BallParams, Model, QuadParams, World};
 pub use state::{BallState, QuadInput, QuadState, SceneState};
 pub mod bench;
 pub mod dynamics;
+pub mod flight;
 pub mod geometry;
 pub mod hybrid;
 mod lanes;

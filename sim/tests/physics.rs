@@ -134,7 +134,7 @@ fn ball_ball_collision_in_flight_is_isolated() {
 fn fast_ball_does_not_tunnel_through_the_quad() {
     let m = model(1, 1);
     let q = m.quads[0];
-    // 30 m/s downwards: 15 cm per 5 ms control period, the slab is 15 cm thick.
+    // 30 m/s downwards: 15 cm per 5 ms step, the slab is 15 cm thick.
     let start = SceneState {
         quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0)],
         balls: vec![Vector4::new(0.1, 2.0, 0.0, -30.0)],
@@ -148,6 +148,47 @@ fn fast_ball_does_not_tunnel_through_the_quad() {
     let t_star = (-30.0 + (900.0 + 2.0 * g * fall).sqrt()) / g;
     assert!((e.t - t_star).abs() < 1e-9);
     assert!(e.post[1][3] > 0.0, "ball bounces up");
+}
+
+#[test]
+fn fast_balls_are_caught_at_every_phase_of_a_step() {
+    // Balls fast enough to cross the quad inside one 5 ms step, with the
+    // contact at 20 phases of a step: a central pass from above (the
+    // distance is then V-shaped in time, which the cubic model of its ends
+    // misses in the middle of a step) and a horizontal pass clipping the
+    // top corner by 1 cm. No gravity, and no thrust: the quad stays put and
+    // the contact times are closed forms.
+    let mut m = model(1, 1);
+    m.world.gravity = 0.0;
+    let (q, r) = (m.quads[0], m.balls[0].radius);
+    let clip = 0.01;
+    let corner_dx = (r * r - (r - clip) * (r - clip)).sqrt();
+    for broad_phase in [true, false] {
+        for (v, vertical) in [(30.0, true), (100.0, true), (400.0, true), (300.0, false)] {
+            for i in 0..20 {
+                let t_c = (4.0 + (i as f64 + 0.5) / 20.0) * 5e-3;
+                let ball = if vertical {
+                    Vector4::new(0.03, 1.0 + q.half_height + r + v * t_c, 0.0, -v)
+                } else {
+                    let x_c = -q.half_width - corner_dx;
+                    Vector4::new(x_c - v * t_c, 1.0 + q.half_height + r - clip, v, 0.0)
+                };
+                let start = SceneState {
+                    quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0)],
+                    balls: vec![ball],
+                };
+                let (_, log) = run_with(&m, start, 0.04, broad_phase, &mut Hover::new(&m));
+                let what = format!("{v} m/s, vertical {vertical}, phase {i}");
+                let e = log
+                    .events
+                    .first()
+                    .unwrap_or_else(|| panic!("{what}: tunnelled"));
+                assert_eq!(e.kind, EventKind::QuadBall, "{what}");
+                assert!((e.t - t_c).abs() <= 1e-9, "{what}: at {} not {t_c}", e.t);
+                assert!(e.distance.abs() <= 1e-9, "{what}: distance {}", e.distance);
+            }
+        }
+    }
 }
 
 #[test]
@@ -479,8 +520,8 @@ fn a_spinning_quad_catches_a_rising_ball_that_was_skipped() {
         let (status_off, off) = run_with(&m, start, 0.15, false, &mut SpinUp);
         assert_eq!(status_on, status_off, "x {x} gap {gap} vy {vy}");
         assert_same_events(&on, &off);
-        // Each event's state (an RK4 step to the root found on the cubic
-        // interpolant) touches to physics.md's 1e-9 m, even at full spin.
+        // Each event's state (the flight to the root the search found on
+        // the same flights) touches to physics.md's 1e-9 m, even at full spin.
         for e in &on.events {
             assert!(
                 e.distance.abs() <= 1e-9,
@@ -505,7 +546,7 @@ fn broad_phase_leaves_a_long_3x3_run_unchanged() {
     // The benchmark scene (3 quads held by PD, 3 balls bouncing on them)
     // with two balls moved off-centre, so that the quads tilt and spin,
     // 10 s: the event list with time-of-impact skipping must match the one
-    // that evaluates every witness on every substep.
+    // that evaluates every witness on every step.
     let (m, start) = bench_scene::scene([-0.002, 0.0, 0.003]);
     let hold = || bench_scene::Hold::new(&m, &start);
     let (status_on, on) = run_with(&m, start.clone(), 10.0, true, &mut hold());
