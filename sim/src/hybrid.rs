@@ -127,7 +127,8 @@
 //! to return to zero). If the two spans cover the step, it is clear;
 //! otherwise it is halved at a witness of the dense output, earliest half
 //! first, until every part is clear or a point with `d ≤ 0` brackets the
-//! contact for the root finder (at most 16 halvings, 76 ns at 200 Hz).
+//! contact for the root finder (at most 16 halvings, 76 ns at 200 Hz, and
+//! 64 witnesses per pair and step).
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
@@ -578,6 +579,12 @@ impl Probe {
 /// an interval (then taken as free of contact, as the Hermite model saw it):
 /// 5 ms / 2¹⁶ ≈ 76 ns.
 const TUNNEL_DEPTH: u32 = 16;
+
+/// Witnesses the tunnelling check may evaluate in one step for one pair
+/// before it gives up the same way: a pair in lasting contact (touching,
+/// neither opening nor closing) is clear nowhere, and must not cost a
+/// whole tree of halvings every step.
+const TUNNEL_PROBES: u32 = 64;
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
@@ -1195,10 +1202,15 @@ impl<'m> Simulator<'m> {
         }
         // Halve, earliest half first, until every part is clear.
         let mut stack: SmallVec<[(Probe, Probe, u32); 24]> = smallvec![(p0, p1, 0)];
+        let mut probes = 0;
         while let Some((p, q, depth)) = stack.pop() {
             if depth >= TUNNEL_DEPTH || clear(&p, &q) {
                 continue;
             }
+            if probes == TUNNEL_PROBES {
+                return None;
+            }
+            probes += 1;
             let s = 0.5 * (p.s + q.s);
             let w = self.dense_witness(k, s);
             if w.distance <= 0.0 {
