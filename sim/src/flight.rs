@@ -12,8 +12,8 @@
 //! ```
 //!
 //! which [`held_input_flight`] takes by three-point Gauss–Legendre on
-//! `[0, τ]` (exact for polynomials of degree 5: the error is
-//! `O(τ⁷ σ |θ̇|⁶)`, orders below the RK4 it replaces). It is its own dense
+//! `[0, τ]` (exact for polynomials of degree 5, orders below the RK4 it
+//! replaces; at a fixed step the position error grows about as `|θ̇|⁵`). It is its own dense
 //! output: the state at any `τ` inside a step is the flight over `τ`, the
 //! same function the step itself takes, so the event search evaluates
 //! witnesses on the integrator's own states.

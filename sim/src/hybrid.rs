@@ -112,23 +112,35 @@
 //! and never used. The events are the same as without skipping, only the
 //! work differs.
 //!
-//! # Tunnelling
+//! # Tunnelling and the first contact
 //!
-//! A pair positive at both ends of a step may still have touched in
-//! between: a ball fast enough to cross the quad inside a step (30 m/s
-//! crosses the 15 cm of quad and ball in one 5 ms step), or one clipping a
-//! corner. The cubic Hermite model of `d(t)` sees a dip only where `d` is
-//! smooth; a central pass makes `d` V-shaped, and the model misses it in
-//! the middle of a step. So where the model shows no dip, the same bounds
-//! prove the step clear: from the start, `d` stays positive for the
-//! bound's time from `(d₀ − margin, V₀)`; from the end, backwards in time,
-//! for the time from `(d₁ − margin, V₁)` with the witness's rate reversed
-//! (a pair just reset, touching and opening, for the time its bound takes
-//! to return to zero). If the two spans cover the step, it is clear;
-//! otherwise it is halved at a witness of the dense output, earliest half
-//! first, until every part is clear or a point with `d ≤ 0` brackets the
-//! contact for the root finder (at most 16 halvings, 76 ns at 200 Hz, and
-//! 64 witnesses per pair and step).
+//! A pair's distance at the ends of a step says little about what happens
+//! in between: a ball fast enough to cross the quad inside a step (30 m/s
+//! crosses the 15 cm of quad and ball in one 5 ms step), one clipping a
+//! corner, a quad spinning at hundreds of rad/s over the ground, a ball
+//! that leaves its quad and is hit again within the step. The cubic
+//! Hermite model of `d(t)` sees a dip only where `d` is smooth (a central
+//! pass makes it V-shaped). So every examined pair's step is searched with
+//! the same bounds, evaluated at probes (witnesses of the dense output):
+//! from a probe, `d` provably stays positive forwards for the bound's time
+//! from `(d − margin, V)`, and backwards for the time from
+//! `(d − margin, V_back)`, `V_back` the closing speed with the witness's
+//! rate reversed (within the margin, from `(max(d, 0), V)`: a pair just
+//! reset and opening, a root seen from after it, or one about to touch).
+//! Between two probes whose spans cover the interval it is clear;
+//! otherwise it is halved at a new probe, earliest half first, down to
+//! `sim_event_time_tol`. The first probe with `d ≤ 0` after one with
+//! `d > 0` brackets the contact for the root finder (with both touching,
+//! the part between is the contact already being resolved). The root found
+//! is then checked to be the first: the part before it is searched again.
+//! A search that runs out of its 64 probes cuts the step where it got to
+//! (everything before is checked) and the next step searches on from there,
+//! so nothing is ever taken as clear without a proof.
+//!
+//! The bounds from a probe inside a step hold up to the quadrature error
+//! of the flight (each probe's state is its own quadrature from the step's
+//! start): at 5 ms and full thrust, 5e-12 m at 100 rad/s and 2.6e-10 m at
+//! 200 rad/s, which the 1e-6 m margin absorbs.
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
@@ -562,29 +574,44 @@ impl Probe {
     /// How long after this probe its pair's distance provably stays
     /// positive, in the direction of closing speed `v`, with relative
     /// acceleration bound `a` (module documentation, "Tunnelling").
-    fn clear_for(&self, v: f64, a: f64, margin: f64) -> f64 {
+    fn clear_for(&self, v: f64, a: f64, margin: f64, tol: f64) -> f64 {
         if self.d > margin {
             time_to_cover(self.d - margin, v, a)
-        } else if v < 0.0 && self.d > 0.0 {
-            // Touching and opening (just reset): positive until the
-            // bound turns back to zero.
-            time_to_cover(self.d, v, a)
+        } else if self.d > 0.0 || (self.d >= -tol && v < 0.0) {
+            // Within the margin: touching and opening (just reset, or a
+            // root seen from after it), or about to touch; positive until
+            // the bound from the distance itself returns to zero.
+            time_to_cover(self.d.max(0.0), v, a)
         } else {
             0.0
         }
     }
 }
 
-/// Halvings of a step the tunnelling check may take before it gives up on
-/// an interval (then taken as free of contact, as the Hermite model saw it):
-/// 5 ms / 2¹⁶ ≈ 76 ns.
-const TUNNEL_DEPTH: u32 = 16;
-
-/// Witnesses the tunnelling check may evaluate in one step for one pair
-/// before it gives up the same way: a pair in lasting contact (touching,
-/// neither opening nor closing) is clear nowhere, and must not cost a
-/// whole tree of halvings every step.
+/// Witnesses the contact search may evaluate for one pair in one call
+/// before it cuts the step where it got to: a pair in lasting contact
+/// (touching, neither opening nor closing) is clear nowhere, and must not
+/// cost a whole tree of halvings every step.
 const TUNNEL_PROBES: u32 = 64;
+
+/// What [`Simulator::search`] found.
+#[derive(Debug, Clone, Copy)]
+enum Search {
+    /// No contact.
+    Clear,
+    /// The first sign change: `d > 0` at the probe, `d ≤ 0` at the time.
+    Bracket(Probe, f64),
+    /// Checked up to this time only.
+    Cut(f64),
+}
+
+/// The earliest thing in a step: a contact of a pair to isolate and
+/// resolve, or (`pair` none) a time to cut the step at and look again.
+#[derive(Debug, Clone, Copy)]
+struct Crossing {
+    t: f64,
+    pair: Option<usize>,
+}
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
@@ -967,7 +994,7 @@ impl<'m> Simulator<'m> {
                         self.t = target;
                     }
                 }
-                Some((s, pair)) => {
+                Some(Crossing { t: s, pair }) => {
                     let stepped = self.next_id;
                     self.step_into_next(s);
                     self.accept_next();
@@ -982,7 +1009,8 @@ impl<'m> Simulator<'m> {
                     }
                     self.t += s;
                     self.near = true;
-                    self.resolve_contacts(Some(pair), controller)?;
+                    // (A cut, with no pair, resolves what is due there.)
+                    self.resolve_contacts(pair, controller)?;
                 }
             }
         }
@@ -1090,7 +1118,7 @@ impl<'m> Simulator<'m> {
     /// the index of its pair.
     // `!(until >= horizon)`: a NaN bound must count as expired.
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    fn earliest_crossing(&mut self, h: f64) -> Option<(f64, usize)> {
+    fn earliest_crossing(&mut self, h: f64) -> Option<Crossing> {
         let (t0, t1) = (self.t, self.t + h);
         // A pair is skipped when its bound holds over the whole step (the
         // bound covers the dense output too: module documentation).
@@ -1099,7 +1127,7 @@ impl<'m> Simulator<'m> {
             // Pairs are watched for a few steps at a time.
             self.rebuild_watch(horizon + WATCH_STEPS * self.h_nominal);
         }
-        let mut best: Option<(f64, usize)> = None;
+        let mut best: Option<Crossing> = None;
         let tol = self.settings.sim_event_distance_tol;
         let mut near = false;
         let (c0, c1) = (self.cur, self.cur ^ 1);
@@ -1155,21 +1183,9 @@ impl<'m> Simulator<'m> {
             self.watch_t[n] = slot.safe_until;
             near |= w1.distance <= tol;
             let w0 = slot.cache[c0].w;
-            if w0.distance <= 0.0 {
-                continue; // touching and separating (approaching ones were resolved)
-            }
-            let bracket = if w1.distance <= 0.0 {
-                Some((0.0, w0.distance, h))
-            } else if let Some(hi) = self.grazing_dip(w0, w1, h, k) {
-                Some((0.0, w0.distance, hi))
-            } else {
-                self.tunnel(k, w0, w1, h)
-            };
-            if let Some((lo, f_lo, hi)) = bracket {
-                let model = (lo == 0.0 && hi == h).then_some([w0, w1]);
-                let s = self.isolate(k, (lo, f_lo), hi, h, model);
-                if best.is_none_or(|(b, _)| s < b) {
-                    best = Some((s, k));
+            if let Some(found) = self.crossing(k, w0, w1, h) {
+                if best.is_none_or(|b| found.t < b.t) {
+                    best = Some(found);
                 }
             }
         }
@@ -1177,50 +1193,111 @@ impl<'m> Simulator<'m> {
         best
     }
 
-    /// For a witness positive at both ends of a step, with no dip in its
-    /// Hermite model: a proof that the pair does not touch in between, or
-    /// the first bracket `(lo, d(lo) > 0, hi)` with `d(hi) ≤ 0` of a contact
-    /// that a fast body made inside the step (module documentation,
-    /// "Tunnelling").
+    /// The earliest contact of pair `k` in the step `(0, h]` (module
+    /// documentation, "Tunnelling"), from its witnesses at both ends: a
+    /// crossing, or a time to cut the step at when the check ran out of
+    /// witnesses before it could tell.
     #[inline(never)]
-    fn tunnel(
+    fn crossing(
         &mut self,
         k: usize,
         w0: WitnessValue,
         w1: WitnessValue,
         h: f64,
-    ) -> Option<(f64, f64, f64)> {
-        let (pair, a) = (self.slots[k].pair, self.slots[k].accel);
-        let margin = self.skip.margin;
-        let clear = |p: &Probe, q: &Probe| {
-            p.clear_for(p.fwd, a, margin) + q.clear_for(q.back, a, margin) >= q.s - p.s
-        };
+    ) -> Option<Crossing> {
+        let pair = self.slots[k].pair;
         let p0 = Probe::new(pair, 0.0, &self.state, &self.radius, &w0);
         let p1 = Probe::new(pair, h, &self.next, &self.radius, &w1);
-        if clear(&p0, &p1) {
-            return None;
+        // A cheap first guess for a dip of a grazing pair.
+        let dip = if w0.distance > 0.0 && w1.distance > 0.0 {
+            self.grazing_dip(w0, w1, h, k)
+        } else {
+            None
+        };
+        let (mut lo, mut hi, mut model) = match dip {
+            Some(hi) => (p0, hi, None),
+            None => match self.search(k, p0, p1, true) {
+                Search::Clear => return None,
+                Search::Cut(t) => return Some(Crossing { t, pair: None }),
+                Search::Bracket(lo, hi) => {
+                    let whole = lo.s == 0.0 && hi == h;
+                    (lo, hi, whole.then_some([w0, w1]))
+                }
+            },
+        };
+        // The root found must be the first: the part before it is checked
+        // again (a bracket may hold several roots), a few times at most.
+        for _ in 0..8 {
+            let s = self.isolate(k, (lo.s, lo.d), hi, h, model.take());
+            let w = self.dense_witness(k, s);
+            let at = Probe::new(pair, s, &self.interp, &self.radius, &w);
+            match self.search(k, lo, at, false) {
+                Search::Clear => {
+                    return Some(Crossing {
+                        t: s,
+                        pair: Some(k),
+                    })
+                }
+                Search::Cut(t) => return Some(Crossing { t, pair: None }),
+                Search::Bracket(l, hh) => (lo, hi) = (l, hh),
+            }
         }
-        // Halve, earliest half first, until every part is clear.
-        let mut stack: SmallVec<[(Probe, Probe, u32); 24]> = smallvec![(p0, p1, 0)];
+        let s = self.isolate(k, (lo.s, lo.d), hi, h, None);
+        Some(Crossing {
+            t: s,
+            pair: Some(k),
+        })
+    }
+
+    /// Looks for the first contact of pair `k` between the probes `p` and
+    /// `q` of the last step: `Clear` when the time-of-impact bounds from
+    /// the probes cover the interval (halved at witnesses of the dense
+    /// output, earliest half first, until they do), `Bracket(a, b)` with
+    /// `d(a) > 0 ≥ d(b)` at the first sign change found, `Cut(t)` when the
+    /// witness budget ran out with everything before `t` checked. With
+    /// `q_may_bracket` false, `q` is a root already found and only earlier
+    /// ones count.
+    fn search(&mut self, k: usize, p: Probe, q: Probe, q_may_bracket: bool) -> Search {
+        let slot = &self.slots[k];
+        let (pair, a) = (slot.pair, slot.accel);
+        let (margin, tol) = (self.skip.margin, self.settings.sim_event_distance_tol);
+        let width = self.settings.sim_event_time_tol;
+        let end = q.s;
+        let clear = |p: &Probe, q: &Probe| {
+            p.clear_for(p.fwd, a, margin, tol) + q.clear_for(q.back, a, margin, tol) >= q.s - p.s
+        };
+        let mut stack: SmallVec<[(Probe, Probe); 32]> = smallvec![(p, q)];
         let mut probes = 0;
-        while let Some((p, q, depth)) = stack.pop() {
-            if depth >= TUNNEL_DEPTH || clear(&p, &q) {
+        while let Some((p, q)) = stack.pop() {
+            if p.d > 0.0 && q.d <= 0.0 && (q_may_bracket || q.s < end) {
+                return Search::Bracket(p, q.s);
+            }
+            if clear(&p, &q) || q.s - p.s <= width {
                 continue;
             }
             if probes == TUNNEL_PROBES {
-                return None;
+                // Everything before `p` is checked: go on from there.
+                return if p.s > 0.0 {
+                    Search::Cut(p.s)
+                } else {
+                    Search::Clear
+                };
             }
             probes += 1;
             let s = 0.5 * (p.s + q.s);
             let w = self.dense_witness(k, s);
-            if w.distance <= 0.0 {
-                return Some((p.s, p.d, s));
-            }
             let m = Probe::new(pair, s, &self.interp, &self.radius, &w);
-            stack.push((m, q, depth + 1));
-            stack.push((p, m, depth + 1));
+            if m.d <= 0.0 && p.d > 0.0 {
+                return Search::Bracket(p, s);
+            }
+            stack.push((m, q));
+            if m.d > 0.0 {
+                stack.push((p, m));
+            }
+            // (With both `p` and `m` touching, `[p, m]` is the contact
+            // that `p` is in, being resolved or opening.)
         }
-        None
+        Search::Clear
     }
 
     /// The full witness (distance and rate) of pair `k` at time `s` of the
@@ -1230,6 +1307,28 @@ impl<'m> Simulator<'m> {
         let pair = self.slots[k].pair;
         let g = self.model.world.gravity;
         let world = &self.model.world;
+        if let Pair::QuadBall { quad: i, ball: j } = pair {
+            // The common case, without the generic walk over the bodies.
+            let (xq, aq) =
+                held_input_flight(g, &self.state.quads[i], &self.axes[i], self.thrust[i], s);
+            let xb = ball_flight(world, &self.state.balls[j], s);
+            let c = geometry::quad_ball_with_axes(
+                &self.model.quads[i],
+                &xq,
+                &aq,
+                &self.model.balls[j],
+                &xb,
+            );
+            (
+                self.interp.quads[i],
+                self.interp_axes[i],
+                self.interp.balls[j],
+            ) = (xq, aq, xb);
+            return WitnessValue {
+                distance: c.distance,
+                rate: geometry::quad_ball_normal_velocity(&xq, &xb, &c),
+            };
+        }
         let (x, y) = bodies(pair);
         for body in [x, y].into_iter().flatten() {
             match body {
@@ -1310,12 +1409,16 @@ impl<'m> Simulator<'m> {
         let tol_d = self.settings.sim_event_distance_tol;
         let mut b = hi;
         let mut fb = self.interpolated_distance(k, b);
+        // `fb` is halved by the Illinois rule; `fb_true` is `d(b)`.
+        let mut fb_true = fb;
         let mut side = 0i8;
         let mut guess = model.and_then(|[w0, w1]| hermite_root(w0, w1, h));
+        // The model's root, then one Newton step from it.
+        let mut newton = true;
         for _ in 0..200 {
             // Refine well past the tolerances: Illinois converges
             // superlinearly, and the post-impact velocities inherit the error.
-            if b - a <= 1e-3 * tol_t || fb.abs() <= 1e-3 * tol_d {
+            if b - a <= 1e-3 * tol_t || fb_true.abs() <= 1e-3 * tol_d {
                 break;
             }
             let (c, slope) = match guess.take().filter(|&(g, _)| g > a && g < b) {
@@ -1332,7 +1435,9 @@ impl<'m> Simulator<'m> {
                 return c;
             }
             // After the model's root, a Newton step with the model's slope.
-            guess = slope.map(|m| (c - fc / m, m));
+            if std::mem::take(&mut newton) {
+                guess = slope.map(|m| (c - fc / m, m));
+            }
             if fc > 0.0 {
                 a = c;
                 fa = fc;
@@ -1343,6 +1448,7 @@ impl<'m> Simulator<'m> {
             } else {
                 b = c;
                 fb = fc;
+                fb_true = fc;
                 if side == -1 {
                     fa *= 0.5;
                 }

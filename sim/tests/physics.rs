@@ -582,6 +582,151 @@ fn one_step_per_period_agrees_with_eight() {
     }
 }
 
+/// Constant rotor thrusts.
+struct Thrusts(f64, f64);
+
+impl Controller for Thrusts {
+    fn control(&mut self, _t: f64, _s: &SceneState, inputs: &mut [QuadInput]) {
+        inputs
+            .iter_mut()
+            .for_each(|u| *u = QuadInput::new(self.0, self.1));
+    }
+}
+
+/// A seeded uniform draw in `[0, 1)`.
+fn uniform(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6_364_136_223_846_793_005)
+        .wrapping_add(1_442_695_040_888_963_407);
+    (*seed >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Runs with `substeps` integration steps per control period.
+fn run_substeps(
+    model: &Model,
+    start: &SceneState,
+    duration: f64,
+    substeps: usize,
+    controller: &mut dyn Controller,
+) -> (SimStatus, sim::hybrid::SimLog) {
+    let settings = SimSettings {
+        sim_substeps: substeps,
+        ..SimSettings::default()
+    };
+    let mut sim = Simulator::new(model, start.clone(), 200.0, settings).expect("valid");
+    let status = sim.advance_to(duration, controller);
+    (status, sim.into_log())
+}
+
+#[test]
+fn fast_spinning_quads_touch_the_ground_when_fine_steps_say() {
+    // Quads falling while spinning at 60–260 rad/s: the ground witness
+    // turns fast, so a step's ends say little. The first contact must be
+    // that of 256 steps per period, to 1e-7 s. (Review cases: the search
+    // once gave up on the rest of a step when out of witnesses, and
+    // Illinois stopped on a halved value 7 mm below the ground.)
+    let m = model(1, 0);
+    let mut seed = 777u64;
+    let mut cases: Vec<[f64; 4]> = vec![
+        [
+            0.3160211594254858,
+            -2.339612987561617,
+            2.047819365644568,
+            -250.54914910751856,
+        ],
+        [
+            0.5569331587984514,
+            -11.616102539545324,
+            1.5977415172430391,
+            248.83649729477156,
+        ],
+    ];
+    for n in 0..150 {
+        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+        cases.push([
+            0.27 + 0.3 * uniform(&mut seed),
+            -(2.0 + 20.0 * uniform(&mut seed)),
+            3.2 * uniform(&mut seed),
+            sign * (60.0 + 200.0 * uniform(&mut seed)),
+        ]);
+    }
+    let mut touched = 0;
+    for [y, vy, th, w] in cases {
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, y, th, 0.0, vy, w)],
+            balls: vec![],
+        };
+        let (_, one) = run_substeps(&m, &start, 0.05, 1, &mut Thrusts(3.0, 3.0));
+        let (_, fine) = run_substeps(&m, &start, 0.05, 256, &mut Thrusts(3.0, 3.0));
+        let what = format!("y {y} vy {vy} θ {th} ω {w}");
+        match (one.events.first(), fine.events.first()) {
+            (None, None) => {}
+            (Some(a), Some(b)) => {
+                assert_eq!(
+                    (a.kind, b.kind),
+                    (EventKind::Ground, EventKind::Ground),
+                    "{what}"
+                );
+                assert!((a.t - b.t).abs() <= 1e-7, "{what}: {} vs {}", a.t, b.t);
+                assert!(a.distance.abs() <= 1e-9, "{what}: distance {}", a.distance);
+                touched += 1;
+            }
+            (a, b) => panic!("{what}: {a:?} vs {b:?}"),
+        }
+    }
+    assert!(touched > 100, "{touched} cases touch the ground");
+}
+
+#[test]
+fn fast_balls_on_spinning_quads_match_fine_steps() {
+    // Balls at 5–100 m/s aimed near the centre of a quad spinning at up to
+    // 150 rad/s, under differential or equal thrust: every contact (and a
+    // ball leaving its quad and being hit again within one step) must be
+    // that of 64 steps per period, to 2e-6 s, with skipping on and off
+    // alike. (Review cases: a just-reset pair went unwatched for the rest
+    // of its step, and a bracket's later root was taken for the first.)
+    let m = model(1, 1);
+    let mut seed = 12345u64;
+    for n in 0..160 {
+        let w0 = [0.0, 20.0, 60.0, 150.0][n % 4] * (uniform(&mut seed) * 2.0 - 1.0);
+        let speed = [5.0, 30.0, 100.0][n % 3];
+        let angle = uniform(&mut seed) * std::f64::consts::TAU;
+        let offset = (uniform(&mut seed) * 2.0 - 1.0) * 0.3;
+        let (dx, dy) = (angle.cos(), angle.sin());
+        let dist = 0.3 + speed * 0.013 * uniform(&mut seed);
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, 1.0, uniform(&mut seed), 0.0, 0.0, w0)],
+            balls: vec![Vector4::new(
+                -dx * dist - dy * offset,
+                1.0 - dy * dist + dx * offset,
+                dx * speed,
+                dy * speed,
+            )],
+        };
+        let thrusts = || {
+            if n % 2 == 0 {
+                Thrusts(6.0, 0.0)
+            } else {
+                Thrusts(2.4, 2.4)
+            }
+        };
+        let (_, one) = run_substeps(&m, &start, 0.06, 1, &mut thrusts());
+        let (_, off) = run_with(&m, start.clone(), 0.06, false, &mut thrusts());
+        let (_, fine) = run_substeps(&m, &start, 0.06, 64, &mut thrusts());
+        assert_eq!(
+            one.events, off.events,
+            "case {n}: skipping changed the events"
+        );
+        let what = format!("case {n}: {:?} vs {:?}", one.events, fine.events);
+        assert_eq!(one.events.len(), fine.events.len(), "{what}");
+        for (a, b) in one.events.iter().zip(&fine.events) {
+            assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies), "{what}");
+            assert!((a.t - b.t).abs() <= 2e-6, "{what}");
+            assert!(a.distance.abs() <= 1e-9, "{what}");
+        }
+    }
+}
+
 use sim::bench as bench_scene;
 
 #[test]
