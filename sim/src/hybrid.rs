@@ -559,15 +559,18 @@ struct Probe {
 
 impl Probe {
     fn new(pair: Pair, s: f64, state: &SceneState, radius: &[f64], w: &WitnessValue) -> Self {
-        let reversed = WitnessValue {
-            distance: w.distance,
-            rate: -w.rate,
+        let fwd = exact_closing_speed(pair, state, radius, w);
+        // `exact_closing_speed` is `−ḋ` plus terms of the state alone (for
+        // two quads, those terms only): reversing the rate adds `2ḋ`.
+        let back = match pair {
+            Pair::QuadQuad { .. } => fwd,
+            _ => fwd + 2.0 * w.rate,
         };
         Probe {
             s,
             d: w.distance,
-            fwd: exact_closing_speed(pair, state, radius, w),
-            back: exact_closing_speed(pair, state, radius, &reversed),
+            fwd,
+            back,
         }
     }
 
