@@ -135,7 +135,15 @@
 //! is then checked to be the first: the part before it is searched again.
 //! A search that runs out of its 64 probes cuts the step where it got to
 //! (everything before is checked) and the next step searches on from there,
-//! so nothing is ever taken as clear without a proof.
+//! so nothing is ever taken as clear without a proof. "Positive" means
+//! above the band of `1e-3 sim_event_distance_tol` in which the root finder
+//! accepts a point as the root; a pair touching within it and opening (just
+//! reset) is searched from its first probe at `sim_event_time_tol · 2ⁿ`
+//! that is apart, so a ball hit again within the step is found. Crossings
+//! that make neither progress nor an event 1000 times in a row end the run
+//! as Zeno-like. A pair that comes to rest in lasting contact (a Zeno
+//! cascade with `e < 1`) is beyond an impact model: its contact is then
+//! found late.
 //!
 //! The bounds from a probe inside a step hold up to the quadrature error
 //! of the flight (each probe's state is its own quadrature from the step's
@@ -591,6 +599,14 @@ impl Probe {
     }
 }
 
+/// Crossings in a row that move time by at most `1e-3 sim_event_time_tol`
+/// and make no event before a run is stopped as Zeno-like.
+const MAX_STALLS: u32 = 1000;
+
+/// A distance above `POSITIVE · sim_event_distance_tol` is apart for the
+/// contact search: `isolate` takes a point within that band for a root.
+const POSITIVE: f64 = 1e-3;
+
 /// Witnesses the contact search may evaluate for one pair in one call
 /// before it cuts the step where it got to: a pair in lasting contact
 /// (touching, neither opening nor closing) is clear nowhere, and must not
@@ -983,6 +999,7 @@ impl<'m> Simulator<'m> {
         if self.near {
             self.resolve_contacts(None, controller)?;
         }
+        let mut stalls = 0;
         while target - self.t > min_step {
             let h = h_nominal.min(target - self.t);
             self.step_into_next(h);
@@ -1013,7 +1030,18 @@ impl<'m> Simulator<'m> {
                     self.t += s;
                     self.near = true;
                     // (A cut, with no pair, resolves what is due there.)
+                    let events = self.log.events.len();
                     self.resolve_contacts(pair, controller)?;
+                    // A safety net: crossings that neither move time on nor
+                    // make an event, over and over, end the run as Zeno-like.
+                    if s <= min_step && self.log.events.len() == events {
+                        stalls += 1;
+                        if stalls > MAX_STALLS {
+                            return Err(Termination::TooManyEvents);
+                        }
+                    } else {
+                        stalls = 0;
+                    }
                 }
             }
         }
@@ -1217,16 +1245,21 @@ impl<'m> Simulator<'m> {
         } else {
             None
         };
-        let (mut lo, mut hi, mut model) = match dip {
-            Some(hi) => (p0, hi, None),
-            None => match self.search(k, p0, p1, true) {
-                Search::Clear => return None,
-                Search::Cut(t) => return Some(Crossing { t, pair: None }),
-                Search::Bracket(lo, hi) => {
-                    let whole = lo.s == 0.0 && hi == h;
-                    (lo, hi, whole.then_some([w0, w1]))
-                }
-            },
+        let found = match dip {
+            Some(hi) => Search::Bracket(p0, hi),
+            None => {
+                let start = self.opened(k, p0, h);
+                self.search(k, start, p1, true)
+            }
+        };
+        let (mut lo, mut hi, mut model) = match found {
+            Search::Clear => return None,
+            Search::Cut(t) => return Some(Crossing { t, pair: None }),
+            Search::Bracket(lo, hi) => {
+                // The Hermite model of the whole step seeds the root finder.
+                let whole = dip.is_none() && lo.s == 0.0 && hi == h;
+                (lo, hi, whole.then_some([w0, w1]))
+            }
         };
         // The root found must be the first: the part before it is checked
         // again (a bracket may hold several roots), a few times at most.
@@ -1252,6 +1285,29 @@ impl<'m> Simulator<'m> {
         })
     }
 
+    /// The start probe of a step's search: `p0` itself, or, for a pair
+    /// touching there and opening (just reset), the first probe at
+    /// `sim_event_time_tol · 2ⁿ` where it is apart, so that a new contact
+    /// later in the step is searched from a positive distance (the part
+    /// before is the reset's contact opening).
+    fn opened(&mut self, k: usize, p0: Probe, h: f64) -> Probe {
+        let eps = POSITIVE * self.settings.sim_event_distance_tol;
+        // Opening: the rate is positive (`back − fwd = 2ḋ`).
+        if !(p0.d <= eps && p0.back > p0.fwd) {
+            return p0;
+        }
+        let pair = self.slots[k].pair;
+        let mut s = self.settings.sim_event_time_tol;
+        while s < h {
+            let w = self.dense_witness(k, s);
+            if w.distance > eps {
+                return Probe::new(pair, s, &self.interp, &self.radius, &w);
+            }
+            s *= 2.0;
+        }
+        p0
+    }
+
     /// Looks for the first contact of pair `k` between the probes `p` and
     /// `q` of the last step: `Clear` when the time-of-impact bounds from
     /// the probes cover the interval (halved at witnesses of the dense
@@ -1266,13 +1322,16 @@ impl<'m> Simulator<'m> {
         let (margin, tol) = (self.skip.margin, self.settings.sim_event_distance_tol);
         let width = self.settings.sim_event_time_tol;
         let end = q.s;
+        // Positive: beyond the band in which `isolate` takes a point for
+        // the root (a pair just reset may sit inside it, opening).
+        let eps = POSITIVE * tol;
         let clear = |p: &Probe, q: &Probe| {
             p.clear_for(p.fwd, a, margin, tol) + q.clear_for(q.back, a, margin, tol) >= q.s - p.s
         };
         let mut stack: SmallVec<[(Probe, Probe); 32]> = smallvec![(p, q)];
         let mut probes = 0;
         while let Some((p, q)) = stack.pop() {
-            if p.d > 0.0 && q.d <= 0.0 && (q_may_bracket || q.s < end) {
+            if p.d > eps && q.d <= eps && (q_may_bracket || q.s < end) {
                 return Search::Bracket(p, q.s);
             }
             if clear(&p, &q) || q.s - p.s <= width {
@@ -1290,11 +1349,11 @@ impl<'m> Simulator<'m> {
             let s = 0.5 * (p.s + q.s);
             let w = self.dense_witness(k, s);
             let m = Probe::new(pair, s, &self.interp, &self.radius, &w);
-            if m.d <= 0.0 && p.d > 0.0 {
+            if m.d <= eps && p.d > eps {
                 return Search::Bracket(p, s);
             }
             stack.push((m, q));
-            if m.d > 0.0 {
+            if m.d > eps {
                 stack.push((p, m));
             }
             // (With both `p` and `m` touching, `[p, m]` is the contact
@@ -1421,7 +1480,7 @@ impl<'m> Simulator<'m> {
         for _ in 0..200 {
             // Refine well past the tolerances: Illinois converges
             // superlinearly, and the post-impact velocities inherit the error.
-            if b - a <= 1e-3 * tol_t || fb_true.abs() <= 1e-3 * tol_d {
+            if b - a <= 1e-3 * tol_t || fb_true.abs() <= POSITIVE * tol_d {
                 break;
             }
             let (c, slope) = match guess.take().filter(|&(g, _)| g > a && g < b) {
@@ -1434,7 +1493,7 @@ impl<'m> Simulator<'m> {
                 0.5 * (a + b)
             };
             let fc = self.interpolated_distance(k, c);
-            if fc.abs() <= 1e-3 * tol_d {
+            if fc.abs() <= POSITIVE * tol_d {
                 return c;
             }
             // After the model's root, a Newton step with the model's slope.

@@ -727,6 +727,80 @@ fn fast_balls_on_spinning_quads_match_fine_steps() {
     }
 }
 
+#[test]
+fn balls_carried_on_a_quad_at_full_thrust_rebounce_as_fine_steps_say() {
+    // A ball dropped from a few µm onto a quad accelerating up at full
+    // thrust is hit again every 1–2 ms, several times within one 5 ms step,
+    // each time from a pair just reset. Every contact must be that of 64
+    // steps per period (first 10 events to 1 µs), none found deep inside
+    // the quad, skipping on and off alike, and no run may stall. (Review
+    // cases: a re-contact hidden behind the reset's own contact was
+    // skipped, and a bracket starting inside isolate's root band looped.)
+    let mut seed = 99u64;
+    let mut rebounds = 0;
+    for n in 0..90 {
+        let gap = 10f64.powf(-6.0 + 2.5 * uniform(&mut seed));
+        let e = [1.0, 0.95, 0.8][n % 3];
+        let w = [0.0, 0.0, 2.0, 20.0][n % 4] * (2.0 * uniform(&mut seed) - 1.0);
+        let x = 0.2 * (2.0 * uniform(&mut seed) - 1.0);
+        let thrusts = || {
+            if n % 5 == 0 {
+                Thrusts(6.0, 5.0)
+            } else {
+                Thrusts(6.0, 6.0)
+            }
+        };
+        let mut m = model(1, 1);
+        m.balls[0].restitution = e;
+        let top = 1.0 + m.quads[0].half_height + m.balls[0].radius;
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, w)],
+            balls: vec![Vector4::new(x, top + gap, 0.0, 0.0)],
+        };
+        let what = format!("case {n}: gap {gap:e} e {e} ω {w} x {x}");
+        let (status, one) = run_substeps(&m, &start, 0.02, 1, &mut thrusts());
+        let (_, off) = run_with(&m, start.clone(), 0.02, false, &mut thrusts());
+        let (status_fine, fine) = run_substeps(&m, &start, 0.02, 64, &mut thrusts());
+        // (With e < 1 the ball comes to rest in a Zeno cascade that both
+        // stop, at slightly different times.)
+        let reason = |s: &SimStatus| match s {
+            SimStatus::ReachedEnd => None,
+            SimStatus::Terminated { reason, .. } => Some(reason.clone()),
+        };
+        assert_eq!(reason(&status), reason(&status_fine), "{what}");
+        assert_eq!(
+            one.events, off.events,
+            "{what}: skipping changed the events"
+        );
+        let (n1, n64) = (one.events.len(), fine.events.len());
+        assert_eq!(n1.min(10), n64.min(10), "{what}: {n1} events against {n64}");
+        rebounds += n1.min(10);
+        for (a, b) in one.events.iter().zip(&fine.events).take(10) {
+            assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies), "{what}");
+            assert!((a.t - b.t).abs() <= 1e-6, "{what}: {} vs {}", a.t, b.t);
+            assert!(
+                a.distance.abs() <= 1e-9,
+                "{what}: distance {} at {}",
+                a.distance,
+                a.t
+            );
+        }
+        if e == 1.0 {
+            // (With e < 1 the cascade ends with the ball resting on the
+            // quad, which impacts alone cannot carry: left alone.)
+            for ev in &one.events {
+                assert!(
+                    ev.distance.abs() <= 1e-9,
+                    "{what}: distance {} at {}",
+                    ev.distance,
+                    ev.t
+                );
+            }
+        }
+    }
+    assert!(rebounds > 300, "{rebounds} contacts compared");
+}
+
 use sim::bench as bench_scene;
 
 #[test]
