@@ -611,7 +611,7 @@ const POSITIVE: f64 = 1e-3;
 /// before it cuts the step where it got to: a pair in lasting contact
 /// (touching, neither opening nor closing) is clear nowhere, and must not
 /// cost a whole tree of halvings every step.
-const TUNNEL_PROBES: u32 = 64;
+const SEARCH_PROBES: u32 = 64;
 
 /// What [`Simulator::search`] found.
 #[derive(Debug, Clone, Copy)]
@@ -1337,7 +1337,7 @@ impl<'m> Simulator<'m> {
             if clear(&p, &q) || q.s - p.s <= width {
                 continue;
             }
-            if probes == TUNNEL_PROBES {
+            if probes == SEARCH_PROBES {
                 // Everything before `p` is checked: go on from there.
                 return if p.s > 0.0 {
                     Search::Cut(p.s)
@@ -1374,22 +1374,12 @@ impl<'m> Simulator<'m> {
             let (xq, aq) =
                 held_input_flight(g, &self.state.quads[i], &self.axes[i], self.thrust[i], s);
             let xb = ball_flight(world, &self.state.balls[j], s);
-            let c = geometry::quad_ball_with_axes(
-                &self.model.quads[i],
-                &xq,
-                &aq,
-                &self.model.balls[j],
-                &xb,
-            );
             (
                 self.interp.quads[i],
                 self.interp_axes[i],
                 self.interp.balls[j],
             ) = (xq, aq, xb);
-            return WitnessValue {
-                distance: c.distance,
-                rate: geometry::quad_ball_normal_velocity(&xq, &xb, &c),
-            };
+            return quad_ball_witness(self.model, (i, &xq, &aq), (j, &xb));
         }
         let (x, y) = bodies(pair);
         for body in [x, y].into_iter().flatten() {
@@ -1864,6 +1854,21 @@ fn cheap_distance_bound(
 /// would otherwise random-walk).
 const ANCHOR_PERIODS: u32 = 8;
 
+/// The quad–ball witness of quad `quad` at `xq` (body axes `axes`) and
+/// ball `ball` at `xb`.
+#[inline(always)]
+fn quad_ball_witness(
+    model: &Model,
+    (quad, xq, axes): (usize, &QuadState, &Axes),
+    (ball, xb): (usize, &BallState),
+) -> WitnessValue {
+    let c = geometry::quad_ball_with_axes(&model.quads[quad], xq, axes, &model.balls[ball], xb);
+    WitnessValue {
+        distance: c.distance,
+        rate: geometry::quad_ball_normal_velocity(xq, xb, &c),
+    }
+}
+
 /// A witness function's value, rate (`ḋ`, the normal relative velocity)
 /// and contact, for one pair at a state whose quads have body axes `axes`
 /// and bounding radii `radius`.
@@ -1876,20 +1881,11 @@ fn witness(
     pair: Pair,
 ) -> WitnessValue {
     match pair {
-        Pair::QuadBall { quad, ball } => {
-            let (xq, xb) = (&state.quads[quad], &state.balls[ball]);
-            let c = geometry::quad_ball_with_axes(
-                &model.quads[quad],
-                xq,
-                &axes[quad],
-                &model.balls[ball],
-                xb,
-            );
-            WitnessValue {
-                distance: c.distance,
-                rate: geometry::quad_ball_normal_velocity(xq, xb, &c),
-            }
-        }
+        Pair::QuadBall { quad, ball } => quad_ball_witness(
+            model,
+            (quad, &state.quads[quad], &axes[quad]),
+            (ball, &state.balls[ball]),
+        ),
         Pair::BallBall { a, b } => {
             let (xa, xb) = (&state.balls[a], &state.balls[b]);
             let c = geometry::ball_ball(&model.balls[a], xa, &model.balls[b], xb);

@@ -416,8 +416,22 @@ proptest! {
     }
 }
 
-/// Runs `model` from `start` for `duration` under `controller` with default
-/// settings but the time-of-impact skipping set to `broad_phase`.
+/// Runs `model` from `start` for `duration` at 200 Hz under `controller`
+/// with `settings`.
+fn run_settings(
+    model: &Model,
+    start: &SceneState,
+    duration: f64,
+    settings: SimSettings,
+    controller: &mut dyn Controller,
+) -> (SimStatus, sim::hybrid::SimLog) {
+    let mut sim = Simulator::new(model, start.clone(), 200.0, settings).expect("valid settings");
+    let status = sim.advance_to(duration, controller);
+    (status, sim.into_log())
+}
+
+/// [`run_settings`] with default settings but the time-of-impact skipping
+/// set to `broad_phase`.
 fn run_with(
     model: &Model,
     start: SceneState,
@@ -429,9 +443,22 @@ fn run_with(
         sim_broad_phase: broad_phase,
         ..SimSettings::default()
     };
-    let mut sim = Simulator::new(model, start, 200.0, settings).expect("valid settings");
-    let status = sim.advance_to(duration, controller);
-    (status, sim.into_log())
+    run_settings(model, &start, duration, settings, controller)
+}
+
+/// [`run_settings`] with `substeps` integration steps per control period.
+fn run_substeps(
+    model: &Model,
+    start: &SceneState,
+    duration: f64,
+    substeps: usize,
+    controller: &mut dyn Controller,
+) -> (SimStatus, sim::hybrid::SimLog) {
+    let settings = SimSettings {
+        sim_substeps: substeps,
+        ..SimSettings::default()
+    };
+    run_settings(model, start, duration, settings, controller)
 }
 
 #[test]
@@ -482,16 +509,21 @@ fn assert_same_events(on: &sim::hybrid::SimLog, off: &sim::hybrid::SimLog) {
     }
 }
 
-/// Full thrust on rotor 1, none on rotor 2: the quad spins up at its
-/// largest angular acceleration, its +x end rising.
-struct SpinUp;
+/// Constant rotor thrusts.
+struct Thrusts(f64, f64);
 
-impl Controller for SpinUp {
+impl Controller for Thrusts {
     fn control(&mut self, _t: f64, _s: &SceneState, inputs: &mut [QuadInput]) {
         inputs
             .iter_mut()
-            .for_each(|u| *u = QuadInput::new(QuadParams::default().thrust_max, 0.0));
+            .for_each(|u| *u = QuadInput::new(self.0, self.1));
     }
+}
+
+/// Full thrust on rotor 1, none on rotor 2: the quad spins up at its
+/// largest angular acceleration, its +x end rising.
+fn spin_up() -> Thrusts {
+    Thrusts(QuadParams::default().thrust_max, 0.0)
 }
 
 #[test]
@@ -516,8 +548,8 @@ fn a_spinning_quad_catches_a_rising_ball_that_was_skipped() {
             quads: vec![Vector6::new(0.0, 0.6, 0.0, 0.0, 0.0, 0.0)],
             balls: vec![Vector4::new(x, top + gap, 0.0, vy)],
         };
-        let (status_on, on) = run_with(&m, start.clone(), 0.15, true, &mut SpinUp);
-        let (status_off, off) = run_with(&m, start, 0.15, false, &mut SpinUp);
+        let (status_on, on) = run_with(&m, start.clone(), 0.15, true, &mut spin_up());
+        let (status_off, off) = run_with(&m, start, 0.15, false, &mut spin_up());
         assert_eq!(status_on, status_off, "x {x} gap {gap} vy {vy}");
         assert_same_events(&on, &off);
         // Each event's state (the flight to the root the search found on
@@ -554,14 +586,9 @@ fn one_step_per_period_agrees_with_eight() {
     let logs: Vec<_> = [1, 8]
         .into_iter()
         .map(|substeps| {
-            let settings = SimSettings {
-                sim_substeps: substeps,
-                ..SimSettings::default()
-            };
-            let mut sim = Simulator::new(&m, start.clone(), 200.0, settings).expect("valid");
-            let status = sim.advance_to(0.15, &mut SpinUp);
+            let (status, log) = run_substeps(&m, &start, 0.15, substeps, &mut spin_up());
             assert_eq!(status, SimStatus::ReachedEnd);
-            sim.into_log()
+            log
         })
         .collect();
     let (one, eight) = (&logs[0], &logs[1]);
@@ -582,40 +609,12 @@ fn one_step_per_period_agrees_with_eight() {
     }
 }
 
-/// Constant rotor thrusts.
-struct Thrusts(f64, f64);
-
-impl Controller for Thrusts {
-    fn control(&mut self, _t: f64, _s: &SceneState, inputs: &mut [QuadInput]) {
-        inputs
-            .iter_mut()
-            .for_each(|u| *u = QuadInput::new(self.0, self.1));
-    }
-}
-
 /// A seeded uniform draw in `[0, 1)`.
 fn uniform(seed: &mut u64) -> f64 {
     *seed = seed
         .wrapping_mul(6_364_136_223_846_793_005)
         .wrapping_add(1_442_695_040_888_963_407);
     (*seed >> 11) as f64 / (1u64 << 53) as f64
-}
-
-/// Runs with `substeps` integration steps per control period.
-fn run_substeps(
-    model: &Model,
-    start: &SceneState,
-    duration: f64,
-    substeps: usize,
-    controller: &mut dyn Controller,
-) -> (SimStatus, sim::hybrid::SimLog) {
-    let settings = SimSettings {
-        sim_substeps: substeps,
-        ..SimSettings::default()
-    };
-    let mut sim = Simulator::new(model, start.clone(), 200.0, settings).expect("valid");
-    let status = sim.advance_to(duration, controller);
-    (status, sim.into_log())
 }
 
 #[test]
