@@ -129,7 +129,28 @@
 //! reset and opening, a root seen from after it, or one about to touch).
 //! Between two probes whose spans cover the interval it is clear;
 //! otherwise it is halved at a new probe, earliest half first, down to
-//! `sim_event_time_tol`. The first probe with `d ≤ 0` after one with
+//! `sim_event_time_tol`.
+//!
+//! Inside a step a quad–ball pair has a second, sharper bound, used where
+//! the first falls short. In the quad's body frame the ball's centre is
+//! `z = R(θ)ᵀ r` (`r` from the quad's centre to the ball's), and the
+//! distance is `φ(z) − r_b` with `φ` the signed distance to the fixed
+//! rectangle: a convex function, so `φ(z(s')) ≥ φ(z(s)) + ∇φ·(z(s') −
+//! z(s))`, where `∇φ·ż` is the witness's rate `ḋ` (the normal velocity of
+//! the contact point). With `z̈ = Rᵀ (r̈ − 2 θ̇ J ṙ − θ̈ J r − θ̇² r)` and
+//! `|z̈| ≤ Z` over the step, the distance from a probe is at least
+//! `d + ḋ τ − Z τ²/2` forwards (and `d − ḋ τ − Z τ²/2` backwards): the
+//! bound of above with `V = −ḋ` and `A = Z`. Over a step the input is held
+//! and known, so `|r̈| = σ` (the ball falls freely, the quad's thrust is
+//! `σ` along its axis), `|θ̈| = |α|`, `|θ̇|` is largest at an end of the
+//! step and `|r|`, `|ṙ|` grow from their start values by at most what
+//! `σ` allows: `Z = σ + 2 |θ̇| |ṙ| + (|α| + θ̇²) |r|`
+//! ([`Simulator::curvature`]). Near a contact `|r|` is a few cm and `Z`
+//! is of the order of `σ`, where the first-order bound adds `2 |θ̇| ρ` to
+//! the closing speed and the worst-case rotation `r T_max ρ / I` to `A`:
+//! for a slow contact on a turning quad (a ball meeting it at cm/s, the
+//! quad turning at 1 rad/s or more) the search then needs a handful of
+//! probes rather than running out of them. The first probe with `d ≤ 0` after one with
 //! `d > 0` brackets the contact for the root finder (with both touching,
 //! the part between is the contact already being resolved). The root found
 //! is then checked to be the first: the part before it is searched again.
@@ -563,11 +584,19 @@ struct Probe {
     d: f64,
     fwd: f64,
     back: f64,
+    /// The witness's rate `ḋ` (for the second-order bound of
+    /// [`Simulator::curvature`]).
+    rate: f64,
 }
 
 impl Probe {
     fn new(pair: Pair, s: f64, state: &SceneState, radius: &[f64], w: &WitnessValue) -> Self {
-        let fwd = exact_closing_speed(pair, state, radius, w);
+        Self::with_speed(pair, s, w, exact_closing_speed(pair, state, radius, w))
+    }
+
+    /// [`Probe::new`] with its forward closing speed `fwd` already known.
+    #[inline(always)]
+    fn with_speed(pair: Pair, s: f64, w: &WitnessValue, fwd: f64) -> Self {
         // `exact_closing_speed` is `−ḋ` plus terms of the state alone (for
         // two quads, those terms only): reversing the rate adds `2ḋ`.
         let back = match pair {
@@ -579,6 +608,7 @@ impl Probe {
             d: w.distance,
             fwd,
             back,
+            rate: w.rate,
         }
     }
 
@@ -1214,7 +1244,7 @@ impl<'m> Simulator<'m> {
             self.watch_t[n] = slot.safe_until;
             near |= w1.distance <= tol;
             let w0 = slot.cache[c0].w;
-            if let Some(found) = self.crossing(k, w0, w1, h) {
+            if let Some(found) = self.crossing(k, w0, (w1, v), h) {
                 if best.is_none_or(|b| found.t < b.t) {
                     best = Some(found);
                 }
@@ -1225,20 +1255,21 @@ impl<'m> Simulator<'m> {
     }
 
     /// The earliest contact of pair `k` in the step `(0, h]` (module
-    /// documentation, "Tunnelling"), from its witnesses at both ends: a
-    /// crossing, or a time to cut the step at when the check ran out of
-    /// witnesses before it could tell.
+    /// documentation, "Tunnelling"), from its witnesses at both ends (and
+    /// the [`exact_closing_speed`] at the end): a crossing, or a time to
+    /// cut the step at when the check ran out of witnesses before it could
+    /// tell.
     #[inline(never)]
     fn crossing(
         &mut self,
         k: usize,
         w0: WitnessValue,
-        w1: WitnessValue,
+        (w1, v1): (WitnessValue, f64),
         h: f64,
     ) -> Option<Crossing> {
         let pair = self.slots[k].pair;
         let p0 = Probe::new(pair, 0.0, &self.state, &self.radius, &w0);
-        let p1 = Probe::new(pair, h, &self.next, &self.radius, &w1);
+        let p1 = Probe::with_speed(pair, h, &w1, v1);
         // A cheap first guess for a dip of a grazing pair.
         let dip = if w0.distance > 0.0 && w1.distance > 0.0 {
             self.grazing_dip(w0, w1, h, k)
@@ -1249,7 +1280,7 @@ impl<'m> Simulator<'m> {
             Some(hi) => Search::Bracket(p0, hi),
             None => {
                 let start = self.opened(k, p0, h);
-                self.search(k, start, p1, true)
+                self.search(k, start, p1, true, h)
             }
         };
         let (mut lo, mut hi, mut model) = match found {
@@ -1267,7 +1298,7 @@ impl<'m> Simulator<'m> {
             let s = self.isolate(k, (lo.s, lo.d), hi, h, model.take());
             let w = self.dense_witness(k, s);
             let at = Probe::new(pair, s, &self.interp, &self.radius, &w);
-            match self.search(k, lo, at, false) {
+            match self.search(k, lo, at, false, h) {
                 Search::Clear => {
                     return Some(Crossing {
                         t: s,
@@ -1309,14 +1340,17 @@ impl<'m> Simulator<'m> {
     }
 
     /// Looks for the first contact of pair `k` between the probes `p` and
-    /// `q` of the last step: `Clear` when the time-of-impact bounds from
-    /// the probes cover the interval (halved at witnesses of the dense
+    /// `q` of the last step (of length `h`): `Clear` when the
+    /// time-of-impact bounds from the probes (first-order, or for a
+    /// quad–ball pair the second-order bound of the step's
+    /// [`Simulator::curvature`] where it lasts longer) cover the interval
+    /// (halved at witnesses of the dense
     /// output, earliest half first, until they do), `Bracket(a, b)` with
     /// `d(a) > 0 ≥ d(b)` at the first sign change found, `Cut(t)` when the
     /// witness budget ran out with everything before `t` checked. With
     /// `q_may_bracket` false, `q` is a root already found and only earlier
     /// ones count.
-    fn search(&mut self, k: usize, p: Probe, q: Probe, q_may_bracket: bool) -> Search {
+    fn search(&mut self, k: usize, p: Probe, q: Probe, q_may_bracket: bool, h: f64) -> Search {
         let slot = &self.slots[k];
         let (pair, a) = (slot.pair, slot.accel);
         let (margin, tol) = (self.skip.margin, self.settings.sim_event_distance_tol);
@@ -1325,8 +1359,24 @@ impl<'m> Simulator<'m> {
         // Positive: beyond the band in which `isolate` takes a point for
         // the root (a pair just reset may sit inside it, opening).
         let eps = POSITIVE * tol;
-        let clear = |p: &Probe, q: &Probe| {
-            p.clear_for(p.fwd, a, margin, tol) + q.clear_for(q.back, a, margin, tol) >= q.s - p.s
+        // Forwards from `p` and backwards from `q`: the first-order bounds,
+        // then, where they fall short, the second-order ones if longer
+        // (their curvature bound taken once, when first needed).
+        let mut curv: Option<Option<f64>> = None;
+        let mut clear = |this: &Self, p: &Probe, q: &Probe| {
+            let gap = q.s - p.s;
+            let (fp, fq) = (
+                p.clear_for(p.fwd, a, margin, tol),
+                q.clear_for(q.back, a, margin, tol),
+            );
+            fp + fq >= gap
+                || curv
+                    .get_or_insert_with(|| this.curvature(pair, h))
+                    .is_some_and(|z| {
+                        let sp = p.clear_for(-p.rate, z, margin, tol);
+                        let sq = q.clear_for(q.rate, z, margin, tol);
+                        fp.max(sp) + fq.max(sq) >= gap
+                    })
         };
         let mut stack: SmallVec<[(Probe, Probe); 32]> = smallvec![(p, q)];
         let mut probes = 0;
@@ -1334,7 +1384,7 @@ impl<'m> Simulator<'m> {
             if p.d > eps && q.d <= eps && (q_may_bracket || q.s < end) {
                 return Search::Bracket(p, q.s);
             }
-            if clear(&p, &q) || q.s - p.s <= width {
+            if q.s - p.s <= width || clear(self, &p, &q) {
                 continue;
             }
             if probes == SEARCH_PROBES {
@@ -1360,6 +1410,34 @@ impl<'m> Simulator<'m> {
             // that `p` is in, being resolved or opening.)
         }
         Search::Clear
+    }
+
+    /// The bound `Z` on the body-frame acceleration of a ball relative to
+    /// its quad over the last step `[0, h]` (module documentation,
+    /// "Tunnelling and the first contact"), for a quad–ball pair; `None`
+    /// for the other pairs (or a non-finite bound).
+    #[inline(never)]
+    fn curvature(&self, pair: Pair, h: f64) -> Option<f64> {
+        let Pair::QuadBall { quad, ball } = pair else {
+            return None;
+        };
+        let (q, b, u) = (
+            &self.state.quads[quad],
+            &self.state.balls[ball],
+            self.thrust[quad],
+        );
+        let (sigma, alpha) = (u.sigma.abs(), u.alpha.abs());
+        // |r|, |ṙ| of the centres at the step's start, then their bounds
+        // over the step (`|r̈| = σ`).
+        let (rx, ry) = (b[0] - q[0], b[1] - q[1]);
+        let (vx, vy) = (b[2] - q[3], b[3] - q[4]);
+        let v0 = (vx * vx + vy * vy).sqrt();
+        let r = (rx * rx + ry * ry).sqrt() + h * (v0 + 0.5 * sigma * h);
+        let v = v0 + sigma * h;
+        // θ̇ is linear in time over the step.
+        let w = q[5].abs().max((q[5] + u.alpha * h).abs());
+        let z = sigma + 2.0 * w * v + (alpha + w * w) * r;
+        z.is_finite().then_some(z)
     }
 
     /// The full witness (distance and rate) of pair `k` at time `s` of the

@@ -461,6 +461,40 @@ fn run_substeps(
     run_settings(model, start, duration, settings, controller)
 }
 
+/// The reference run of the event-search tests: 64 steps per control
+/// period, skipping off.
+fn run_fine(
+    model: &Model,
+    start: &SceneState,
+    duration: f64,
+    controller: &mut dyn Controller,
+) -> sim::hybrid::SimLog {
+    let settings = SimSettings {
+        sim_substeps: 64,
+        sim_broad_phase: false,
+        ..SimSettings::default()
+    };
+    run_settings(model, start, duration, settings, controller).1
+}
+
+/// Asserts that the events `one` are those of `fine`: the same kinds and
+/// bodies, at times within `dt`, and found at distances within `dist`.
+fn assert_events_match(
+    one: &[sim::hybrid::Event],
+    fine: &[sim::hybrid::Event],
+    dt: f64,
+    dist: f64,
+    case: &str,
+) {
+    let what = format!("{case}: {one:?} vs {fine:?}");
+    assert_eq!(one.len(), fine.len(), "{what}");
+    for (a, b) in one.iter().zip(fine) {
+        assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies), "{what}");
+        assert!((a.t - b.t).abs() <= dt, "{what}");
+        assert!(a.distance.abs() <= dist, "{what}");
+    }
+}
+
 #[test]
 fn skipping_far_pairs_still_catches_a_fast_ball() {
     // A ball 3 m away flying at 30 m/s towards the side of a hovering quad:
@@ -716,14 +750,82 @@ fn fast_balls_on_spinning_quads_match_fine_steps() {
             one.events, off.events,
             "case {n}: skipping changed the events"
         );
-        let what = format!("case {n}: {:?} vs {:?}", one.events, fine.events);
-        assert_eq!(one.events.len(), fine.events.len(), "{what}");
-        for (a, b) in one.events.iter().zip(&fine.events) {
-            assert_eq!((a.kind, &a.bodies), (b.kind, &b.bodies), "{what}");
-            assert!((a.t - b.t).abs() <= 2e-6, "{what}");
-            assert!(a.distance.abs() <= 1e-9, "{what}");
-        }
+        assert_events_match(&one.events, &fine.events, 2e-6, 1e-9, &format!("case {n}"));
     }
+}
+
+#[test]
+fn slow_contacts_on_turning_quads_are_isolated_as_fine_steps_say() {
+    // A ball dropped from 1 µm–1 mm onto a quad turning at 0.5–60 rad/s
+    // meets it at a few cm/s, far below the `2 |θ̇| ρ` that the first-order
+    // bound adds to its closing speed: that bound alone cannot clear the
+    // steps before such a contact, and the search once ran out of probes
+    // and caught the contact at a cut, within the distance tolerance but
+    // 1e-8 s off. Every contact must be isolated (distance within 1e-11 m)
+    // at the time of 64 steps per period with skipping off, to 1e-9 s.
+    let m = model(1, 1);
+    let top = 1.0 + m.quads[0].half_height + m.balls[0].radius;
+    let mut seed = 4242u64;
+    let mut events = 0;
+    for n in 0..60 {
+        let w = [0.5, 1.0, 5.0, 20.0, 60.0][n % 5] * if n % 2 == 0 { 1.0 } else { -1.0 };
+        let gap = 10f64.powf(-6.0 + 3.0 * uniform(&mut seed));
+        let x = 0.15 * (2.0 * uniform(&mut seed) - 1.0);
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, w)],
+            balls: vec![Vector4::new(x, top + gap, 0.0, 0.0)],
+        };
+        // Equal thrusts, or a differential one that turns the quad faster.
+        let (u1, u2) = if n % 3 == 0 { (3.0, 1.8) } else { (2.4, 2.4) };
+        let (_, one) = run_substeps(&m, &start, 0.03, 1, &mut Thrusts(u1, u2));
+        let fine = run_fine(&m, &start, 0.03, &mut Thrusts(u1, u2));
+        assert_events_match(&one.events, &fine.events, 1e-9, 1e-11, &format!("case {n}"));
+        events += one.events.len();
+    }
+    assert!(events >= 120, "{events} contacts");
+}
+
+#[test]
+fn random_scenes_on_turning_quads_match_fine_steps() {
+    // 2,000 drawn scenes of a quad (tilted, turning at up to 100 rad/s,
+    // under one of five held inputs) and two elastic balls near it, from
+    // µm gaps to 30 cm, at rest or at up to 5 m/s; starts that overlap are
+    // drawn again. Over 0.1 s every contact must be that of 64 steps per
+    // period with skipping off, to 1e-8 s, and isolated (|d| ≤ 1e-11 m).
+    let m = model(1, 2);
+    let top = 1.0 + m.quads[0].half_height + m.balls[0].radius;
+    let inputs = [(2.4, 2.4), (3.0, 1.8), (6.0, 0.0), (6.0, 6.0), (0.0, 0.0)];
+    let mut seed = 2026u64;
+    let (mut scenes, mut events) = (0, 0);
+    while scenes < 2000 {
+        let w = [0.0, 1.0, 5.0, 30.0, 100.0][scenes % 5] * (2.0 * uniform(&mut seed) - 1.0);
+        let theta = 0.5 * (2.0 * uniform(&mut seed) - 1.0);
+        let balls = (0..2)
+            .map(|_| {
+                let gap = 10f64.powf(-6.0 + 5.5 * uniform(&mut seed));
+                let x = 0.5 * (2.0 * uniform(&mut seed) - 1.0);
+                let speed = [0.0, 0.1, 1.0, 5.0][(4.0 * uniform(&mut seed)) as usize];
+                let angle = std::f64::consts::TAU * uniform(&mut seed);
+                let y = top + gap + 0.3 * x.abs();
+                Vector4::new(x, y, speed * angle.cos(), speed * angle.sin())
+            })
+            .collect();
+        let (u1, u2) = inputs[(5.0 * uniform(&mut seed)) as usize];
+        let start = SceneState {
+            quads: vec![Vector6::new(0.0, 1.0, theta, 0.0, 0.0, w)],
+            balls,
+        };
+        if !geometry::overlaps(&m, &start).is_empty() {
+            continue;
+        }
+        let (_, one) = run_substeps(&m, &start, 0.1, 1, &mut Thrusts(u1, u2));
+        let fine = run_fine(&m, &start, 0.1, &mut Thrusts(u1, u2));
+        let case = format!("scene {scenes}");
+        assert_events_match(&one.events, &fine.events, 1e-8, 1e-11, &case);
+        events += one.events.len();
+        scenes += 1;
+    }
+    assert!(events >= 1500, "{events} events");
 }
 
 #[test]
