@@ -166,10 +166,20 @@
 //! cascade with `e < 1`) is beyond an impact model: its contact is then
 //! found late.
 //!
-//! The bounds from a probe inside a step hold up to the quadrature error
-//! of the flight (each probe's state is its own quadrature from the step's
-//! start): at 5 ms and full thrust, 5e-12 m at 100 rad/s and 2.6e-10 m at
-//! 200 rad/s, which the 1e-6 m margin absorbs.
+//! Each probe's state is its own quadrature from the step's start, so the
+//! computed states are not exactly one trajectory. The second-order bound
+//! allows for that: the flight through a probe's computed state differs
+//! from the computed state at another time by at most twice the
+//! quadrature's position error plus its velocity error times the time
+//! between, both bounded by Gauss–Legendre's error term (`τ⁷ / 2016000`
+//! times the sixth derivative of `σ e^{iθ(s)}`, bounded through `|θ̇|` and
+//! `|α|`): negligible at 5 ms (3e-21 m near hover, 1e-17 m at 5 rad/s),
+//! and large enough to switch the bound off for long steps of
+//! fast-spinning quads (0.6 m at 100 ms and 170 rad/s, where the computed
+//! states strayed 2e-4 m below the bound without it). The first-order bound holds up to the same
+//! error, which its margin and `|θ̇| ρ` terms absorb at 5 ms (5e-12 m at
+//! 100 rad/s and full thrust, 2.6e-10 m at 200 rad/s); for control rates
+//! far below 200 Hz, `sim_substeps` keeps the steps short.
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
@@ -614,19 +624,44 @@ impl Probe {
 
     /// How long after this probe its pair's distance provably stays
     /// positive, in the direction of closing speed `v`, with relative
-    /// acceleration bound `a` (module documentation, "Tunnelling").
+    /// acceleration bound `a` ([`clearance`] from its distance).
     fn clear_for(&self, v: f64, a: f64, margin: f64, tol: f64) -> f64 {
-        if self.d > margin {
-            time_to_cover(self.d - margin, v, a)
-        } else if self.d > 0.0 || (self.d >= -tol && v < 0.0) {
-            // Within the margin: touching and opening (just reset, or a
-            // root seen from after it), or about to touch; positive until
-            // the bound from the distance itself returns to zero.
-            time_to_cover(self.d.max(0.0), v, a)
-        } else {
-            0.0
-        }
+        clearance(self.d, v, a, margin, tol)
     }
+}
+
+/// How long a pair's distance provably stays positive from a probe of
+/// distance `d` (a lower bound of it), in the direction of closing speed
+/// `v`, with relative acceleration bound `a` (module documentation,
+/// "Tunnelling").
+#[inline(always)]
+fn clearance(d: f64, v: f64, a: f64, margin: f64, tol: f64) -> f64 {
+    if d > margin {
+        time_to_cover(d - margin, v, a)
+    } else if d > 0.0 || (d >= -tol && v < 0.0) {
+        // Within the margin: touching and opening (just reset, or a
+        // root seen from after it), or about to touch; positive until
+        // the bound from the distance itself returns to zero.
+        time_to_cover(d.max(0.0), v, a)
+    } else {
+        0.0
+    }
+}
+
+/// The second-order bound of a quad–ball pair over a step
+/// ([`Simulator::curvature`]): from a probe of distance `d` and rate `ḋ`,
+/// the distance stays at least `d − distance + (ḋ − speed) τ − z τ²/2`
+/// forwards (with `−ḋ` backwards).
+#[derive(Debug, Clone, Copy)]
+struct Curvature {
+    /// `Z`, a bound on the body-frame acceleration of the ball's centre.
+    z: f64,
+    /// The allowance for the flight's quadrature error: a probe's state is
+    /// within it of the exact flight through the other probe's state
+    /// (twice the position error)...
+    distance: f64,
+    /// ... and the velocity error, which grows it by `speed · τ`.
+    speed: f64,
 }
 
 /// Crossings in a row that move time by at most `1e-3 sim_event_time_tol`
@@ -1270,8 +1305,11 @@ impl<'m> Simulator<'m> {
         let pair = self.slots[k].pair;
         let p0 = Probe::new(pair, 0.0, &self.state, &self.radius, &w0);
         let p1 = Probe::with_speed(pair, h, &w1, v1);
-        // A cheap first guess for a dip of a grazing pair.
-        let dip = if w0.distance > 0.0 && w1.distance > 0.0 {
+        // A cheap first guess for a dip of a grazing pair (apart at the
+        // start: a pair just reset, within the root band, is searched from
+        // where it is apart, `opened`).
+        let eps = POSITIVE * self.settings.sim_event_distance_tol;
+        let dip = if w0.distance > eps && w1.distance > 0.0 {
             self.grazing_dip(w0, w1, h, k)
         } else {
             None
@@ -1362,7 +1400,7 @@ impl<'m> Simulator<'m> {
         // Forwards from `p` and backwards from `q`: the first-order bounds,
         // then, where they fall short, the second-order ones if longer
         // (their curvature bound taken once, when first needed).
-        let mut curv: Option<Option<f64>> = None;
+        let mut curv: Option<Option<Curvature>> = None;
         let mut clear = |this: &Self, p: &Probe, q: &Probe| {
             let gap = q.s - p.s;
             let (fp, fq) = (
@@ -1372,9 +1410,10 @@ impl<'m> Simulator<'m> {
             fp + fq >= gap
                 || curv
                     .get_or_insert_with(|| this.curvature(pair, h))
-                    .is_some_and(|z| {
-                        let sp = p.clear_for(-p.rate, z, margin, tol);
-                        let sq = q.clear_for(q.rate, z, margin, tol);
+                    .is_some_and(|c| {
+                        let (d_p, d_q) = (p.d - c.distance, q.d - c.distance);
+                        let sp = clearance(d_p, -p.rate + c.speed, c.z, margin, tol);
+                        let sq = clearance(d_q, q.rate + c.speed, c.z, margin, tol);
                         fp.max(sp) + fq.max(sq) >= gap
                     })
         };
@@ -1412,12 +1451,12 @@ impl<'m> Simulator<'m> {
         Search::Clear
     }
 
-    /// The bound `Z` on the body-frame acceleration of a ball relative to
-    /// its quad over the last step `[0, h]` (module documentation,
-    /// "Tunnelling and the first contact"), for a quad–ball pair; `None`
-    /// for the other pairs (or a non-finite bound).
+    /// The second-order bound of a quad–ball pair over the last step `[0,
+    /// h]` (module documentation, "Tunnelling and the first contact");
+    /// `None` for the other pairs (or a non-finite bound). Out of line: the
+    /// search needs it only where the first-order bound falls short.
     #[inline(never)]
-    fn curvature(&self, pair: Pair, h: f64) -> Option<f64> {
+    fn curvature(&self, pair: Pair, h: f64) -> Option<Curvature> {
         let Pair::QuadBall { quad, ball } = pair else {
             return None;
         };
@@ -1427,17 +1466,34 @@ impl<'m> Simulator<'m> {
             self.thrust[quad],
         );
         let (sigma, alpha) = (u.sigma.abs(), u.alpha.abs());
+        // θ̇ is linear in time over the step.
+        let w = q[5].abs().max((q[5] + u.alpha * h).abs());
+        // The quadrature error of the flight over any part of the step:
+        // Gauss–Legendre's `τ⁷ / 2016000` times the sixth derivative of the
+        // integrand, per component (hence √2), with the derivatives of
+        // `e^{iθ(s)}` bounded from the Taylor series of `e^{i(θ̇ t + α t²/2)}`.
+        let hb = 0.5 * alpha;
+        let (w2, w3) = (w * w, w * w * w);
+        let g5 = w2 * w3 + 20.0 * w3 * hb + 60.0 * w * hb * hb;
+        let g6 = w3 * w3 + 30.0 * w2 * w2 * hb + 180.0 * w2 * hb * hb + 120.0 * hb * hb * hb;
+        let h7 = h * h * h * h * h * h * h;
+        let scale = std::f64::consts::SQRT_2 * sigma * h7 / 2_016_000.0;
+        let (err_v, err_p) = (scale * g6, scale * (h * g6 + 6.0 * g5));
         // |r|, |ṙ| of the centres at the step's start, then their bounds
-        // over the step (`|r̈| = σ`).
+        // over the step (`|r̈| = σ`), for trajectories from the computed
+        // states too.
         let (rx, ry) = (b[0] - q[0], b[1] - q[1]);
         let (vx, vy) = (b[2] - q[3], b[3] - q[4]);
         let v0 = (vx * vx + vy * vy).sqrt();
-        let r = (rx * rx + ry * ry).sqrt() + h * (v0 + 0.5 * sigma * h);
-        let v = v0 + sigma * h;
-        // θ̇ is linear in time over the step.
-        let w = q[5].abs().max((q[5] + u.alpha * h).abs());
-        let z = sigma + 2.0 * w * v + (alpha + w * w) * r;
-        z.is_finite().then_some(z)
+        let r = (rx * rx + ry * ry).sqrt() + h * (v0 + 0.5 * sigma * h) + err_p + err_v * h;
+        let v = v0 + sigma * h + err_v;
+        let z = sigma + 2.0 * w * v + (alpha + w2) * r;
+        let c = Curvature {
+            z,
+            distance: 2.0 * err_p,
+            speed: err_v,
+        };
+        (z.is_finite() && c.distance.is_finite() && c.speed.is_finite()).then_some(c)
     }
 
     /// The full witness (distance and rate) of pair `k` at time `s` of the
@@ -2011,5 +2067,111 @@ fn witness(
                 rate: ball_derivative(&model.world, x)[1],
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{BallParams, QuadParams, World};
+    use nalgebra::{Vector4, Vector6};
+
+    /// Holds the same input on every quad.
+    struct Held(f64, f64);
+
+    impl Controller for Held {
+        fn control(&mut self, _t: f64, _s: &SceneState, inputs: &mut [QuadInput]) {
+            inputs
+                .iter_mut()
+                .for_each(|u| *u = QuadInput::new(self.0, self.1));
+        }
+    }
+
+    #[test]
+    fn the_second_order_bound_holds_on_the_dense_output() {
+        // Drawn quad–ball states, steps of 5 ms to 100 ms (control rates
+        // down to 10 Hz), spins up to 300 rad/s, held inputs from none to
+        // full differential thrust. From every probe of a grid over the
+        // step's dense output, the computed distance at every other grid
+        // point must be at least the bound `d − distance + (ḋ ∓ speed) τ −
+        // Z τ²/2` of `Simulator::curvature` (to rounding). Without the
+        // allowance for the quadrature error, long steps of fast-spinning
+        // quads broke it by up to 2e-4 m (review case).
+        let model = Model {
+            world: World::default(),
+            quads: vec![QuadParams::default()],
+            balls: vec![BallParams::default()],
+        };
+        let inputs = [(0.0, 0.0), (2.4, 2.4), (6.0, 6.0), (6.0, 0.0), (3.0, 1.8)];
+        let mut seed = 31u64;
+        let mut uniform = move || {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut checked, mut used) = (0usize, 0usize);
+        for n in 0..400 {
+            let h = [0.005, 0.02, 0.05, 0.1][n % 4];
+            let spin = [0.0, 30.0, 100.0, 300.0][(n / 4) % 4] * (2.0 * uniform() - 1.0);
+            let angle = std::f64::consts::TAU * uniform();
+            let reach = 0.1 + 0.3 * uniform();
+            let quad = Vector6::new(
+                0.0,
+                1.0,
+                uniform() - 0.5,
+                4.0 * uniform() - 2.0,
+                4.0 * uniform() - 2.0,
+                spin,
+            );
+            let (speed, heading) = (12.0 * uniform(), std::f64::consts::TAU * uniform());
+            let ball = Vector4::new(
+                reach * angle.cos(),
+                1.0 + reach * angle.sin(),
+                speed * heading.cos(),
+                speed * heading.sin(),
+            );
+            let start = SceneState {
+                quads: vec![quad],
+                balls: vec![ball],
+            };
+            if !geometry::overlaps(&model, &start).is_empty() {
+                continue;
+            }
+            let mut sim = Simulator::new(&model, start, 1.0 / h, SimSettings::default())
+                .expect("valid settings");
+            let (u1, u2) = inputs[n % inputs.len()];
+            sim.sample(&mut Held(u1, u2)).expect("finite inputs");
+            let pair = Pair::QuadBall { quad: 0, ball: 0 };
+            assert_eq!(sim.slots[0].pair, pair);
+            let Some(c) = sim.curvature(pair, h) else {
+                continue;
+            };
+            // From probes across the step, to points at geometrically
+            // spaced offsets (h down to 1e-6 h) on either side.
+            for i in 0..=100 {
+                let s = h * f64::from(i) / 100.0;
+                let w = sim.dense_witness(0, s);
+                for k in 0..=24 {
+                    let tau = h * 10f64.powf(-f64::from(k) / 4.0);
+                    for (s2, rate) in [(s + tau, w.rate), (s - tau, -w.rate)] {
+                        if !(0.0..=h).contains(&s2) {
+                            continue;
+                        }
+                        let d2 = sim.dense_witness(0, s2).distance;
+                        let bound = w.distance - c.distance + (rate - c.speed) * tau
+                            - 0.5 * c.z * tau * tau;
+                        assert!(
+                            d2 >= bound - 1e-12,
+                            "case {n}: h {h}, spin {spin}, from s {s} to {s2}: {d2} < {bound} ({c:?})"
+                        );
+                        checked += 1;
+                    }
+                }
+            }
+            used += usize::from(c.distance < 1e-6);
+        }
+        assert!(checked > 500_000, "{checked} checks");
+        assert!(used > 100, "only {used} cases with a useful allowance");
     }
 }

@@ -829,6 +829,75 @@ fn random_scenes_on_turning_quads_match_fine_steps() {
 }
 
 #[test]
+fn a_pair_just_reset_within_the_root_band_is_searched_from_where_it_opens() {
+    // Balls nearly at rest on a quad that turns: after a reset a pair can
+    // sit inside the root finder's band (0 < d ≤ 1e-12 m), opening. The
+    // graze shortcut once bracketed it from there, the root finder took a
+    // point 1e-16 s on, no reset followed (the pair opens), and 1000 such
+    // crossings ended the run as Zeno-like. (Review cases, found by
+    // drawing scenes: the first at the default 200 Hz, the second at
+    // 10 Hz; the fine runs reach the end.)
+    let mut m = model(1, 3);
+    let start = SceneState {
+        quads: vec![Vector6::new(
+            0.0,
+            2.0,
+            -0.138_898_588_897_362_17,
+            0.0,
+            0.0,
+            74.730_395_763_468_5,
+        )],
+        balls: vec![
+            Vector4::new(0.011_055_269_118_238_516, 2.074_184_521_272_006_7, 0.0, 0.0),
+            Vector4::new(-0.260_998_326_450_027_3, 2.106_442_034_740_534, 0.0, 0.0),
+            Vector4::new(
+                -0.154_199_476_960_784_04,
+                2.097_289_118_521_499,
+                -0.000_873_225_002_190_363_3,
+                -0.000_487_317_243_230_362_25,
+            ),
+        ],
+    };
+    let (status, one) = run_substeps(&m, &start, 0.1, 1, &mut Thrusts(0.0, 0.0));
+    assert_eq!(status, SimStatus::ReachedEnd, "{:?}", one.events.len());
+    let fine = run_fine(&m, &start, 0.1, &mut Thrusts(0.0, 0.0));
+    assert!(one.events.len() > 100, "{} events", one.events.len());
+    assert_events_match(&one.events, &fine.events, 1e-8, 1e-11, "200 Hz");
+
+    m.balls.truncate(1);
+    let start = SceneState {
+        quads: vec![Vector6::new(
+            0.0,
+            2.0,
+            0.327_323_374_243_262_1,
+            0.0,
+            0.0,
+            0.0,
+        )],
+        balls: vec![Vector4::new(
+            0.194_531_797_655_762_3,
+            2.145_317_942_603_159_4,
+            0.0,
+            0.0,
+        )],
+    };
+    let run = |substeps| {
+        let settings = SimSettings {
+            sim_substeps: substeps,
+            ..SimSettings::default()
+        };
+        let mut sim = Simulator::new(&m, start.clone(), 10.0, settings).expect("valid settings");
+        let status = sim.advance_to(0.1, &mut Thrusts(6.0, 0.0));
+        (status, sim.into_log().events)
+    };
+    let ((status, one), (fine_status, fine)) = (run(1), run(64));
+    assert_eq!(fine_status, SimStatus::ReachedEnd);
+    assert_eq!(status, SimStatus::ReachedEnd, "{} events", one.len());
+    assert!(one.len() > 10, "{} events", one.len());
+    assert_eq!(one.len(), fine.len());
+}
+
+#[test]
 fn balls_carried_on_a_quad_at_full_thrust_rebounce_as_fine_steps_say() {
     // A ball dropped from a few µm onto a quad accelerating up at full
     // thrust is hit again every 1–2 ms, several times within one 5 ms step,
