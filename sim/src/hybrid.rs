@@ -1,7 +1,9 @@
 //! The hybrid integrator: continuous flight, witness functions, impact resets.
 //!
-//! Inputs are held over each control period (`1 / control_rate`), by
-//! default one step (`sim_substeps` divides it); over a step a quad flies
+//! Inputs are held over each control period (`1 / control_rate`), one
+//! step at 200 Hz by default (`sim_substeps` divides the period, and so
+//! does a period longer than `sim_max_step`, 5 ms, into steps of at most
+//! that); over a step a quad flies
 //! with its attitude exact and its centre by three-point Gauss–Legendre
 //! quadrature ([`crate::flight`], order 6: more accurate at one 5 ms step
 //! than classical RK4 at two), and a ball exactly (ballistic flight is a
@@ -179,7 +181,7 @@
 //! states strayed 2e-4 m below the bound without it). The first-order bound holds up to the same
 //! error, which its margin and `|θ̇| ρ` terms absorb at 5 ms (5e-12 m at
 //! 100 rad/s and full thrust, 2.6e-10 m at 200 rad/s); for control rates
-//! far below 200 Hz, `sim_substeps` keeps the steps short.
+//! far below 200 Hz, `sim_max_step` keeps the steps at 5 ms.
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
@@ -199,9 +201,14 @@ use std::fmt;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimSettings {
-    /// Integration steps per control period (default 1: one order-6 flight,
-    /// [`crate::flight`], per period).
+    /// Integration steps per control period at least (default 1: one
+    /// order-6 flight, [`crate::flight`], per period).
     pub sim_substeps: usize,
+    /// Longest integration step, s (default 0.005, the period at 200 Hz): a
+    /// longer control period is split into as many equal steps as this
+    /// needs, so the flight's accuracy does not depend on the control rate
+    /// (as Drake's `set_maximum_step_size`).
+    pub sim_max_step: f64,
     /// Event isolation tolerance in time, s (default 1e-9).
     pub sim_event_time_tol: f64,
     /// Event isolation tolerance in distance, m (default 1e-9).
@@ -220,6 +227,7 @@ impl Default for SimSettings {
     fn default() -> Self {
         Self {
             sim_substeps: 1,
+            sim_max_step: 0.005,
             sim_event_time_tol: 1e-9,
             sim_event_distance_tol: 1e-9,
             sim_max_events: 10_000,
@@ -270,6 +278,13 @@ impl SimSettings {
         };
         if self.sim_substeps == 0 || self.sim_substeps > 10_000 {
             return bad("sim_substeps", self.sim_substeps.to_string(), "1 to 10000");
+        }
+        if !(self.sim_max_step >= 1e-6 && self.sim_max_step <= 1.0) {
+            return bad(
+                "sim_max_step",
+                self.sim_max_step.to_string(),
+                "in [1e-6, 1] s",
+            );
         }
         if !(self.sim_event_time_tol > 0.0 && self.sim_event_time_tol < 1e-3) {
             return bad(
@@ -864,7 +879,13 @@ impl<'m> Simulator<'m> {
             ..SimLog::default()
         };
         let axes: Vec<Axes> = start.quads.iter().map(|x| quad_axes(x[2])).collect();
-        let h_nominal = 1.0 / control_rate / settings.sim_substeps as f64;
+        // Equal steps, at least `sim_substeps` and none over `sim_max_step`
+        // (a period within rounding of a multiple of it is that multiple).
+        let period = 1.0 / control_rate;
+        let steps = (period / settings.sim_max_step * (1.0 - 1e-12))
+            .ceil()
+            .max(settings.sim_substeps as f64);
+        let h_nominal = period / steps;
         let slots = pairs
             .iter()
             .zip(&accel)

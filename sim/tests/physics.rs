@@ -881,9 +881,11 @@ fn a_pair_just_reset_within_the_root_band_is_searched_from_where_it_opens() {
             0.0,
         )],
     };
+    // One 100 ms step per period (`sim_max_step` would split it).
     let run = |substeps| {
         let settings = SimSettings {
             sim_substeps: substeps,
+            sim_max_step: 0.1,
             ..SimSettings::default()
         };
         let mut sim = Simulator::new(&m, start.clone(), 10.0, settings).expect("valid settings");
@@ -895,6 +897,92 @@ fn a_pair_just_reset_within_the_root_band_is_searched_from_where_it_opens() {
     assert_eq!(status, SimStatus::ReachedEnd, "{} events", one.len());
     assert!(one.len() > 10, "{} events", one.len());
     assert_eq!(one.len(), fine.len());
+}
+
+#[test]
+fn slow_control_rates_step_at_the_longest_step_allowed() {
+    // A ball bouncing on a quad spun up by a held differential input: the
+    // same input held at 10 Hz and at 200 Hz is the same physics, and with
+    // `sim_max_step` (5 ms) both runs take the same 5 ms steps, so they
+    // must make the same events. With one 100 ms step per 10 Hz period the
+    // flight is that much coarser.
+    let m = model(1, 1);
+    let top = 1.0 + m.quads[0].half_height + m.balls[0].radius;
+    let start = SceneState {
+        quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0)],
+        balls: vec![Vector4::new(0.05, top + 0.01, 0.0, 0.0)],
+    };
+    let run = |rate: f64, max_step: f64| {
+        let settings = SimSettings {
+            sim_max_step: max_step,
+            ..SimSettings::default()
+        };
+        let mut sim = Simulator::new(&m, start.clone(), rate, settings).expect("valid settings");
+        let status = sim.advance_to(0.3, &mut Thrusts(3.0, 2.0));
+        assert_eq!(status, SimStatus::ReachedEnd);
+        (sim.log().events.clone(), sim.state().clone())
+    };
+    let (fast, end_fast) = run(200.0, 0.005);
+    let (slow, end_slow) = run(10.0, 0.005);
+    assert!(fast.len() >= 3, "{} events", fast.len());
+    assert_events_match(&slow, &fast, 1e-12, 1e-11, "10 Hz against 200 Hz");
+    let gap = (end_slow.quads[0] - end_fast.quads[0]).norm();
+    assert!(gap <= 1e-9, "final quad states {gap} apart");
+    let (_, end_long) = run(10.0, 0.1);
+    let gap = (end_long.quads[0] - end_fast.quads[0]).norm();
+    assert!(gap > 1e-6, "100 ms steps only {gap} off");
+}
+
+#[test]
+fn settings_out_of_range_are_refused() {
+    let m = model(1, 1);
+    let start = SceneState {
+        quads: vec![Vector6::new(0.0, 1.0, 0.0, 0.0, 0.0, 0.0)],
+        balls: vec![Vector4::new(0.0, 2.0, 0.0, 0.0)],
+    };
+    for (settings, name) in [
+        (
+            SimSettings {
+                sim_max_step: 0.0,
+                ..SimSettings::default()
+            },
+            "sim_max_step",
+        ),
+        (
+            SimSettings {
+                sim_max_step: f64::NAN,
+                ..SimSettings::default()
+            },
+            "sim_max_step",
+        ),
+        (
+            SimSettings {
+                sim_max_step: 2.0,
+                ..SimSettings::default()
+            },
+            "sim_max_step",
+        ),
+        (
+            SimSettings {
+                sim_substeps: 0,
+                ..SimSettings::default()
+            },
+            "sim_substeps",
+        ),
+        (
+            SimSettings {
+                sim_event_time_tol: -1.0,
+                ..SimSettings::default()
+            },
+            "sim_event_time_tol",
+        ),
+    ] {
+        match Simulator::new(&m, start.clone(), 200.0, settings) {
+            Err(sim::hybrid::SimError::InvalidSetting { name: got, .. }) => assert_eq!(got, name),
+            Err(e) => panic!("{name}: {e}"),
+            Ok(_) => panic!("{name}: accepted"),
+        }
+    }
 }
 
 #[test]
