@@ -164,9 +164,12 @@
 //! reset) is searched from its first probe at `sim_event_time_tol · 2ⁿ`
 //! that is apart, so a ball hit again within the step is found. Crossings
 //! that make neither progress nor an event 1000 times in a row end the run
-//! as Zeno-like. A pair that comes to rest in lasting contact (a Zeno
-//! cascade with `e < 1`) is beyond an impact model: its contact is then
-//! found late.
+//! as Zeno-like. A ball that comes to rest on its quad (the end of a Zeno
+//! cascade with `e < 1`: its rebounds no longer take it out of the root
+//! band) is beyond an impact model: when a ball touching its quad at a
+//! step's start is found deeper than `sim_event_distance_tol` inside it
+//! without having got apart, the run ends there
+//! ([`Termination::Resting`]) rather than letting it sink.
 //!
 //! Each probe's state is its own quadrature from the step's start, so the
 //! computed states are not exactly one trajectory. The second-order bound
@@ -395,6 +398,15 @@ pub enum Termination {
     },
     /// More events than `sim_max_events`.
     TooManyEvents,
+    /// A ball came to rest on a quad: touching it, it sinks into it
+    /// without ever getting apart (the end of a Zeno cascade of impacts
+    /// with `e < 1`), which an impact model cannot carry on from.
+    Resting {
+        /// The quad.
+        quad: usize,
+        /// The ball.
+        ball: usize,
+    },
 }
 
 impl fmt::Display for Termination {
@@ -409,6 +421,11 @@ impl fmt::Display for Termination {
                 )
             }
             Termination::TooManyEvents => write!(f, "too many events (Zeno-like behaviour)"),
+            Termination::Resting { quad, ball } => write!(
+                f,
+                "ball {ball} came to rest on quad {quad} (the end of a Zeno cascade of impacts; \
+                 resting contact is beyond the impact model)"
+            ),
         }
     }
 }
@@ -702,6 +719,10 @@ enum Search {
     Bracket(Probe, f64),
     /// Checked up to this time only.
     Cut(f64),
+    /// A ball touching its quad at the start (within the root band) is
+    /// deeper than `sim_event_distance_tol` inside it at this time without
+    /// having got apart: it has come to rest on the quad.
+    Sinking(f64),
 }
 
 /// The earliest thing in a step: a contact of a pair to isolate and
@@ -710,6 +731,8 @@ enum Search {
 struct Crossing {
     t: f64,
     pair: Option<usize>,
+    /// The pair has come to rest ([`Search::Sinking`]): the run ends.
+    resting: bool,
 }
 
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
@@ -1100,7 +1123,18 @@ impl<'m> Simulator<'m> {
                         self.t = target;
                     }
                 }
-                Some(Crossing { t: s, pair }) => {
+                Some(Crossing {
+                    pair: Some(k),
+                    resting: true,
+                    ..
+                }) => {
+                    // The run ends where the ball still touched its quad.
+                    return match self.slots[k].pair {
+                        Pair::QuadBall { quad, ball } => Err(Termination::Resting { quad, ball }),
+                        _ => Err(Termination::TooManyEvents),
+                    };
+                }
+                Some(Crossing { t: s, pair, .. }) => {
                     let stepped = self.next_id;
                     self.step_into_next(s);
                     self.accept_next();
@@ -1344,7 +1378,20 @@ impl<'m> Simulator<'m> {
         };
         let (mut lo, mut hi, mut model) = match found {
             Search::Clear => return None,
-            Search::Cut(t) => return Some(Crossing { t, pair: None }),
+            Search::Sinking(t) => {
+                return Some(Crossing {
+                    t,
+                    pair: Some(k),
+                    resting: true,
+                })
+            }
+            Search::Cut(t) => {
+                return Some(Crossing {
+                    t,
+                    pair: None,
+                    resting: false,
+                })
+            }
             Search::Bracket(lo, hi) => {
                 // The Hermite model of the whole step seeds the root finder.
                 let whole = dip.is_none() && lo.s == 0.0 && hi == h;
@@ -1362,9 +1409,23 @@ impl<'m> Simulator<'m> {
                     return Some(Crossing {
                         t: s,
                         pair: Some(k),
+                        resting: false,
                     })
                 }
-                Search::Cut(t) => return Some(Crossing { t, pair: None }),
+                Search::Sinking(t) => {
+                    return Some(Crossing {
+                        t,
+                        pair: Some(k),
+                        resting: true,
+                    })
+                }
+                Search::Cut(t) => {
+                    return Some(Crossing {
+                        t,
+                        pair: None,
+                        resting: false,
+                    })
+                }
                 Search::Bracket(l, hh) => (lo, hi) = (l, hh),
             }
         }
@@ -1372,6 +1433,7 @@ impl<'m> Simulator<'m> {
         Some(Crossing {
             t: s,
             pair: Some(k),
+            resting: false,
         })
     }
 
@@ -1438,11 +1500,18 @@ impl<'m> Simulator<'m> {
                         fp.max(sp) + fq.max(sq) >= gap
                     })
         };
+        // A ball touching its quad that gets deeper than the tolerance
+        // inside it without getting apart has come to rest on it.
+        let rests = matches!(pair, Pair::QuadBall { .. });
+        let sinks = |p: &Probe, q: &Probe| rests && p.d <= eps && q.d < -tol;
         let mut stack: SmallVec<[(Probe, Probe); 32]> = smallvec![(p, q)];
         let mut probes = 0;
         while let Some((p, q)) = stack.pop() {
             if p.d > eps && q.d <= eps && (q_may_bracket || q.s < end) {
                 return Search::Bracket(p, q.s);
+            }
+            if sinks(&p, &q) && (q_may_bracket || q.s < end) {
+                return Search::Sinking(q.s);
             }
             if q.s - p.s <= width || clear(self, &p, &q) {
                 continue;
@@ -1461,6 +1530,9 @@ impl<'m> Simulator<'m> {
             let m = Probe::new(pair, s, &self.interp, &self.radius, &w);
             if m.d <= eps && p.d > eps {
                 return Search::Bracket(p, s);
+            }
+            if sinks(&p, &m) {
+                return Search::Sinking(s);
             }
             stack.push((m, q));
             if m.d > eps {

@@ -986,6 +986,59 @@ fn settings_out_of_range_are_refused() {
 }
 
 #[test]
+fn a_ball_coming_to_rest_on_its_quad_ends_the_run_without_sinking_into_it() {
+    // The benchmark scene with `e = 0.8`: each ball's bounces on its
+    // PD-held quad die out (a Zeno cascade) and the ball comes to rest.
+    // Impacts alone cannot carry it on: the balls used to sink up to
+    // 2.8 mm into their quads, with 586 resets found deep inside at the
+    // starts of control periods. The run must end as `Resting` where the
+    // cascade ends, as with 64 steps per period, with every event at the
+    // contact and no sample inside a quad.
+    let (mut m, start) = sim::bench::scene([0.0; 3]);
+    m.balls.iter_mut().for_each(|b| b.restitution = 0.8);
+    let run = |substeps| {
+        let settings = SimSettings {
+            sim_substeps: substeps,
+            ..SimSettings::default()
+        };
+        let mut hold = sim::bench::Hold::new(&m, &start);
+        run_settings(&m, &start, 3.0, settings, &mut hold)
+    };
+    let ((status, log), (fine_status, _)) = (run(1), run(64));
+    let ended = |status: &SimStatus| match status {
+        SimStatus::Terminated {
+            t,
+            reason: Termination::Resting { quad, ball },
+        } => (*t, *quad, *ball),
+        other => panic!("not resting: {other:?}"),
+    };
+    let ((t, quad, ball), (t_fine, quad_fine, ball_fine)) = (ended(&status), ended(&fine_status));
+    assert_eq!((quad, ball), (quad_fine, ball_fine));
+    assert!(
+        (t - t_fine).abs() <= 1e-3,
+        "at {t} s, fine steps at {t_fine} s"
+    );
+    assert!(log.events.len() > 20, "{} events", log.events.len());
+    for e in &log.events {
+        assert!(
+            e.distance.abs() <= 1e-11,
+            "an event at distance {}",
+            e.distance
+        );
+    }
+    for (k, _) in log.t.iter().enumerate() {
+        for (i, xs) in log.quads.iter().enumerate() {
+            let c = geometry::quad_ball(&m.quads[i], &xs[k], &m.balls[i], &log.balls[i][k]);
+            assert!(
+                c.distance >= -1e-11,
+                "ball {i} {} m inside its quad",
+                -c.distance
+            );
+        }
+    }
+}
+
+#[test]
 fn balls_carried_on_a_quad_at_full_thrust_rebounce_as_fine_steps_say() {
     // A ball dropped from a few µm onto a quad accelerating up at full
     // thrust is hit again every 1–2 ms, several times within one 5 ms step,
