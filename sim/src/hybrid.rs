@@ -735,6 +735,35 @@ struct Crossing {
     resting: bool,
 }
 
+impl Crossing {
+    /// A contact of pair `k` at `t`.
+    fn contact(t: f64, k: usize) -> Self {
+        Crossing {
+            t,
+            pair: Some(k),
+            resting: false,
+        }
+    }
+
+    /// A time to cut the step at.
+    fn cut(t: f64) -> Self {
+        Crossing {
+            t,
+            pair: None,
+            resting: false,
+        }
+    }
+
+    /// Pair `k` found resting at `t`.
+    fn resting(t: f64, k: usize) -> Self {
+        Crossing {
+            t,
+            pair: Some(k),
+            resting: true,
+        }
+    }
+}
+
 /// Margin of the time-of-impact bound above `sim_event_distance_tol`, m: it
 /// absorbs the rounding of the states and of the bound itself.
 const SKIP_MARGIN: f64 = 1e-6;
@@ -1378,20 +1407,8 @@ impl<'m> Simulator<'m> {
         };
         let (mut lo, mut hi, mut model) = match found {
             Search::Clear => return None,
-            Search::Sinking(t) => {
-                return Some(Crossing {
-                    t,
-                    pair: Some(k),
-                    resting: true,
-                })
-            }
-            Search::Cut(t) => {
-                return Some(Crossing {
-                    t,
-                    pair: None,
-                    resting: false,
-                })
-            }
+            Search::Sinking(t) => return Some(Crossing::resting(t, k)),
+            Search::Cut(t) => return Some(Crossing::cut(t)),
             Search::Bracket(lo, hi) => {
                 // The Hermite model of the whole step seeds the root finder.
                 let whole = dip.is_none() && lo.s == 0.0 && hi == h;
@@ -1405,36 +1422,14 @@ impl<'m> Simulator<'m> {
             let w = self.dense_witness(k, s);
             let at = Probe::new(pair, s, &self.interp, &self.radius, &w);
             match self.search(k, lo, at, false, h) {
-                Search::Clear => {
-                    return Some(Crossing {
-                        t: s,
-                        pair: Some(k),
-                        resting: false,
-                    })
-                }
-                Search::Sinking(t) => {
-                    return Some(Crossing {
-                        t,
-                        pair: Some(k),
-                        resting: true,
-                    })
-                }
-                Search::Cut(t) => {
-                    return Some(Crossing {
-                        t,
-                        pair: None,
-                        resting: false,
-                    })
-                }
+                Search::Clear => return Some(Crossing::contact(s, k)),
+                Search::Sinking(t) => return Some(Crossing::resting(t, k)),
+                Search::Cut(t) => return Some(Crossing::cut(t)),
                 Search::Bracket(l, hh) => (lo, hi) = (l, hh),
             }
         }
         let s = self.isolate(k, (lo.s, lo.d), hi, h, None);
-        Some(Crossing {
-            t: s,
-            pair: Some(k),
-            resting: false,
-        })
+        Some(Crossing::contact(s, k))
     }
 
     /// The start probe of a step's search: `p0` itself, or, for a pair
