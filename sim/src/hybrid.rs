@@ -720,9 +720,9 @@ enum Search {
     /// Checked up to this time only.
     Cut(f64),
     /// A ball touching its quad at the start (within the root band) is
-    /// deeper than `sim_event_distance_tol` inside it at this time without
-    /// having got apart: it has come to rest on the quad.
-    Sinking(f64),
+    /// later deeper than `sim_event_distance_tol` inside it without having
+    /// got apart: it has come to rest on the quad (from the step's start).
+    Sinking,
 }
 
 /// The earliest thing in a step: a contact of a pair to isolate and
@@ -754,10 +754,12 @@ impl Crossing {
         }
     }
 
-    /// Pair `k` found resting at `t`.
-    fn resting(t: f64, k: usize) -> Self {
+    /// Pair `k` found resting from the step's start on: it comes before
+    /// anything else in the step (another pair's contact later in the
+    /// step would otherwise step the resting ball into its quad).
+    fn resting(k: usize) -> Self {
         Crossing {
-            t,
+            t: 0.0,
             pair: Some(k),
             resting: true,
         }
@@ -1407,7 +1409,7 @@ impl<'m> Simulator<'m> {
         };
         let (mut lo, mut hi, mut model) = match found {
             Search::Clear => return None,
-            Search::Sinking(t) => return Some(Crossing::resting(t, k)),
+            Search::Sinking => return Some(Crossing::resting(k)),
             Search::Cut(t) => return Some(Crossing::cut(t)),
             Search::Bracket(lo, hi) => {
                 // The Hermite model of the whole step seeds the root finder.
@@ -1423,7 +1425,7 @@ impl<'m> Simulator<'m> {
             let at = Probe::new(pair, s, &self.interp, &self.radius, &w);
             match self.search(k, lo, at, false, h) {
                 Search::Clear => return Some(Crossing::contact(s, k)),
-                Search::Sinking(t) => return Some(Crossing::resting(t, k)),
+                Search::Sinking => return Some(Crossing::resting(k)),
                 Search::Cut(t) => return Some(Crossing::cut(t)),
                 Search::Bracket(l, hh) => (lo, hi) = (l, hh),
             }
@@ -1506,7 +1508,7 @@ impl<'m> Simulator<'m> {
                 return Search::Bracket(p, q.s);
             }
             if sinks(&p, &q) && (q_may_bracket || q.s < end) {
-                return Search::Sinking(q.s);
+                return Search::Sinking;
             }
             if q.s - p.s <= width || clear(self, &p, &q) {
                 continue;
@@ -1527,7 +1529,7 @@ impl<'m> Simulator<'m> {
                 return Search::Bracket(p, s);
             }
             if sinks(&p, &m) {
-                return Search::Sinking(s);
+                return Search::Sinking;
             }
             stack.push((m, q));
             if m.d > eps {

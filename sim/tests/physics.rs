@@ -1039,6 +1039,72 @@ fn a_ball_coming_to_rest_on_its_quad_ends_the_run_without_sinking_into_it() {
 }
 
 #[test]
+fn a_resting_ball_ends_the_run_before_another_balls_contact_in_its_step() {
+    // Ball 0 comes to rest on the quad (e = 0.5) and ball 1 hits the quad
+    // later in the same step. The resting ball once lost to that contact:
+    // the step was advanced to it with ball 0 already sinking, and it was
+    // reset 46 µm inside the quad before the run ended. (Review case, at
+    // 300 Hz with full thrust held.)
+    let mut m = model(1, 2);
+    m.balls.iter_mut().for_each(|b| b.restitution = 0.5);
+    let start = SceneState {
+        quads: vec![Vector6::new(
+            0.0,
+            1.0,
+            0.392_014_204_434_615_65,
+            -0.097_641_463_843_509_44,
+            -0.146_902_047_996_611_94,
+            0.0,
+        )],
+        balls: vec![
+            Vector4::new(
+                -0.078_391_509_036_818_78,
+                1.056_976_431_737_706_2,
+                -0.097_640_506_912_672_23,
+                -0.146_902_344_825_007_05,
+            ),
+            Vector4::new(
+                -0.056_267_743_980_109_28,
+                1.180_122_552_516_827_5,
+                -0.098_001_821_243_386_13,
+                -0.147_834_861_537_959_02,
+            ),
+        ],
+    };
+    let run = |settings: SimSettings| {
+        let mut sim = Simulator::new(&m, start.clone(), 300.0, settings).expect("valid settings");
+        let status = sim.advance_to(0.25, &mut Thrusts(6.0, 6.0));
+        (status, sim.into_log().events)
+    };
+    let (status, events) = run(SimSettings::default());
+    let fine = SimSettings {
+        sim_substeps: 64,
+        sim_broad_phase: false,
+        ..SimSettings::default()
+    };
+    let (fine_status, _) = run(fine);
+    let ended = |status: &SimStatus| match status {
+        SimStatus::Terminated {
+            t,
+            reason: Termination::Resting { quad: 0, ball: 0 },
+        } => *t,
+        other => panic!("not ball 0 resting: {other:?}"),
+    };
+    let (t, t_fine) = (ended(&status), ended(&fine_status));
+    assert!(
+        (t - t_fine).abs() <= 1e-5,
+        "at {t} s, fine steps at {t_fine} s"
+    );
+    for e in &events {
+        assert!(
+            e.distance.abs() <= 1e-11,
+            "an event at distance {}",
+            e.distance
+        );
+    }
+}
+
+#[test]
 fn balls_carried_on_a_quad_at_full_thrust_rebounce_as_fine_steps_say() {
     // A ball dropped from a few µm onto a quad accelerating up at full
     // thrust is hit again every 1–2 ms, several times within one 5 ms step,
