@@ -131,7 +131,24 @@
 //! reset and opening, a root seen from after it, or one about to touch).
 //! Between two probes whose spans cover the interval it is clear;
 //! otherwise it is halved at a new probe, earliest half first, down to
-//! `sim_event_time_tol`.
+//! `sim_event_time_tol`. The first probe with `d ≤ 0` after one with
+//! `d > 0` brackets the contact for the root finder (with both touching,
+//! the part between is the contact already being resolved). The root found
+//! is then checked to be the first: the part before it is searched again.
+//! A search that runs out of its 64 probes cuts the step where it got to
+//! (everything before is checked) and the next step searches on from there,
+//! so nothing is ever taken as clear without a proof. "Positive" means
+//! above the band of `1e-3 sim_event_distance_tol` in which the root finder
+//! accepts a point as the root; a pair touching within it and opening (just
+//! reset) is searched from its first probe at `sim_event_time_tol · 2ⁿ`
+//! that is apart, so a ball hit again within the step is found. Crossings
+//! that make neither progress nor an event 1000 times in a row end the run
+//! as Zeno-like. A ball that comes to rest on its quad (the end of a Zeno
+//! cascade with `e < 1`: its rebounds no longer take it out of the root
+//! band) is beyond an impact model: when a ball touching its quad at a
+//! step's start is found deeper than `sim_event_distance_tol` inside it
+//! without having got apart, the run ends there
+//! ([`Termination::Resting`]) rather than letting it sink.
 //!
 //! Inside a step a quad–ball pair has a second, sharper bound, used where
 //! the first falls short. In the quad's body frame the ball's centre is
@@ -152,24 +169,7 @@
 //! the closing speed and the worst-case rotation `r T_max ρ / I` to `A`:
 //! for a slow contact on a turning quad (a ball meeting it at cm/s, the
 //! quad turning at 1 rad/s or more) the search then needs a handful of
-//! probes rather than running out of them. The first probe with `d ≤ 0` after one with
-//! `d > 0` brackets the contact for the root finder (with both touching,
-//! the part between is the contact already being resolved). The root found
-//! is then checked to be the first: the part before it is searched again.
-//! A search that runs out of its 64 probes cuts the step where it got to
-//! (everything before is checked) and the next step searches on from there,
-//! so nothing is ever taken as clear without a proof. "Positive" means
-//! above the band of `1e-3 sim_event_distance_tol` in which the root finder
-//! accepts a point as the root; a pair touching within it and opening (just
-//! reset) is searched from its first probe at `sim_event_time_tol · 2ⁿ`
-//! that is apart, so a ball hit again within the step is found. Crossings
-//! that make neither progress nor an event 1000 times in a row end the run
-//! as Zeno-like. A ball that comes to rest on its quad (the end of a Zeno
-//! cascade with `e < 1`: its rebounds no longer take it out of the root
-//! band) is beyond an impact model: when a ball touching its quad at a
-//! step's start is found deeper than `sim_event_distance_tol` inside it
-//! without having got apart, the run ends there
-//! ([`Termination::Resting`]) rather than letting it sink.
+//! probes rather than running out of them.
 //!
 //! Each probe's state is its own quadrature from the step's start, so the
 //! computed states are not exactly one trajectory. The second-order bound
@@ -181,10 +181,11 @@
 //! `|α|`): negligible at 5 ms (3e-21 m near hover, 1e-17 m at 5 rad/s),
 //! and large enough to switch the bound off for long steps of
 //! fast-spinning quads (0.6 m at 100 ms and 170 rad/s, where the computed
-//! states strayed 2e-4 m below the bound without it). The first-order bound holds up to the same
-//! error, which its margin and `|θ̇| ρ` terms absorb at 5 ms (5e-12 m at
-//! 100 rad/s and full thrust, 2.6e-10 m at 200 rad/s); for control rates
-//! far below 200 Hz, `sim_max_step` keeps the steps at 5 ms.
+//! states strayed 2e-4 m below the bound without it). The first-order
+//! bound holds up to the same error, which its margin and `|θ̇| ρ`
+//! terms absorb at 5 ms (5e-12 m at 100 rad/s and full thrust, 2.6e-10 m
+//! at 200 rad/s); for control rates far below 200 Hz, `sim_max_step`
+//! keeps the steps at 5 ms.
 //!
 //! A ground contact or a quad–quad contact ends the run as a failure
 //! ([`SimStatus::Terminated`]); the run otherwise reaches its end
@@ -722,46 +723,29 @@ enum Search {
     /// A ball touching its quad at the start (within the root band) is
     /// later deeper than `sim_event_distance_tol` inside it without having
     /// got apart: it has come to rest on the quad (from the step's start).
-    Sinking,
+    Sinking { quad: usize, ball: usize },
 }
 
-/// The earliest thing in a step: a contact of a pair to isolate and
-/// resolve, or (`pair` none) a time to cut the step at and look again.
+/// The earliest thing in a step.
 #[derive(Debug, Clone, Copy)]
-struct Crossing {
-    t: f64,
-    pair: Option<usize>,
-    /// The pair has come to rest ([`Search::Sinking`]): the run ends.
-    resting: bool,
+enum Crossing {
+    /// A contact of pair `pair` at time `t` of the step, to resolve.
+    Contact { t: f64, pair: usize },
+    /// A time to cut the step at and look again.
+    Cut(f64),
+    /// A ball found resting on its quad from the step's start on
+    /// ([`Search::Sinking`]): the run ends.
+    Resting { quad: usize, ball: usize },
 }
 
 impl Crossing {
-    /// A contact of pair `k` at `t`.
-    fn contact(t: f64, k: usize) -> Self {
-        Crossing {
-            t,
-            pair: Some(k),
-            resting: false,
-        }
-    }
-
-    /// A time to cut the step at.
-    fn cut(t: f64) -> Self {
-        Crossing {
-            t,
-            pair: None,
-            resting: false,
-        }
-    }
-
-    /// Pair `k` found resting from the step's start on: it comes before
-    /// anything else in the step (another pair's contact later in the
-    /// step would otherwise step the resting ball into its quad).
-    fn resting(k: usize) -> Self {
-        Crossing {
-            t: 0.0,
-            pair: Some(k),
-            resting: true,
+    /// Its time in the step: a resting ball comes before anything else
+    /// (another pair's contact later in the step would otherwise step the
+    /// resting ball into its quad).
+    fn t(&self) -> f64 {
+        match *self {
+            Crossing::Contact { t, .. } | Crossing::Cut(t) => t,
+            Crossing::Resting { .. } => 0.0,
         }
     }
 }
@@ -1154,18 +1138,15 @@ impl<'m> Simulator<'m> {
                         self.t = target;
                     }
                 }
-                Some(Crossing {
-                    pair: Some(k),
-                    resting: true,
-                    ..
-                }) => {
-                    // The run ends where the ball still touched its quad.
-                    return match self.slots[k].pair {
-                        Pair::QuadBall { quad, ball } => Err(Termination::Resting { quad, ball }),
-                        _ => Err(Termination::TooManyEvents),
+                Some(found) => {
+                    let (s, pair) = match found {
+                        Crossing::Contact { t, pair } => (t, Some(pair)),
+                        Crossing::Cut(t) => (t, None),
+                        // The run ends where the ball still touched its quad.
+                        Crossing::Resting { quad, ball } => {
+                            return Err(Termination::Resting { quad, ball })
+                        }
                     };
-                }
-                Some(Crossing { t: s, pair, .. }) => {
                     let stepped = self.next_id;
                     self.step_into_next(s);
                     self.accept_next();
@@ -1366,7 +1347,7 @@ impl<'m> Simulator<'m> {
             near |= w1.distance <= tol;
             let w0 = slot.cache[c0].w;
             if let Some(found) = self.crossing(k, w0, (w1, v), h) {
-                if best.is_none_or(|b| found.t < b.t) {
+                if best.is_none_or(|b| found.t() < b.t()) {
                     best = Some(found);
                 }
             }
@@ -1409,8 +1390,8 @@ impl<'m> Simulator<'m> {
         };
         let (mut lo, mut hi, mut model) = match found {
             Search::Clear => return None,
-            Search::Sinking => return Some(Crossing::resting(k)),
-            Search::Cut(t) => return Some(Crossing::cut(t)),
+            Search::Sinking { quad, ball } => return Some(Crossing::Resting { quad, ball }),
+            Search::Cut(t) => return Some(Crossing::Cut(t)),
             Search::Bracket(lo, hi) => {
                 // The Hermite model of the whole step seeds the root finder.
                 let whole = dip.is_none() && lo.s == 0.0 && hi == h;
@@ -1424,14 +1405,14 @@ impl<'m> Simulator<'m> {
             let w = self.dense_witness(k, s);
             let at = Probe::new(pair, s, &self.interp, &self.radius, &w);
             match self.search(k, lo, at, false, h) {
-                Search::Clear => return Some(Crossing::contact(s, k)),
-                Search::Sinking => return Some(Crossing::resting(k)),
-                Search::Cut(t) => return Some(Crossing::cut(t)),
+                Search::Clear => return Some(Crossing::Contact { t: s, pair: k }),
+                Search::Sinking { quad, ball } => return Some(Crossing::Resting { quad, ball }),
+                Search::Cut(t) => return Some(Crossing::Cut(t)),
                 Search::Bracket(l, hh) => (lo, hi) = (l, hh),
             }
         }
         let s = self.isolate(k, (lo.s, lo.d), hi, h, None);
-        Some(Crossing::contact(s, k))
+        Some(Crossing::Contact { t: s, pair: k })
     }
 
     /// The start probe of a step's search: `p0` itself, or, for a pair
@@ -1499,16 +1480,19 @@ impl<'m> Simulator<'m> {
         };
         // A ball touching its quad that gets deeper than the tolerance
         // inside it without getting apart has come to rest on it.
-        let rests = matches!(pair, Pair::QuadBall { .. });
-        let sinks = |p: &Probe, q: &Probe| rests && p.d <= eps && q.d < -tol;
+        let rests = match pair {
+            Pair::QuadBall { quad, ball } => Some(Search::Sinking { quad, ball }),
+            _ => None,
+        };
+        let sinks = |p: &Probe, q: &Probe| rests.filter(|_| p.d <= eps && q.d < -tol);
         let mut stack: SmallVec<[(Probe, Probe); 32]> = smallvec![(p, q)];
         let mut probes = 0;
         while let Some((p, q)) = stack.pop() {
             if p.d > eps && q.d <= eps && (q_may_bracket || q.s < end) {
                 return Search::Bracket(p, q.s);
             }
-            if sinks(&p, &q) && (q_may_bracket || q.s < end) {
-                return Search::Sinking;
+            if let Some(sinking) = sinks(&p, &q).filter(|_| q_may_bracket || q.s < end) {
+                return sinking;
             }
             if q.s - p.s <= width || clear(self, &p, &q) {
                 continue;
@@ -1528,8 +1512,8 @@ impl<'m> Simulator<'m> {
             if m.d <= eps && p.d > eps {
                 return Search::Bracket(p, s);
             }
-            if sinks(&p, &m) {
-                return Search::Sinking;
+            if let Some(sinking) = sinks(&p, &m) {
+                return sinking;
             }
             stack.push((m, q));
             if m.d > eps {

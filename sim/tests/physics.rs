@@ -985,6 +985,18 @@ fn settings_out_of_range_are_refused() {
     }
 }
 
+/// When and on which quad `(t, quad, ball)` a run ended as `Resting`
+/// (panics if it did not).
+fn resting_end(status: &SimStatus) -> (f64, usize, usize) {
+    match status {
+        SimStatus::Terminated {
+            t,
+            reason: Termination::Resting { quad, ball },
+        } => (*t, *quad, *ball),
+        other => panic!("not resting: {other:?}"),
+    }
+}
+
 #[test]
 fn a_ball_coming_to_rest_on_its_quad_ends_the_run_without_sinking_into_it() {
     // The benchmark scene with `e = 0.8`: each ball's bounces on its
@@ -1005,14 +1017,8 @@ fn a_ball_coming_to_rest_on_its_quad_ends_the_run_without_sinking_into_it() {
         run_settings(&m, &start, 3.0, settings, &mut hold)
     };
     let ((status, log), (fine_status, _)) = (run(1), run(64));
-    let ended = |status: &SimStatus| match status {
-        SimStatus::Terminated {
-            t,
-            reason: Termination::Resting { quad, ball },
-        } => (*t, *quad, *ball),
-        other => panic!("not resting: {other:?}"),
-    };
-    let ((t, quad, ball), (t_fine, quad_fine, ball_fine)) = (ended(&status), ended(&fine_status));
+    let ((t, quad, ball), (t_fine, quad_fine, ball_fine)) =
+        (resting_end(&status), resting_end(&fine_status));
     assert_eq!((quad, ball), (quad_fine, ball_fine));
     assert!(
         (t - t_fine).abs() <= 1e-3,
@@ -1083,14 +1089,8 @@ fn a_resting_ball_ends_the_run_before_another_balls_contact_in_its_step() {
         ..SimSettings::default()
     };
     let (fine_status, _) = run(fine);
-    let ended = |status: &SimStatus| match status {
-        SimStatus::Terminated {
-            t,
-            reason: Termination::Resting { quad: 0, ball: 0 },
-        } => *t,
-        other => panic!("not ball 0 resting: {other:?}"),
-    };
-    let (t, t_fine) = (ended(&status), ended(&fine_status));
+    let ((t, quad, ball), (t_fine, ..)) = (resting_end(&status), resting_end(&fine_status));
+    assert_eq!((quad, ball), (0, 0));
     assert!(
         (t - t_fine).abs() <= 1e-5,
         "at {t} s, fine steps at {t_fine} s"
