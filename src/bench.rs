@@ -9,12 +9,14 @@
 //!   and the run's total wall time;
 //! * the simulator's real-time factor (3 quads + 3 balls, 10 s at 200 Hz).
 
-use crate::closed_loop::{run, LoopOptions};
-use crate::plan::{collocation_of, impacts_of, task_of};
 use crate::scenario::{self, Scenario};
 use std::path::Path;
 use std::time::Instant;
-use trajopt::{optimize, CollocationSettings, Impact, IpoptSettings, SolveStatus, Task};
+use trajopt::closed_loop::run;
+use trajopt::{
+    optimize, CollocationSettings, Impact, IpoptSettings, LoopProblem, ReplanRule, SolveStatus,
+    Task,
+};
 
 /// One row of the summary.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -81,9 +83,9 @@ fn solve_row(
 /// The k-by-k variant of paper-two-by-two: quad i and ball i start at
 /// x = 1.5 (i − 1) and move 1.5 m right; impacts at knots 20 + 3i, 45 + 3i, 70 + 3i.
 fn k_by_k(base: &Scenario, k: usize) -> (Task, Vec<Impact>) {
-    let mut task = task_of(base);
-    let q0 = base.model.quads[0];
-    let b0 = base.model.balls[0];
+    let mut task = base.task.clone();
+    let q0 = base.task.model.quads[0];
+    let b0 = base.task.model.balls[0];
     task.model.quads = vec![q0; k];
     task.model.balls = vec![b0; k];
     let goal = task.ball_goals[0].clone();
@@ -104,13 +106,7 @@ fn k_by_k(base: &Scenario, k: usize) -> (Task, Vec<Impact>) {
         task.ball_goals.push(g);
     }
     let impacts = (0..k)
-        .flat_map(|i| {
-            [20, 45, 70].map(|knot| Impact {
-                quad: i,
-                ball: i,
-                knot: knot + 3 * i,
-            })
-        })
+        .flat_map(|i| [20, 45, 70].map(|knot| Impact::new(i, i, knot + 3 * i)))
         .collect();
     (task, impacts)
 }
@@ -119,19 +115,19 @@ fn k_by_k(base: &Scenario, k: usize) -> (Task, Vec<Impact>) {
 pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
     let single = scenario::load(&root.join("scenarios/paper-single-ball.toml"))?;
     let two = scenario::load(&root.join("scenarios/paper-two-by-two.toml"))?;
-    let seq = |s: &Scenario| impacts_of(s.sequence.as_deref().unwrap_or(&[]));
+    let seq = |s: &Scenario| s.sequence.clone().unwrap_or_default();
     let mut rows = Vec::new();
     for s in [&single, &two] {
         rows.push(solve_row(
             &format!("cold solve {}", s.name),
-            &task_of(s),
+            &s.task,
             &seq(s),
-            &collocation_of(s),
+            &s.plan.collocation(),
             reps,
         ));
     }
     for n in [40usize, 80, 160] {
-        let mut settings = collocation_of(&single);
+        let mut settings = single.plan.collocation();
         settings.knots = n;
         let impacts: Vec<Impact> = seq(&single)
             .iter()
@@ -142,7 +138,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             .collect();
         rows.push(solve_row(
             &format!("paper-single-ball, N = {n}"),
-            &task_of(&single),
+            &single.task,
             &impacts,
             &settings,
             reps.min(3),
@@ -154,16 +150,16 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             &format!("{k} quad(s) + {k} ball(s), N = 80"),
             &task,
             &impacts,
-            &collocation_of(&two),
+            &two.plan.collocation(),
             reps.min(3),
         ));
     }
     for s in [&single, &two] {
-        let mut settings = collocation_of(s);
+        let mut settings = s.plan.collocation();
         settings.steps = trajopt::StepMode::PerSegment;
         rows.push(solve_row(
             &format!("cold solve {}, --steps per-segment", s.name),
-            &task_of(s),
+            &s.task,
             &seq(s),
             &settings,
             reps,
@@ -173,32 +169,27 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
     // (5 re-plans) and after each round (the default, 2 re-plans).
     let ipopt = IpoptSettings::default();
     for (steps, replan) in [
-        (
-            trajopt::StepMode::PerInterval,
-            crate::scenario::Replan::Round,
-        ),
-        (
-            trajopt::StepMode::PerInterval,
-            crate::scenario::Replan::Impact,
-        ),
-        (
-            trajopt::StepMode::PerSegment,
-            crate::scenario::Replan::Round,
-        ),
-        (
-            trajopt::StepMode::PerSegment,
-            crate::scenario::Replan::Impact,
-        ),
+        (trajopt::StepMode::PerInterval, ReplanRule::Round),
+        (trajopt::StepMode::PerInterval, ReplanRule::Impact),
+        (trajopt::StepMode::PerSegment, ReplanRule::Round),
+        (trajopt::StepMode::PerSegment, ReplanRule::Impact),
     ] {
         let mut s = two.clone();
         s.plan.steps = steps;
         s.plan.replan = replan;
         let label = format!("{steps:?}, replan = {replan:?}");
-        let Ok(first) = optimize(&task_of(&s), &seq(&s), &collocation_of(&s), &ipopt, None) else {
+        let collocation = s.plan.collocation();
+        let Ok(first) = optimize(&s.task, &seq(&s), &collocation, &ipopt, None) else {
             continue;
         };
         let started = Instant::now();
-        let r = run(&s, &seq(&s), &first, &ipopt, &LoopOptions::default());
+        let problem = LoopProblem {
+            task: &s.task,
+            collocation: &collocation,
+            ipopt: &ipopt,
+            settings: &s.plan.closed_loop(),
+        };
+        let r = run(problem, &seq(&s), &first)?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
         let mut lat: Vec<f64> = r.replans.iter().map(|p| p.seconds).collect();
         let max = lat.iter().copied().fold(0.0, f64::max);

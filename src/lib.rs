@@ -6,7 +6,6 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
-pub mod closed_loop;
 pub mod output;
 pub mod plan;
 pub mod plots;

@@ -185,23 +185,39 @@ fn ipopt_settings(options: &[String]) -> Result<trajopt::IpoptSettings> {
     Ok(settings)
 }
 
-/// Loads a scenario and optimizes its fixed sequence: the first plan of
-/// `optimize` and `plan`. Bad input (scenario, `--ipopt`, no `[sequence]`)
-/// is a [`UsageError`] or a scenario error: exit 2, nothing written.
-fn first_plan(
+/// An error of the trajectory optimizer: bad input (an `--ipopt` option
+/// IPOPT rejects, a malformed one) is a [`UsageError`] (exit 2); anything
+/// else (IPOPT cannot be created, the KKT solver cannot be loaded, an
+/// internal inconsistency) is an environment failure (exit 1) with its own
+/// message.
+fn trajopt_error(e: trajopt::TrajoptError, options: &[String]) -> anyhow::Error {
+    if e.is_bad_option() {
+        UsageError {
+            flag: "--ipopt",
+            value: options.join(" "),
+            expected: format!("options IPOPT accepts ({e})"),
+        }
+        .into()
+    } else {
+        anyhow::Error::new(e).context("the trajectory optimizer could not run")
+    }
+}
+
+/// Loads a scenario with its fixed sequence for `optimize` and `plan`.
+/// Bad input (scenario, `--ipopt`, no `[sequence]`) is a [`UsageError`] or
+/// a scenario error: exit 2, nothing written.
+fn load_fixed(
     path: &Path,
     options: &[String],
     steps: trajopt::StepMode,
 ) -> Result<(
     scenario::Scenario,
     trajopt::IpoptSettings,
-    Vec<scenario::ImpactSpec>,
-    volley::plan::PlanDoc,
-    trajopt::Outcome,
+    Vec<trajopt::Impact>,
 )> {
     let mut scenario = scenario::load(path)?;
     scenario.plan.steps = steps;
-    let settings = ipopt_settings(options)?;
+    let ipopt = ipopt_settings(options)?;
     let Some(sequence) = scenario.sequence.clone() else {
         return Err(UsageError {
             flag: "scenario",
@@ -210,13 +226,7 @@ fn first_plan(
         }
         .into());
     };
-    let (doc, outcome) =
-        volley::plan::optimize_fixed(&scenario, &sequence, &settings).map_err(|e| UsageError {
-            flag: "--ipopt",
-            value: options.join(" "),
-            expected: format!("options IPOPT accepts ({e})"),
-        })?;
-    Ok((scenario, settings, sequence, doc, outcome))
+    Ok((scenario, ipopt, sequence))
 }
 
 /// `volley plan`: optimize, run the closed loop, judge, write plan.json.
@@ -228,31 +238,15 @@ fn plan(
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
     let started = std::time::Instant::now();
-    let (scenario, settings, sequence, mut doc, outcome) = first_plan(path, options, steps)?;
-    let mut replan_count = 0;
-    if outcome.solved() {
-        let opts = volley::closed_loop::LoopOptions {
-            realtime,
-            ..Default::default()
-        };
-        let impacts = volley::plan::impacts_of(&sequence);
-        let run = volley::closed_loop::run(&scenario, &impacts, &outcome, &settings, &opts);
-        replan_count = run.replans.len();
-        let mut sim_doc =
-            SimulationDoc::new(&scenario, &run.log, &run.status).with_replans(run.replans.clone());
-        sim_doc.achieved = run.verdict.achieved;
-        sim_doc.failure = run.verdict.failure.clone();
-        doc.achieved = Some(run.verdict.achieved);
-        doc.failure = run.verdict.failure.clone();
-        doc.candidates[0].achieved = Some(run.verdict.achieved);
-        doc.simulation = Some(sim_doc);
-    } else {
-        doc.achieved = Some(false);
-        doc.candidates[0].achieved = Some(false);
-    }
+    let (scenario, ipopt, sequence) = load_fixed(path, options, steps)?;
+    let volley::plan::FixedRun {
+        doc, outcome, run, ..
+    } = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime)
+        .map_err(|e| trajopt_error(e, options))?;
+    let replan_count = run.as_ref().map_or(0, |r| r.replans.len());
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     output::write_json(&out.join("plan.json"), &doc)?;
-    volley::plots::write_plots(&doc, &scenario, out).context("writing the plots")?;
+    volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
     let s = &outcome.solution;
     println!(
         "{}: plan {} ({}) in {} iterations, {:.3} s",
@@ -293,7 +287,16 @@ fn optimize(
     options: &[String],
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
-    let (scenario, _, _, doc, outcome) = first_plan(path, options, steps)?;
+    let (scenario, ipopt, sequence) = load_fixed(path, options, steps)?;
+    let outcome = trajopt::optimize(
+        &scenario.task,
+        &sequence,
+        &scenario.plan.collocation(),
+        &ipopt,
+        None,
+    )
+    .map_err(|e| trajopt_error(e, options))?;
+    let doc = volley::plan::fixed_plan_doc(&scenario.name, &sequence, &outcome);
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     output::write_json(&out.join("plan.json"), &doc)?;
     let s = &outcome.solution;
@@ -339,18 +342,20 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
         }
         .into());
     }
+    let task = &scenario.task;
     let mut sim = Simulator::new(
-        &scenario.model,
-        scenario.start.clone(),
+        &task.model,
+        task.start.clone(),
         rate,
         SimSettings::default(),
     )
     .context("cannot set up the simulator")?;
-    let mut controller = Hover::new(&scenario.model);
+    let mut controller = Hover::new(&task.model);
     let status = sim.advance_to(duration, &mut controller);
     let log = sim.into_log();
-    let doc = SimulationDoc::new(&scenario, &log, &status);
-    let file = SimulationFile::new(&scenario, "hover", duration, doc);
+    let verdict = trajopt::judge(task, &log, &status);
+    let doc = SimulationDoc::new(&log, &verdict);
+    let file = SimulationFile::new(&scenario.name, "hover", duration, doc);
 
     let target = out.join("simulation.json");
     let cannot = || format!("cannot write {}", target.display());

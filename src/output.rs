@@ -1,12 +1,8 @@
 //! Output documents (shared/spec/plan-format.md) and the task verdict.
 //!
 //! * [`SimulationDoc`]: the plan format's `simulation` object, built from a
-//!   [`SimLog`] and the scenario; [`SimulationFile`] wraps it as the
+//!   [`SimLog`] and its [`Verdict`]; [`SimulationFile`] wraps it as the
 //!   document `volley simulate` writes.
-//! * [`judge`]: the verdict of scenario-format.md ("achieved"): at the final
-//!   time every ball is inside its goal box (and its velocity box, where
-//!   given), and the run reached its end (no ground contact, no quad–quad
-//!   contact, no other termination).
 //! * [`write_json`]: writes any document after [`check_finite`] has made sure
 //!   it holds no NaN or infinity (serde_json would silently write `null`).
 
@@ -14,10 +10,8 @@ use std::fmt::{self, Display};
 use std::path::{Path, PathBuf};
 
 use serde::ser::{self, Serialize};
-use sim::hybrid::{Event, EventKind, SimLog, SimStatus, Termination};
-use trajopt::SolveStatus;
-
-use crate::scenario::Scenario;
+use sim::hybrid::{Event, SimLog};
+use trajopt::{LoopRun, ReplanRecord, Verdict};
 
 /// The `format` key of the document `volley simulate` writes.
 pub const SIMULATION_FORMAT: &str = "volley-simulation/1";
@@ -47,22 +41,8 @@ pub enum OutputError {
     },
 }
 
-/// One replanning of the closed loop (plan-format.md, `simulation.replans`).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Replan {
-    /// Time at which the replan started, s.
-    pub t: f64,
-    /// Wall-clock time of the whole re-plan, s: warm start, NLP set-up,
-    /// IPOPT and the new TVLQR gains (0 when it could not be set up).
-    pub seconds: f64,
-    /// How the solve ended (`"solved"`, `"infeasible"`, `"iteration_limit"`, `"error"`).
-    pub status: SolveStatus,
-    /// IPOPT iterations of the re-plan (extra key).
-    pub iterations: usize,
-}
-
 /// The plan format's `simulation` object: samples at the control rate, the
-/// events, the replans and the verdict.
+/// events, the re-plans and the verdict.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SimulationDoc {
     /// Sample times, s.
@@ -75,20 +55,19 @@ pub struct SimulationDoc {
     pub balls: Vec<Vec<[f64; 4]>>,
     /// Every event, in time order.
     pub events: Vec<Event>,
-    /// Every replan, in time order (none for open-loop runs).
-    pub replans: Vec<Replan>,
+    /// Every re-plan, in time order (none for open-loop runs).
+    pub replans: Vec<ReplanRecord>,
     /// Per ball, its distance from its goal position at the final time, m.
     pub ball_errors: Vec<f64>,
-    /// Whether the task was achieved (see [`judge`]).
+    /// Whether the task was achieved (see [`trajopt::verdict`]).
     pub achieved: bool,
     /// Why not, as a sentence; `None` when achieved.
     pub failure: Option<String>,
 }
 
 impl SimulationDoc {
-    /// The document of a run: the log's samples and events, judged by [`judge`].
-    pub fn new(scenario: &Scenario, log: &SimLog, status: &SimStatus) -> Self {
-        let verdict = judge(scenario, log, status);
+    /// The document of a run: the log's samples and events, its verdict.
+    pub fn new(log: &SimLog, verdict: &Verdict) -> Self {
         Self {
             t: log.t.clone(),
             quads: log
@@ -108,17 +87,17 @@ impl SimulationDoc {
                 .collect(),
             events: log.events.clone(),
             replans: Vec::new(),
-            ball_errors: verdict.ball_errors,
+            ball_errors: verdict.ball_errors.clone(),
             achieved: verdict.achieved,
-            failure: verdict.failure,
+            failure: verdict.failure.clone(),
         }
     }
 
-    /// The same document with its replans.
-    #[must_use]
-    pub fn with_replans(mut self, replans: Vec<Replan>) -> Self {
-        self.replans = replans;
-        self
+    /// The document of a closed-loop run, with its re-plans.
+    pub fn of_loop(run: &LoopRun) -> Self {
+        let mut doc = Self::new(&run.log, &run.verdict);
+        doc.replans = run.replans.clone();
+        doc
     }
 }
 
@@ -143,134 +122,16 @@ pub struct SimulationFile {
 
 impl SimulationFile {
     /// Wraps the document of a run of `controller` for `duration` seconds.
-    pub fn new(scenario: &Scenario, controller: &str, duration: f64, doc: SimulationDoc) -> Self {
+    pub fn new(scenario: &str, controller: &str, duration: f64, doc: SimulationDoc) -> Self {
         Self {
             format: SIMULATION_FORMAT,
-            scenario: scenario.name.clone(),
+            scenario: scenario.to_owned(),
             controller: controller.to_owned(),
             duration,
             achieved: doc.achieved,
             failure: doc.failure.clone(),
             simulation: doc,
         }
-    }
-}
-
-/// The verdict on a run (scenario-format.md, "achieved").
-#[derive(Debug, Clone, PartialEq)]
-pub struct Verdict {
-    /// Every ball inside its goal (and velocity) box at the final time, and
-    /// the run reached its end without a ground or quad–quad contact.
-    pub achieved: bool,
-    /// Why not, as one sentence; `None` when achieved.
-    pub failure: Option<String>,
-    /// Per ball, its distance from its goal position at the final time, m.
-    pub ball_errors: Vec<f64>,
-}
-
-/// Judges a run against the scenario's goals.
-///
-/// The final time is the log's last sample. A run that ended early (ground,
-/// quad–quad contact, non-finite input, too many events) is not achieved,
-/// whatever the balls' positions; nor is one with a ground or quad–quad event
-/// in its log. Otherwise every ball must satisfy `|x − gx| ≤ tol` and
-/// `|y − gy| ≤ tol`, and, where the goal has a velocity,
-/// `|ẋ − gẋ| ≤ vtol` and `|ẏ − gẏ| ≤ vtol`. The full boxes are used
-/// (`plan.goal_margin` only shrinks the boxes plans aim for).
-pub fn judge(scenario: &Scenario, log: &SimLog, status: &SimStatus) -> Verdict {
-    let finals: Vec<Option<[f64; 4]>> = log
-        .balls
-        .iter()
-        .map(|xs| xs.last().map(|x| (*x).into()))
-        .collect();
-    let ball_errors: Vec<f64> = scenario
-        .ball_goals
-        .iter()
-        .zip(&finals)
-        .map(|(goal, x)| match x {
-            Some(x) => (x[0] - goal.position[0]).hypot(x[1] - goal.position[1]),
-            None => f64::NAN,
-        })
-        .collect();
-
-    let mut failures: Vec<String> = Vec::new();
-    if let SimStatus::Terminated { t, reason } = status {
-        failures.push(termination_sentence(*t, reason, &log.events));
-    } else if let Some(e) = log
-        .events
-        .iter()
-        .find(|e| matches!(e.kind, EventKind::Ground | EventKind::QuadQuad))
-    {
-        failures.push(event_sentence(e));
-    }
-    if failures.is_empty() {
-        if log.t.is_empty() || finals.len() != scenario.ball_goals.len() {
-            failures.push("the simulation recorded no final state".to_owned());
-        }
-        for (j, (goal, x)) in scenario.ball_goals.iter().zip(&finals).enumerate() {
-            let Some(x) = x else {
-                failures.push(format!("ball {j} has no final state"));
-                continue;
-            };
-            let in_box = (x[0] - goal.position[0]).abs() <= goal.tolerance
-                && (x[1] - goal.position[1]).abs() <= goal.tolerance;
-            if !in_box {
-                failures.push(format!(
-                    "ball {j} ended {:.3} m from its goal, outside its {} m box",
-                    ball_errors[j], goal.tolerance
-                ));
-                continue;
-            }
-            if let Some(v) = goal.velocity {
-                let in_vbox = (x[2] - v[0]).abs() <= goal.velocity_tolerance
-                    && (x[3] - v[1]).abs() <= goal.velocity_tolerance;
-                if !in_vbox {
-                    failures.push(format!(
-                        "ball {j} ended with velocity [{:.3}, {:.3}] m/s, outside its {} m/s box \
-                         around [{}, {}]",
-                        x[2], x[3], goal.velocity_tolerance, v[0], v[1]
-                    ));
-                }
-            }
-        }
-    }
-    let failure = (!failures.is_empty()).then(|| failures.join("; "));
-    Verdict {
-        achieved: failure.is_none(),
-        failure,
-        ball_errors,
-    }
-}
-
-fn body_name(body: &str) -> String {
-    body.replacen(':', " ", 1)
-}
-
-fn event_sentence(e: &Event) -> String {
-    let names: Vec<String> = e.bodies.iter().map(|b| body_name(&b.to_string())).collect();
-    match e.kind {
-        EventKind::Ground => format!(
-            "{} touched the ground at t = {:.3} s",
-            names.join(" and "),
-            e.t
-        ),
-        EventKind::QuadQuad => format!("{} touched at t = {:.3} s", names.join(" and "), e.t),
-        _ => format!("{} collided at t = {:.3} s", names.join(" and "), e.t),
-    }
-}
-
-fn termination_sentence(t: f64, reason: &Termination, events: &[Event]) -> String {
-    let last_of = |kind: EventKind| events.iter().rev().find(|e| e.kind == kind);
-    match reason {
-        Termination::Ground => last_of(EventKind::Ground).map_or_else(
-            || format!("a body touched the ground at t = {t:.3} s"),
-            event_sentence,
-        ),
-        Termination::QuadQuad => last_of(EventKind::QuadQuad).map_or_else(
-            || format!("two quads touched at t = {t:.3} s"),
-            event_sentence,
-        ),
-        other => format!("the run stopped at t = {t:.3} s: {other}"),
     }
 }
 
@@ -697,110 +558,14 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    const SCENARIO: &str = r#"name = "judge"
-[[quads]]
-start = [-1.0, 0.4, 0.0, 0.0, 0.0, 0.0]
-[[quads]]
-start = [1.0, 0.4, 0.0, 0.0, 0.0, 0.0]
-[[balls]]
-start = [0.0, 1.0, 0.0, 0.0]
-goal = [0.0, 1.0]
-tolerance = 0.05
-[[balls]]
-start = [0.5, 1.0, 0.0, 0.0]
-goal = [0.5, 1.0]
-goal_velocity = [0.0, 0.0]
-velocity_tolerance = 0.5
-[task]
-duration_max = 4.0
-"#;
-
-    fn scenario() -> Scenario {
-        crate::scenario::parse(SCENARIO, Path::new("judge.toml")).expect("valid scenario")
-    }
-
-    /// A log with one sample at t = 1 and the balls' final states.
-    fn log(b0: [f64; 4], b1: [f64; 4]) -> SimLog {
-        let q = sim::QuadState::zeros();
-        SimLog {
-            t: vec![1.0],
-            quads: vec![vec![q], vec![q]],
-            inputs: vec![vec![sim::QuadInput::zeros()]; 2],
-            balls: vec![vec![b0.into()], vec![b1.into()]],
-            events: Vec::new(),
-        }
-    }
-
-    #[test]
-    fn judge_uses_the_full_boxes() {
-        let s = scenario();
-        // Near the edge of the position box (well outside the plans' 25 %
-        // margin) and on the edge of the velocity box: achieved.
-        let v = judge(
-            &s,
-            &log([0.049, 0.951, 3.0, 3.0], [0.5, 1.0, 0.5, -0.5]),
-            &SimStatus::ReachedEnd,
-        );
-        assert!(v.achieved, "{:?}", v.failure);
-        assert!((v.ball_errors[0] - 0.049_f64.hypot(0.049)).abs() < 1e-15);
-        assert_eq!(v.ball_errors[1], 0.0);
-        // Outside both.
-        let v = judge(
-            &s,
-            &log([0.0, 1.132, 0.0, 0.0], [0.5, 1.0, 0.6, 0.0]),
-            &SimStatus::ReachedEnd,
-        );
-        assert!(!v.achieved);
-        assert_eq!(
-            v.failure.as_deref(),
-            Some(
-                "ball 0 ended 0.132 m from its goal, outside its 0.05 m box; ball 1 ended with \
-                 velocity [0.600, 0.000] m/s, outside its 0.5 m/s box around [0, 0]"
-            )
-        );
-    }
-
-    #[test]
-    fn judge_fails_terminated_runs_whatever_the_balls() {
-        let s = scenario();
-        let mut l = log([0.0, 1.0, 0.0, 0.0], [0.5, 1.0, 0.0, 0.0]);
-        let q = sim::hybrid::EventState::from_slice(&[0.0; 6]);
-        l.events.push(Event {
-            t: 0.75,
-            kind: EventKind::QuadQuad,
-            bodies: [sim::hybrid::Body::Quad(0), sim::hybrid::Body::Quad(1)].into(),
-            pre: [q.clone(), q.clone()].into(),
-            post: [q.clone(), q].into(),
-            distance: 0.0,
-        });
-        let status = SimStatus::Terminated {
-            t: 0.75,
-            reason: Termination::QuadQuad,
-        };
-        let v = judge(&s, &l, &status);
-        assert!(!v.achieved);
-        assert_eq!(
-            v.failure.as_deref(),
-            Some("quad 0 and quad 1 touched at t = 0.750 s")
-        );
-        let status = SimStatus::Terminated {
-            t: 0.5,
-            reason: Termination::TooManyEvents,
-        };
-        let v = judge(&s, &log([0.0; 4], [0.0; 4]), &status);
-        assert_eq!(
-            v.failure.as_deref(),
-            Some("the run stopped at t = 0.500 s: too many events (Zeno-like behaviour)")
-        );
-    }
-
     #[test]
     fn replan_serialises_as_the_spec_says() {
-        let r = Replan {
+        let r = ReplanRecord {
             t: 0.7,
             seconds: 0.03,
-            status: SolveStatus::IterationLimit,
+            status: trajopt::SolveStatus::IterationLimit,
             iterations: 12,
+            error: None,
         };
         let v = serde_json::to_value(r).expect("serialise");
         assert_eq!(

@@ -34,8 +34,8 @@ use serde_json::{json, Value};
 use sim::hybrid::{Body, EventKind};
 
 use crate::output::SimulationDoc;
-use crate::plan::{ImpactDoc, PlanDoc, TrajectoryDoc};
-use crate::scenario::Scenario;
+use crate::plan::PlanDoc;
+use trajopt::{Task, Trajectory};
 
 /// The files [`write_plots`] writes, in order.
 pub const PLOT_FILES: [&str; 4] = [
@@ -84,12 +84,8 @@ pub enum PlotError {
 /// Writes `ball_paths.svg`, `quad_states.svg`, `inputs.svg` and
 /// `replay.html` into `dir` (created if missing) and returns their paths, in
 /// that order. See the module documentation for what they show.
-pub fn write_plots(
-    doc: &PlanDoc,
-    scenario: &Scenario,
-    dir: &Path,
-) -> Result<Vec<PathBuf>, PlotError> {
-    let data = Data::new(doc, scenario)?;
+pub fn write_plots(doc: &PlanDoc, task: &Task, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
+    let data = Data::new(doc, task)?;
     std::fs::create_dir_all(dir).map_err(|error| PlotError::Write {
         path: dir.to_path_buf(),
         error,
@@ -147,7 +143,7 @@ struct Impact {
 }
 
 struct Data<'a> {
-    scenario: &'a Scenario,
+    scenario: &'a Task,
     name: &'a str,
     achieved: Option<bool>,
     failure: Option<&'a str>,
@@ -164,13 +160,8 @@ fn shape(field: impl Into<String>, problem: impl Into<String>) -> PlotError {
     }
 }
 
-fn fixed<const N: usize>(v: &[f64], field: impl Fn() -> String) -> Result<[f64; N], PlotError> {
-    v.try_into()
-        .map_err(|_| shape(field(), format!("expected {N} numbers, found {}", v.len())))
-}
-
 fn series<const N: usize>(
-    bodies: &[Vec<Vec<f64>>],
+    bodies: &[Vec<nalgebra::SVector<f64, N>>],
     count: usize,
     samples: usize,
     field: &str,
@@ -194,10 +185,7 @@ fn series<const N: usize>(
                     format!("expected {samples} states, found {}", b.len()),
                 ));
             }
-            b.iter()
-                .enumerate()
-                .map(|(k, s)| fixed::<N>(s, || format!("{field}[{i}][{k}]")))
-                .collect()
+            Ok(b.iter().map(|s| (*s).into()).collect())
         })
         .collect()
 }
@@ -227,7 +215,7 @@ fn check_sim<const N: usize>(
 }
 
 impl<'a> Data<'a> {
-    fn new(doc: &'a PlanDoc, scenario: &'a Scenario) -> Result<Self, PlotError> {
+    fn new(doc: &'a PlanDoc, scenario: &'a Task) -> Result<Self, PlotError> {
         let n_quads = scenario.model.quads.len();
         let n_balls = scenario.model.balls.len();
         if scenario.ball_goals.len() != n_balls {
@@ -354,20 +342,19 @@ impl<'a> Data<'a> {
 }
 
 impl<'a> Plan<'a> {
-    fn new(t: &'a TrajectoryDoc, n_quads: usize, n_balls: usize) -> Result<Self, PlotError> {
+    fn new(t: &'a Trajectory, n_quads: usize, n_balls: usize) -> Result<Self, PlotError> {
         let n = t.t.len();
         if n == 0 {
             return Err(shape("trajectory.t", "expected at least one knot"));
         }
-        let quads = series::<6>(&t.quads, n_quads, n, "trajectory.quads")?;
-        let inputs = series::<2>(&t.inputs, n_quads, n, "trajectory.inputs")?;
-        let balls = series::<4>(&t.balls, n_balls, n, "trajectory.balls")?;
+        let quads = series(&t.quads, n_quads, n, "trajectory.quads")?;
+        let inputs = series(&t.inputs, n_quads, n, "trajectory.inputs")?;
+        let balls = series(&t.balls, n_balls, n, "trajectory.balls")?;
         let impacts = t
             .impacts
             .iter()
             .enumerate()
-            .map(|(i, m): (usize, &ImpactDoc)| {
-                let field = |f: &str| format!("trajectory.impacts[{i}].{f}");
+            .map(|(i, m)| {
                 if m.quad >= n_quads || m.ball >= n_balls || m.knot >= n {
                     return Err(shape(
                         format!("trajectory.impacts[{i}]"),
@@ -382,8 +369,8 @@ impl<'a> Plan<'a> {
                     ball: m.ball,
                     knot: m.knot,
                     t: m.t,
-                    quad_pre: fixed(&m.quad_pre, || field("quad_pre"))?,
-                    ball_post: fixed(&m.ball_post, || field("ball_post"))?,
+                    quad_pre: m.quad_pre.into(),
+                    ball_post: m.ball_post.into(),
                 })
             })
             .collect::<Result<_, _>>()?;

@@ -174,7 +174,7 @@ fn string_where_number_expected() {
     bad(
         "string_mass",
         &base_with("mass = 0.486", "mass = \"heavy\""),
-        &["quads[0].mass", "\"heavy\"", "expected f64", "line 7"],
+        &["quads[0].mass = \"heavy\": expected a number, got a string (line 7, column 8)"],
     );
     bad(
         "string_in_array",
@@ -314,7 +314,7 @@ fn knots_out_of_range() {
     bad(
         "knots_float",
         &base_with("knots = 80", "knots = 80.5"),
-        &["plan.knots", "80.5", "expected i64"],
+        &["plan.knots = 80.5: expected an integer, got a float (line 15, column 9)"],
     );
 }
 
@@ -377,7 +377,7 @@ fn replan_unknown_variant() {
     bad(
         "replan",
         &base_with("knots = 80", "knots = 80\nreplan = \"sometimes\""),
-        &["plan.replan", "sometimes", "`round`"],
+        &["plan.replan = \"sometimes\": expected one of \"round\", \"impact\", \"never\""],
     );
 }
 
@@ -659,5 +659,91 @@ fn paper_two_by_two_checks() {
     good(
         "paper-two-by-two.toml",
         &["ok: paper-two-by-two: 2 quads, 2 balls, 6 fixed impacts, T <= 4 s, N = 80"],
+    );
+}
+
+// ----- keys and tables given twice, tables of the wrong shape ------------------
+
+#[test]
+fn duplicate_key_names_the_key_and_its_table() {
+    bad(
+        "dup_knots",
+        &base_with("knots = 80\n", "knots = 80\nknots = 90\n"),
+        &[
+            "line 16, column 1",
+            "key `knots` is given twice in table [plan]",
+        ],
+    );
+    bad(
+        "dup_gravity",
+        &base_with("gravity = 9.81\n", "gravity = 9.81\ngravity = 3.0\n"),
+        &["key `gravity` is given twice in table [world]"],
+    );
+}
+
+#[test]
+fn a_table_defined_twice_is_named() {
+    bad(
+        "dup_task",
+        &format!("{BASE}[task]\nduration_max = 3.0\n"),
+        &["table [task] is defined twice"],
+    );
+}
+
+#[test]
+fn an_array_of_tables_where_a_table_is_expected() {
+    bad(
+        "world_array",
+        &base_with("[world]", "[[world]]"),
+        &["world = [[world]]: expected a table [world], got an array of tables (line 2, column 1)"],
+    );
+}
+
+// ----- the sequencer's and the clearance issue's keys --------------------------
+
+#[test]
+fn contact_mode_and_margins() {
+    bad(
+        "contact_edge",
+        &base_with("knots = 80", "knots = 80\ncontact = \"edge\""),
+        &["plan.contact = \"edge\": expected one of \"free\", \"center\""],
+    );
+    bad(
+        "contact_margin_wide",
+        &base_with("knots = 80", "knots = 80\ncontact_margin = 0.3"),
+        &["plan.contact_margin = 0.3: expected less than every quad's half_width (quads[0].half_width = 0.25)"],
+    );
+    bad(
+        "clearance_negative",
+        &base_with("knots = 80", "knots = 80\nclearance = -0.01"),
+        &["plan.clearance = -0.01: expected a finite number >= 0"],
+    );
+    bad(
+        "time_limit_zero",
+        &base_with("knots = 80", "knots = 80\ntime_limit = 0"),
+        &["plan.time_limit = 0.0: expected a finite number > 0"],
+    );
+}
+
+#[test]
+fn sequence_offset_off_the_face() {
+    bad(
+        "seq_offset",
+        &base_with("knot = 20 }", "knot = 20, offset = 0.3 }"),
+        &["sequence.impacts[0].offset = 0.3: expected a point on quad 0's top face, |offset| <= its half_width = 0.25 m"],
+    );
+}
+
+#[test]
+fn robustness_ranges() {
+    bad(
+        "trials_negative",
+        &format!("{BASE}[robustness]\ntrials = -1\n"),
+        &["robustness.trials = -1: expected an integer in 0..=10000"],
+    );
+    bad(
+        "robustness_unknown",
+        &format!("{BASE}[robustness]\nwind = 1.0\n"),
+        &["unknown key `wind` in table [robustness]", "`trials`"],
     );
 }

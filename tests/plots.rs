@@ -17,25 +17,13 @@ fn scenario() -> Scenario {
     volley::scenario::load(&path).expect("the scenario loads")
 }
 
-/// The plan document of `volley plan`: optimize the fixed sequence, run the
-/// closed loop, attach the simulation (as src/main.rs `plan()` does).
+/// The plan document of `volley plan` (the library's `run_fixed`).
 fn plan_doc(s: &Scenario) -> PlanDoc {
     let seq = s.sequence.clone().expect("a fixed sequence");
-    let settings = trajopt::IpoptSettings::default();
-    let (mut doc, outcome) =
-        volley::plan::optimize_fixed(s, &seq, &settings).expect("the NLP runs");
-    assert!(outcome.solved(), "{:?}", doc.failure);
-    let impacts = volley::plan::impacts_of(&seq);
-    let opts = volley::closed_loop::LoopOptions::default();
-    let run = volley::closed_loop::run(s, &impacts, &outcome, &settings, &opts);
-    let mut sim = volley::output::SimulationDoc::new(s, &run.log, &run.status)
-        .with_replans(run.replans.clone());
-    sim.achieved = run.verdict.achieved;
-    sim.failure = run.verdict.failure.clone();
-    doc.achieved = Some(run.verdict.achieved);
-    doc.failure = run.verdict.failure.clone();
-    doc.simulation = Some(sim);
-    doc
+    let run = volley::plan::run_fixed(s, &seq, &trajopt::IpoptSettings::default(), false)
+        .expect("the NLP and the closed loop run");
+    assert!(run.outcome.solved(), "{:?}", run.doc.failure);
+    run.doc
 }
 
 fn out_dir(name: &str) -> PathBuf {
@@ -111,9 +99,9 @@ fn plots_of_the_two_by_two_plan() {
     let s = scenario();
     let doc = plan_doc(&s);
     let sim = doc.simulation.as_ref().expect("a simulation");
-    let n_balls = s.model.balls.len();
+    let n_balls = s.task.model.balls.len();
     let dir = out_dir("plots-two-by-two");
-    let files = write_plots(&doc, &s, &dir).expect("the plots are written");
+    let files = write_plots(&doc, &s.task, &dir).expect("the plots are written");
     let expected: Vec<PathBuf> = PLOT_FILES.iter().map(|f| dir.join(f)).collect();
     assert_eq!(files, expected);
     for f in &files {
@@ -144,7 +132,7 @@ fn plots_of_the_two_by_two_plan() {
     }
     assert!(paths.contains("x [m]") && paths.contains("y [m]"));
     let states = check_svg(&files[1]);
-    for q in 0..s.model.quads.len() {
+    for q in 0..s.task.model.quads.len() {
         for v in ["x", "y", "θ"] {
             assert!(
                 states.contains(&format!("quad {q}: {v}")),
@@ -167,7 +155,7 @@ fn plots_of_the_two_by_two_plan() {
     plan_only.simulation = None;
     plan_only.achieved = None;
     let dir = out_dir("plots-two-by-two-plan-only");
-    let files = write_plots(&plan_only, &s, &dir).expect("plan-only plots");
+    let files = write_plots(&plan_only, &s.task, &dir).expect("plan-only plots");
     let paths = check_svg(&files[0]);
     assert!(!paths.contains("simulated"));
     let knots = doc.trajectory.as_ref().map_or(0, |t| t.t.len());
@@ -188,7 +176,7 @@ fn a_document_without_trajectory_or_simulation_is_refused() {
         simulation: None,
     };
     let dir = out_dir("plots-empty");
-    match write_plots(&doc, &s, &dir) {
+    match write_plots(&doc, &s.task, &dir) {
         Err(PlotError::Empty) => {}
         other => panic!("expected PlotError::Empty, got {other:?}"),
     }

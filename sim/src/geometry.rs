@@ -135,6 +135,13 @@ pub fn quad_ball_with_axes(
     }
 }
 
+/// The ball's offset along a quad's top face: the body-frame x of the
+/// ball's centre, `(p_b − p_q)·e_x`, m (0 over the centre).
+pub fn face_offset(xq: &QuadState, xb: &BallState) -> f64 {
+    let (ex, _) = quad_axes(xq[2]);
+    (xb[0] - xq[0]) * ex[0] + (xb[1] - xq[1]) * ex[1]
+}
+
 /// The distance of [`quad_ball_with_axes`] alone (the same value, without
 /// the normal and the contact point).
 #[inline]

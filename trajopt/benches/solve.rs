@@ -11,8 +11,8 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("cold_solve");
     group.sample_size(10);
     for (name, (task, impacts)) in [
-        ("paper-single-ball", common::single_ball(0.0375)),
-        ("paper-two-by-two", common::two_by_two(0.0375)),
+        ("paper-single-ball", common::single_ball(0.05)),
+        ("paper-two-by-two", common::two_by_two(0.05)),
     ] {
         group.bench_function(name, |b| {
             b.iter(|| {

@@ -97,6 +97,28 @@ pub enum IpoptError {
     /// IPOPT could not create the problem object.
     #[error("IPOPT could not create the problem (cnlp status {0})")]
     CreateFailed(u32),
+    /// Volley's KKT solver could not be given to IPOPT (its stub library
+    /// did not load): an environment failure, not bad input.
+    #[error(
+        "Volley's KKT solver could not be loaded ({reason}); \
+         `ipopt_linear_solver = mumps` (`--ipopt linear_solver=mumps`) uses MUMPS"
+    )]
+    LinearSolverUnavailable {
+        /// Why the stub did not load.
+        reason: String,
+    },
+}
+
+impl IpoptError {
+    /// Whether the error is a user's option that IPOPT or Volley refuses
+    /// (bad input), rather than an environment or internal failure.
+    pub fn is_bad_option(&self) -> bool {
+        match self {
+            IpoptError::OptionRejected { .. } | IpoptError::MalformedOption { .. } => true,
+            IpoptError::InvalidSetting { name, .. } => *name == "ipopt_options",
+            _ => false,
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------
@@ -378,8 +400,11 @@ impl IpoptSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {
-    /// Converged: `Solve_Succeeded` or `Solved_To_Acceptable_Level`.
+    /// Converged to the tolerances: `Solve_Succeeded`.
     Solved,
+    /// Converged only to IPOPT's acceptable tolerances
+    /// (`Solved_To_Acceptable_Level`): usable, ranked below [`SolveStatus::Solved`].
+    SolvedAcceptable,
     /// IPOPT converged to a point of local infeasibility
     /// (`Infeasible_Problem_Detected`).
     Infeasible,
@@ -393,15 +418,24 @@ pub enum SolveStatus {
 }
 
 impl SolveStatus {
-    /// `"solved"`, `"infeasible"`, `"iteration_limit"` or `"error"` (also the
-    /// serde form).
+    /// `"solved"`, `"solved_acceptable"`, `"infeasible"`,
+    /// `"iteration_limit"` or `"error"` (also the serde form).
     pub fn as_str(self) -> &'static str {
         match self {
             SolveStatus::Solved => "solved",
+            SolveStatus::SolvedAcceptable => "solved_acceptable",
             SolveStatus::Infeasible => "infeasible",
             SolveStatus::IterationLimit => "iteration_limit",
             SolveStatus::Error => "error",
         }
+    }
+}
+
+impl SolveStatus {
+    /// Whether the point is a usable solution: [`SolveStatus::Solved`] or
+    /// [`SolveStatus::SolvedAcceptable`].
+    pub fn is_solved(self) -> bool {
+        matches!(self, SolveStatus::Solved | SolveStatus::SolvedAcceptable)
     }
 }
 
@@ -448,10 +482,10 @@ pub struct Solution {
 /// Maps IPOPT's `ApplicationReturnStatus` code to our status and IPOPT's
 /// name for it. The one place where C status codes are interpreted.
 fn classify_status(code: i32) -> (SolveStatus, &'static str) {
-    use SolveStatus::{Error, Infeasible, IterationLimit, Solved};
+    use SolveStatus::{Error, Infeasible, IterationLimit, Solved, SolvedAcceptable};
     match code {
         0 => (Solved, "Solve_Succeeded"),
-        1 => (Solved, "Solved_To_Acceptable_Level"),
+        1 => (SolvedAcceptable, "Solved_To_Acceptable_Level"),
         2 => (Infeasible, "Infeasible_Problem_Detected"),
         3 => (Error, "Search_Direction_Becomes_Too_Small"),
         4 => (Error, "Diverging_Iterates"),
@@ -658,13 +692,7 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
         &OptionValue::Int(settings.ipopt_mumps_pivot_order),
     )?;
     if settings.linear_solver() == Some(LinearSolver::Multifrontal) {
-        hsl::ensure_loaded().map_err(|reason| IpoptError::InvalidSetting {
-            name: "ipopt_linear_solver",
-            reason: format!(
-                "Volley's KKT solver could not be loaded ({reason}); \
-                 `ipopt_linear_solver = mumps` (`--ipopt linear_solver=mumps`) uses MUMPS"
-            ),
-        })?;
+        hsl::ensure_loaded().map_err(|reason| IpoptError::LinearSolverUnavailable { reason })?;
         problem.set("linear_solver", &OptionValue::Str("ma27".into()))?;
         // MC19 (IPOPT's scaling for the HSL solvers) is not in the stub.
         problem.set("linear_system_scaling", &OptionValue::Str("none".into()))?;

@@ -37,6 +37,7 @@
 //! implements the [`Nlp`] trait; [`ipopt`] is the only module with `unsafe`.
 #![deny(unsafe_code)]
 
+pub mod closed_loop;
 pub mod defects;
 pub mod guess;
 pub mod ipopt;
@@ -46,15 +47,22 @@ pub mod nlp;
 pub mod optimize;
 pub mod problem;
 pub mod reference;
+pub mod replan;
+pub mod robustness;
 pub mod transcription;
 pub mod tvlqr;
+pub mod verdict;
 
+pub use closed_loop::{LoopProblem, LoopRun, LoopSettings, ReplanRecord, ReplanRule};
 pub use ipopt::{
     solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution, SolveStatus,
 };
 pub use nlp::Nlp;
 pub use optimize::{optimize, ImpactRecord, Outcome, Trajectory, WarmStart};
 pub use problem::{
-    BallTarget, CollocationSettings, Impact, StepMode, Task, TerminalMode, TrajoptError,
+    BallGoal, CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode, TrajoptError,
 };
+pub use replan::ActivePlan;
+pub use robustness::RobustnessSettings;
 pub use tvlqr::{Tracker, TvlqrSettings};
+pub use verdict::{judge, Verdict};

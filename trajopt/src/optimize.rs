@@ -1,7 +1,7 @@
 //! Solving the collocation NLP for a fixed impact sequence.
 
 use crate::guess::initial_guess;
-use crate::ipopt::{solve, IpoptSettings, Solution, SolveStatus};
+use crate::ipopt::{solve, IpoptSettings, Solution};
 use crate::layout::Layout;
 use crate::problem::{CollocationSettings, Impact, Task, TrajoptError};
 use crate::transcription::Transcription;
@@ -19,6 +19,9 @@ pub struct ImpactRecord {
     pub knot: usize,
     /// Knot time, s.
     pub t: f64,
+    /// Where the contact point lies along the quad's top face, in the
+    /// quad's body x, m (0 = the centre): `(p_b − p_q)·e_x` before the impact.
+    pub offset: f64,
     /// Quad state before the impact.
     pub quad_pre: QuadState,
     /// Quad state after it.
@@ -56,9 +59,9 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    /// Whether IPOPT converged.
+    /// Whether IPOPT converged (to its tolerances or to its acceptable ones).
     pub fn solved(&self) -> bool {
-        self.solution.status == SolveStatus::Solved
+        self.solution.status.is_solved()
     }
 }
 
@@ -187,15 +190,20 @@ pub fn extract(l: &Layout, x: &[f64]) -> Trajectory {
         .impacts
         .iter()
         .enumerate()
-        .map(|(m, imp)| ImpactRecord {
-            quad: imp.quad,
-            ball: imp.ball,
-            knot: imp.knot,
-            t: t[imp.knot],
-            quad_pre: q6(l.quad_x(imp.knot, imp.quad)),
-            quad_post: q6(l.post(m)),
-            ball_pre: b4(l.ball_x(imp.knot, imp.ball)),
-            ball_post: b4(l.post(m) + 6),
+        .map(|(m, imp)| {
+            let quad_pre = q6(l.quad_x(imp.knot, imp.quad));
+            let ball_pre = b4(l.ball_x(imp.knot, imp.ball));
+            ImpactRecord {
+                quad: imp.quad,
+                ball: imp.ball,
+                knot: imp.knot,
+                t: t[imp.knot],
+                offset: sim::geometry::face_offset(&quad_pre, &ball_pre),
+                quad_pre,
+                quad_post: q6(l.post(m)),
+                ball_pre,
+                ball_post: b4(l.post(m) + 6),
+            }
         })
         .collect();
     Trajectory {

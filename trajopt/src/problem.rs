@@ -4,21 +4,34 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use sim::{Model, QuadState, SceneState};
 
-/// Where a ball must be at the final time.
+/// Where a ball must be at the final time: a box around `position` (and,
+/// where given, a box around `velocity`). The task is achieved when the
+/// ball ends inside the full boxes; plans aim for boxes shrunk by
+/// [`CollocationSettings::goal_margin`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BallTarget {
-    /// Goal position, m.
+pub struct BallGoal {
+    /// Centre of the goal box, m.
     pub position: Vector2<f64>,
-    /// Half-width of the goal box the plan must reach, m (already shrunk by any planning margin).
+    /// Half-width of the goal box, m (scenario default 0.05).
     pub tolerance: f64,
-    /// Optional final velocity target, m/s.
+    /// Centre of the velocity box, m/s, if any.
     pub velocity: Option<Vector2<f64>>,
-    /// Half-width of the velocity box, m/s.
+    /// Half-width of the velocity box, m/s (scenario default 0.5; unused without `velocity`).
     pub velocity_tolerance: f64,
 }
 
+impl BallGoal {
+    /// How far the position `p` is inside the goal box, m: the smallest
+    /// distance to the box's edge per axis, `tolerance − max(|Δx|, |Δy|)`
+    /// (negative outside).
+    pub fn margin(&self, p: Vector2<f64>) -> f64 {
+        let d = p - self.position;
+        self.tolerance - d[0].abs().max(d[1].abs())
+    }
+}
+
 /// A planning task: bodies, start, goals and the time window.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Task {
     /// Physical model.
     pub model: Model,
@@ -26,16 +39,18 @@ pub struct Task {
     pub start: SceneState,
     /// Exact final state per quad, or `None` for free.
     pub quad_goals: Vec<Option<QuadState>>,
-    /// Goal box per ball.
-    pub ball_goals: Vec<BallTarget>,
+    /// Goal box per ball (the full boxes: the verdict's).
+    pub ball_goals: Vec<BallGoal>,
     /// Lower bound on the final time, s.
     pub duration_min: f64,
     /// Upper bound on the final time, s.
     pub duration_max: f64,
 }
 
-/// One planned impact: quad `quad` hits ball `ball` at knot `knot`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+/// One planned impact: quad `quad` hits ball `ball` at knot `knot`
+/// (a scenario's `[sequence]` entry, and an entry of a candidate's
+/// `sequence` in `plan.json`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Impact {
     /// Quad index.
     pub quad: usize,
@@ -43,6 +58,36 @@ pub struct Impact {
     pub ball: usize,
     /// Knot index (an interior knot, `1 ≤ knot ≤ N − 1`).
     pub knot: usize,
+    /// Where the contact point is pinned along the quad's top face, in the
+    /// quad's body x, m (0 = the centre); `None` leaves it to the plan's
+    /// contact mode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset: Option<f64>,
+}
+
+impl Impact {
+    /// Quad `quad` hits ball `ball` at knot `knot`, the contact point left
+    /// to the plan's contact mode.
+    pub fn new(quad: usize, ball: usize, knot: usize) -> Self {
+        Self {
+            quad,
+            ball,
+            knot,
+            offset: None,
+        }
+    }
+}
+
+/// Where a ball may meet a quad's top face at a planned impact.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactMode {
+    /// Anywhere on the top face, at least `contact_margin` inside its ends:
+    /// the offset along the face is a decision variable (the default).
+    #[default]
+    Free,
+    /// At the face's centre, offset 0 (the seed paper's central impacts).
+    Center,
 }
 
 /// How the ball goals enter the NLP.
@@ -75,6 +120,20 @@ pub struct CollocationSettings {
     pub ground_clearance: f64,
     /// Extra clearance between two quads' centres beyond their width and height, m (default 0.1).
     pub quad_separation_margin: f64,
+    /// Fraction of each ball's goal (and velocity) tolerance that plans keep
+    /// clear of the box edge, in `[0, 1)` (default 0.25): the NLP's boxes
+    /// are the task's shrunk by `1 − goal_margin`.
+    pub goal_margin: f64,
+    /// Where planned impacts meet the top face (default [`ContactMode::Free`]).
+    pub contact: ContactMode,
+    /// With [`ContactMode::Free`], how far inside the top face's ends the
+    /// contact point stays, m (default 0.05).
+    pub contact_margin: f64,
+    /// Between its planned impacts, how far a ball stays from every quad and
+    /// every other ball, m (default 0.02; 0 = off, the seed paper's formulation).
+    pub clearance: f64,
+    /// How far apart the planned quad rectangles stay, m (default 0.05; 0 = off).
+    pub quad_separation: f64,
     /// How the ball goals enter the problem (default: hard boxes).
     pub terminal: TerminalMode,
     /// Time-step freedom (default: one free step per interval).
@@ -101,6 +160,11 @@ impl Default for CollocationSettings {
             approach_speed_min: 0.2,
             ground_clearance: 0.05,
             quad_separation_margin: 0.1,
+            goal_margin: 0.25,
+            contact: ContactMode::Free,
+            contact_margin: 0.05,
+            clearance: 0.02,
+            quad_separation: 0.05,
             terminal: TerminalMode::Box,
             steps: StepMode::PerInterval,
         }
@@ -124,6 +188,17 @@ pub enum TrajoptError {
     /// IPOPT could not run.
     #[error(transparent)]
     Ipopt(#[from] crate::ipopt::IpoptError),
+    /// The simulator of a closed loop could not start.
+    #[error("the simulator could not start: {0}")]
+    Simulator(#[from] sim::hybrid::SimError),
+}
+
+impl TrajoptError {
+    /// Whether the error is a user's IPOPT option that is refused (bad
+    /// input); every other error is an environment or internal failure.
+    pub fn is_bad_option(&self) -> bool {
+        matches!(self, TrajoptError::Ipopt(e) if e.is_bad_option())
+    }
 }
 
 impl CollocationSettings {
@@ -162,6 +237,18 @@ impl CollocationSettings {
                 self.quad_separation_margin.to_string(),
                 "≥ 0",
             );
+        }
+        for (name, v) in [
+            ("contact_margin", self.contact_margin),
+            ("clearance", self.clearance),
+            ("quad_separation", self.quad_separation),
+        ] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return bad(name, v.to_string(), "≥ 0");
+            }
+        }
+        if !(0.0..1.0).contains(&self.goal_margin) {
+            return bad("goal_margin", self.goal_margin.to_string(), "in [0, 1)");
         }
         if let TerminalMode::Quadratic { weight } = self.terminal {
             if !(weight > 0.0 && weight.is_finite()) {

@@ -384,18 +384,20 @@ impl<'a> Transcription<'a> {
                 }
                 self.lower[x + 1] = w.ground + b.radius + self.settings.ground_clearance;
                 if k == n {
+                    // The plan aims for the goal boxes shrunk by the margin.
                     let goal = &task.ball_goals[j];
+                    let keep = 1.0 - self.settings.goal_margin;
+                    let (tol, vtol) = (goal.tolerance * keep, goal.velocity_tolerance * keep);
                     if self.settings.terminal == TerminalMode::Box {
                         for a in 0..2 {
-                            self.lower[x + a] =
-                                self.lower[x + a].max(goal.position[a] - goal.tolerance);
-                            self.upper[x + a] = goal.position[a] + goal.tolerance;
+                            self.lower[x + a] = self.lower[x + a].max(goal.position[a] - tol);
+                            self.upper[x + a] = goal.position[a] + tol;
                         }
                     }
                     if let Some(v) = goal.velocity {
                         for a in 0..2 {
-                            self.lower[x + 2 + a] = v[a] - goal.velocity_tolerance;
-                            self.upper[x + 2 + a] = v[a] + goal.velocity_tolerance;
+                            self.lower[x + 2 + a] = v[a] - vtol;
+                            self.upper[x + 2 + a] = v[a] + vtol;
                         }
                     }
                 }

@@ -143,6 +143,10 @@ pub struct QuadGains {
     pub k: Vec<Gain>,
     /// Riccati matrix at each sample (for tests: symmetric, PSD).
     pub p: Vec<Matrix6<f64>>,
+    /// Where planned impacts fall: `(j, P⁻)` for each sample period
+    /// `(t_j, t_j + Δ]` holding impacts, `P⁻ = Jᵀ P_{j+1} J` the cost-to-go
+    /// matrix just before them, in time order (for tests).
+    pub jumps: Vec<(usize, Matrix6<f64>)>,
 }
 
 /// The time grid of a gain schedule: from `t0` to `t_end` at period `dt`.
@@ -174,6 +178,7 @@ pub fn quad_gains(
     let mut p = q * settings.tvlqr_qf_scale;
     let mut ks = vec![Gain::zeros(); samples + 1];
     let mut ps = vec![Matrix6::zeros(); samples + 1];
+    let mut jumps = Vec::new();
     ps[samples] = p;
     for j in (0..samples).rev() {
         let t = t0 + j as f64 * dt;
@@ -192,6 +197,9 @@ pub fn quad_gains(
             let jq: Matrix6<f64> = jac.fixed_view::<6, 6>(0, 0).into_owned();
             p = jq.transpose() * p * jq;
         }
+        if b_next > b_now {
+            jumps.push((j, p));
+        }
         let (x, u) = reference.branches[b_now].eval(t);
         let (ac, bc) = quad_jacobians(p_quad, &x, &u);
         let (a, b) = discretize(&ac, &bc, dt);
@@ -205,7 +213,12 @@ pub fn quad_gains(
         ps[j] = p;
     }
     ks[samples] = ks[samples.saturating_sub(1)];
-    QuadGains { k: ks, p: ps }
+    jumps.reverse();
+    QuadGains {
+        k: ks,
+        p: ps,
+        jumps,
+    }
 }
 
 /// The tracking controller: `u = u* − K (x − x*)` per quad, on the branch

@@ -3,14 +3,14 @@
 
 use nalgebra::{Vector2, Vector4, Vector6};
 use sim::{BallParams, Model, QuadParams, SceneState, World};
-use trajopt::{BallTarget, Impact, Task};
+use trajopt::{BallGoal, Impact, Task};
 
 fn quad(x: f64) -> Vector6<f64> {
     Vector6::new(x, 0.4, 0.0, 0.0, 0.0, 0.0)
 }
 
-fn target(x: f64, tol: f64) -> BallTarget {
-    BallTarget {
+fn target(x: f64, tol: f64) -> BallGoal {
+    BallGoal {
         position: Vector2::new(x, 1.0),
         tolerance: tol,
         velocity: None,
@@ -37,11 +37,7 @@ pub fn single_ball(tol: f64) -> (Task, Vec<Impact>) {
     };
     let impacts = [20, 45, 70]
         .iter()
-        .map(|&knot| Impact {
-            quad: 0,
-            ball: 0,
-            knot,
-        })
+        .map(|&knot| Impact::new(0, 0, knot))
         .collect();
     (task, impacts)
 }
@@ -81,6 +77,6 @@ pub fn two_by_two(tol: f64) -> (Task, Vec<Impact>) {
 #[allow(dead_code)]
 pub fn impacts(list: &[(usize, usize, usize)]) -> Vec<Impact> {
     list.iter()
-        .map(|&(quad, ball, knot)| Impact { quad, ball, knot })
+        .map(|&(quad, ball, knot)| Impact::new(quad, ball, knot))
         .collect()
 }

@@ -340,14 +340,10 @@ fn small(terminal: TerminalMode) -> CollocationSettings {
 
 #[test]
 fn whole_nlp_single_ball_matches_central_differences() {
-    let (task, _) = common::single_ball(0.0375);
+    let (task, _) = common::single_ball(0.05);
     let impacts: Vec<Impact> = [3, 6, 8]
         .iter()
-        .map(|&knot| Impact {
-            quad: 0,
-            ball: 0,
-            knot,
-        })
+        .map(|&knot| Impact::new(0, 0, knot))
         .collect();
     for seed in 1..=4 {
         check_nlp(&task, &impacts, &small(TerminalMode::Box), seed);
@@ -362,7 +358,7 @@ fn whole_nlp_single_ball_matches_central_differences() {
 
 #[test]
 fn whole_nlp_two_by_two_matches_central_differences() {
-    let (task, _) = common::two_by_two(0.0375);
+    let (task, _) = common::two_by_two(0.05);
     let impacts = common::impacts(&[
         (0, 0, 2),
         (1, 1, 3),
@@ -384,7 +380,7 @@ fn whole_nlp_two_by_two_matches_central_differences() {
 
 #[test]
 fn callbacks_do_not_allocate() {
-    let (task, _) = common::two_by_two(0.0375);
+    let (task, _) = common::two_by_two(0.05);
     let impacts = common::impacts(&[(0, 0, 2), (1, 1, 3), (0, 0, 5), (1, 1, 6)]);
     let settings = small(TerminalMode::Quadratic { weight: 30.0 });
     let layout = Layout::new(settings.knots, 2, 2, &impacts);
@@ -416,7 +412,7 @@ fn callbacks_do_not_allocate() {
 #[test]
 fn constraint_row_layout_round_trips_and_matches_the_transcription() {
     use trajopt::layout::{Layout, Row};
-    for (task, impacts) in [common::single_ball(0.0375), common::two_by_two(0.0375)] {
+    for (task, impacts) in [common::single_ball(0.05), common::two_by_two(0.05)] {
         let settings = CollocationSettings::default();
         let layout = Layout::new(
             settings.knots,

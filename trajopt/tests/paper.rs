@@ -79,7 +79,7 @@ fn recheck(task: &Task, tr: &Trajectory, tol: f64) -> f64 {
         let goal = &task.ball_goals[j];
         for a in 0..2 {
             assert!(
-                (ball[n][a] - goal.position[a]).abs() <= goal.tolerance + 1e-6,
+                (ball[n][a] - goal.position[a]).abs() <= 0.75 * goal.tolerance + 1e-6,
                 "ball {j} outside its goal box"
             );
         }
@@ -191,13 +191,13 @@ fn check(name: &str, task: &Task, impacts: &[trajopt::Impact]) {
 
 #[test]
 fn paper_single_ball_solves_and_rechecks() {
-    let (task, impacts) = common::single_ball(0.05 * 0.75);
+    let (task, impacts) = common::single_ball(0.05);
     check("paper-single-ball", &task, &impacts);
 }
 
 #[test]
 fn paper_two_by_two_solves_and_rechecks() {
-    let (task, impacts) = common::two_by_two(0.05 * 0.75);
+    let (task, impacts) = common::two_by_two(0.05);
     check("paper-two-by-two", &task, &impacts);
 }
 
@@ -226,8 +226,8 @@ fn unreachable_goal_is_reported_not_solved() {
 #[ignore = "study: per-segment steps, prints iterations"]
 fn per_segment_steps_study() {
     for (name, (task, impacts)) in [
-        ("single", common::single_ball(0.0375)),
-        ("two", common::two_by_two(0.0375)),
+        ("single", common::single_ball(0.05)),
+        ("two", common::two_by_two(0.05)),
     ] {
         for steps in [
             trajopt::StepMode::PerInterval,
@@ -255,8 +255,8 @@ fn per_segment_steps_study() {
 #[ignore = "study: per-segment solve as the start of the per-interval solve"]
 fn staged_solve_study() {
     for (name, (task, impacts)) in [
-        ("single", common::single_ball(0.0375)),
-        ("two", common::two_by_two(0.0375)),
+        ("single", common::single_ball(0.05)),
+        ("two", common::two_by_two(0.05)),
     ] {
         let seg = CollocationSettings {
             steps: trajopt::StepMode::PerSegment,
@@ -324,7 +324,7 @@ fn staged_solve_study() {
 
 #[test]
 fn per_segment_steps_solve_recheck_and_tie_the_steps() {
-    let (task, impacts) = common::two_by_two(0.05 * 0.75);
+    let (task, impacts) = common::two_by_two(0.05);
     let settings = CollocationSettings {
         steps: trajopt::StepMode::PerSegment,
         ..CollocationSettings::default()
@@ -352,8 +352,8 @@ fn per_segment_steps_solve_recheck_and_tie_the_steps() {
 #[test]
 fn both_linear_solvers_reach_the_same_optimum() {
     for (name, (task, impacts)) in [
-        ("paper-single-ball", common::single_ball(0.05 * 0.75)),
-        ("paper-two-by-two", common::two_by_two(0.05 * 0.75)),
+        ("paper-single-ball", common::single_ball(0.05)),
+        ("paper-two-by-two", common::two_by_two(0.05)),
     ] {
         let run = |solver| {
             let ipopt = IpoptSettings {

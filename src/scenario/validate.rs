@@ -1,0 +1,1120 @@
+//! Validation: the document's values, range by range, into a [`Scenario`].
+//!
+//! [`read`] takes the parsed document through [`super::reader`] into the
+//! raw shape of the file (every key optional where the format allows it);
+//! [`Validator::scenario`] then checks each number's range and the values
+//! against each other, resolves the parameter defaults and builds the
+//! typed scenario.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use nalgebra::Vector2;
+use sim::geometry::{self, Pair};
+use sim::{BallParams, BallState, Model, QuadParams, QuadState, SceneState, World};
+use toml::de::DeTable;
+use trajopt::{BallGoal, ContactMode, Impact, ReplanRule, RobustnessSettings, Task};
+
+use super::reader::{Integer, Source, TableReader};
+use super::{
+    PlanSettings, Scenario, ScenarioError, MAX_BALLS, MAX_CANDIDATES, MAX_CONTROL_RATE,
+    MAX_CONTROL_SAMPLES, MAX_IMPACTS, MAX_KNOTS, MAX_QUADS,
+};
+
+// ---------------------------------------------------------------------------
+// The raw shape of the file.
+
+const TOP_KEYS: &[&str] = &[
+    "name",
+    "description",
+    "world",
+    "quad_defaults",
+    "ball_defaults",
+    "quads",
+    "balls",
+    "task",
+    "plan",
+    "robustness",
+    "sequence",
+];
+const WORLD_KEYS: &[&str] = &["gravity", "ground"];
+const QUAD_PARAM_KEYS: &[&str] = &[
+    "mass",
+    "inertia",
+    "arm",
+    "half_width",
+    "half_height",
+    "thrust_max",
+    "pitch_max",
+];
+const QUAD_KEYS: &[&str] = &[
+    "start",
+    "goal",
+    "mass",
+    "inertia",
+    "arm",
+    "half_width",
+    "half_height",
+    "thrust_max",
+    "pitch_max",
+];
+const BALL_PARAM_KEYS: &[&str] = &["mass", "radius", "restitution"];
+const BALL_KEYS: &[&str] = &[
+    "start",
+    "goal",
+    "tolerance",
+    "goal_velocity",
+    "velocity_tolerance",
+    "mass",
+    "radius",
+    "restitution",
+];
+const TASK_KEYS: &[&str] = &["duration_max", "duration_min"];
+const PLAN_KEYS: &[&str] = &[
+    "knots",
+    "h_min",
+    "h_max",
+    "max_impacts",
+    "candidates",
+    "control_rate",
+    "replan",
+    "goal_margin",
+    "contact",
+    "contact_margin",
+    "quad_separation",
+    "clearance",
+    "time_limit",
+];
+const ROBUSTNESS_KEYS: &[&str] = &[
+    "trials",
+    "seed",
+    "start_position",
+    "start_velocity",
+    "restitution",
+    "thrust",
+];
+const SEQUENCE_KEYS: &[&str] = &["impacts"];
+const IMPACT_KEYS: &[&str] = &["quad", "ball", "knot", "offset"];
+
+pub(super) struct RawScenario {
+    name: String,
+    description: Option<String>,
+    world: Option<RawWorld>,
+    quad_defaults: Option<RawQuadParams>,
+    ball_defaults: Option<RawBallParams>,
+    quads: Vec<RawQuad>,
+    balls: Vec<RawBall>,
+    task: RawTask,
+    plan: Option<RawPlan>,
+    robustness: Option<RawRobustness>,
+    sequence: Option<RawSequence>,
+}
+
+struct RawWorld {
+    gravity: Option<f64>,
+    ground: Option<f64>,
+}
+
+#[derive(Default)]
+struct RawQuadParams {
+    mass: Option<f64>,
+    inertia: Option<f64>,
+    arm: Option<f64>,
+    half_width: Option<f64>,
+    half_height: Option<f64>,
+    thrust_max: Option<f64>,
+    pitch_max: Option<f64>,
+}
+
+struct RawQuad {
+    start: Vec<f64>,
+    goal: Option<Vec<f64>>,
+    params: RawQuadParams,
+}
+
+#[derive(Default)]
+struct RawBallParams {
+    mass: Option<f64>,
+    radius: Option<f64>,
+    restitution: Option<f64>,
+}
+
+struct RawBall {
+    start: Vec<f64>,
+    goal: Vec<f64>,
+    tolerance: Option<f64>,
+    goal_velocity: Option<Vec<f64>>,
+    velocity_tolerance: Option<f64>,
+    params: RawBallParams,
+}
+
+struct RawTask {
+    duration_max: f64,
+    duration_min: Option<f64>,
+}
+
+#[derive(Default)]
+struct RawPlan {
+    knots: Option<Integer>,
+    h_min: Option<f64>,
+    h_max: Option<f64>,
+    max_impacts: Option<Integer>,
+    candidates: Option<Integer>,
+    control_rate: Option<f64>,
+    replan: Option<String>,
+    goal_margin: Option<f64>,
+    contact: Option<String>,
+    contact_margin: Option<f64>,
+    quad_separation: Option<f64>,
+    clearance: Option<f64>,
+    time_limit: Option<f64>,
+}
+
+#[derive(Default)]
+struct RawRobustness {
+    trials: Option<Integer>,
+    seed: Option<Integer>,
+    start_position: Option<f64>,
+    start_velocity: Option<f64>,
+    restitution: Option<f64>,
+    thrust: Option<f64>,
+}
+
+struct RawSequence {
+    impacts: Vec<RawImpact>,
+}
+
+struct RawImpact {
+    quad: Integer,
+    ball: Integer,
+    knot: Integer,
+    offset: Option<f64>,
+}
+
+fn quad_params(t: &TableReader<'_, '_>) -> Result<RawQuadParams, ScenarioError> {
+    Ok(RawQuadParams {
+        mass: t.number("mass")?,
+        inertia: t.number("inertia")?,
+        arm: t.number("arm")?,
+        half_width: t.number("half_width")?,
+        half_height: t.number("half_height")?,
+        thrust_max: t.number("thrust_max")?,
+        pitch_max: t.number("pitch_max")?,
+    })
+}
+
+fn ball_params(t: &TableReader<'_, '_>) -> Result<RawBallParams, ScenarioError> {
+    Ok(RawBallParams {
+        mass: t.number("mass")?,
+        radius: t.number("radius")?,
+        restitution: t.number("restitution")?,
+    })
+}
+
+/// The raw scenario of a parsed document: every key known, every value of
+/// its type.
+pub(super) fn read(src: Source<'_>, doc: &DeTable<'_>) -> Result<RawScenario, ScenarioError> {
+    let top = TableReader::new(src, doc, Vec::new(), TOP_KEYS)?;
+    let world = top
+        .table("world", WORLD_KEYS)?
+        .map(|t| -> Result<_, ScenarioError> {
+            Ok(RawWorld {
+                gravity: t.number("gravity")?,
+                ground: t.number("ground")?,
+            })
+        })
+        .transpose()?;
+    let quad_defaults = top
+        .table("quad_defaults", QUAD_PARAM_KEYS)?
+        .map(|t| quad_params(&t))
+        .transpose()?;
+    let ball_defaults = top
+        .table("ball_defaults", BALL_PARAM_KEYS)?
+        .map(|t| ball_params(&t))
+        .transpose()?;
+    let mut quads = Vec::new();
+    for t in top.tables("quads", QUAD_KEYS)? {
+        quads.push(RawQuad {
+            start: t.require("start", t.numbers("start")?)?,
+            goal: t.numbers("goal")?,
+            params: quad_params(&t)?,
+        });
+    }
+    let mut balls = Vec::new();
+    for t in top.tables("balls", BALL_KEYS)? {
+        balls.push(RawBall {
+            start: t.require("start", t.numbers("start")?)?,
+            goal: t.require("goal", t.numbers("goal")?)?,
+            tolerance: t.number("tolerance")?,
+            goal_velocity: t.numbers("goal_velocity")?,
+            velocity_tolerance: t.number("velocity_tolerance")?,
+            params: ball_params(&t)?,
+        });
+    }
+    let task = top.require("task", top.table("task", TASK_KEYS)?)?;
+    let task = RawTask {
+        duration_max: task.require("duration_max", task.number("duration_max")?)?,
+        duration_min: task.number("duration_min")?,
+    };
+    let plan = top
+        .table("plan", PLAN_KEYS)?
+        .map(|t| -> Result<_, ScenarioError> {
+            Ok(RawPlan {
+                knots: t.integer("knots")?,
+                h_min: t.number("h_min")?,
+                h_max: t.number("h_max")?,
+                max_impacts: t.integer("max_impacts")?,
+                candidates: t.integer("candidates")?,
+                control_rate: t.number("control_rate")?,
+                replan: t.string("replan")?,
+                goal_margin: t.number("goal_margin")?,
+                contact: t.string("contact")?,
+                contact_margin: t.number("contact_margin")?,
+                quad_separation: t.number("quad_separation")?,
+                clearance: t.number("clearance")?,
+                time_limit: t.number("time_limit")?,
+            })
+        })
+        .transpose()?;
+    let robustness = top
+        .table("robustness", ROBUSTNESS_KEYS)?
+        .map(|t| -> Result<_, ScenarioError> {
+            Ok(RawRobustness {
+                trials: t.integer("trials")?,
+                seed: t.integer("seed")?,
+                start_position: t.number("start_position")?,
+                start_velocity: t.number("start_velocity")?,
+                restitution: t.number("restitution")?,
+                thrust: t.number("thrust")?,
+            })
+        })
+        .transpose()?;
+    let sequence = match top.table("sequence", SEQUENCE_KEYS)? {
+        Some(t) => {
+            let mut impacts = Vec::new();
+            if !t.has("impacts") {
+                return Err(t.missing("impacts"));
+            }
+            let list = t.tables("impacts", IMPACT_KEYS)?;
+            for m in list {
+                impacts.push(RawImpact {
+                    quad: m.require("quad", m.integer("quad")?)?,
+                    ball: m.require("ball", m.integer("ball")?)?,
+                    knot: m.require("knot", m.integer("knot")?)?,
+                    offset: m.number("offset")?,
+                });
+            }
+            Some(RawSequence { impacts })
+        }
+        None => None,
+    };
+    Ok(RawScenario {
+        name: top.require("name", top.string("name")?)?,
+        description: top.string("description")?,
+        world,
+        quad_defaults,
+        ball_defaults,
+        quads,
+        balls,
+        task,
+        plan,
+        robustness,
+        sequence,
+    })
+}
+
+// ---------------------------------------------------------------------------
+// Ranges: raw → Scenario.
+
+/// A range rule for one number.
+#[derive(Debug, Clone, Copy)]
+enum Rule {
+    /// Any finite number.
+    Finite,
+    /// Finite, > 0.
+    Positive,
+    /// Finite, ≥ 0.
+    NonNegative,
+    /// 0 < e ≤ 1.
+    Restitution,
+    /// 0 < θ < π/2.
+    Pitch,
+    /// 0 ≤ m < 1.
+    Fraction,
+}
+
+impl Rule {
+    fn holds(self, v: f64) -> bool {
+        v.is_finite()
+            && match self {
+                Rule::Finite => true,
+                Rule::Positive => v > 0.0,
+                Rule::NonNegative => v >= 0.0,
+                Rule::Restitution => v > 0.0 && v <= 1.0,
+                Rule::Pitch => v > 0.0 && v < std::f64::consts::FRAC_PI_2,
+                Rule::Fraction => (0.0..1.0).contains(&v),
+            }
+    }
+
+    fn expected(self) -> &'static str {
+        match self {
+            Rule::Finite => "a finite number",
+            Rule::Positive => "a finite number > 0",
+            Rule::NonNegative => "a finite number >= 0",
+            Rule::Restitution => "a number in (0, 1]",
+            Rule::Pitch => "a number in (0, pi/2) rad",
+            Rule::Fraction => "a number in [0, 1)",
+        }
+    }
+}
+
+/// A number as the file would write it (`nan`, `inf`, `-1.0`, `0.005`).
+pub(super) fn fmt_num(v: f64) -> String {
+    if v.is_nan() {
+        "nan".to_string()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf" } else { "-inf" }.to_string()
+    } else {
+        format!("{v:?}")
+    }
+}
+
+/// `v` rounded to 1e-9, so that computed values print short (`5.6`, not `5.6000000000000005`).
+fn rounded(v: f64) -> f64 {
+    (v * 1e9).round() / 1e9
+}
+
+fn fmt_array(values: &[f64]) -> String {
+    let items: Vec<String> = values.iter().map(|v| fmt_num(*v)).collect();
+    format!("[{}]", items.join(", "))
+}
+
+fn plural(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
+pub(super) struct Validator<'a> {
+    pub(super) path: &'a Path,
+}
+
+impl Validator<'_> {
+    fn invalid(
+        &self,
+        field: impl Into<String>,
+        value: Option<String>,
+        expected: impl Into<String>,
+    ) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.path.to_path_buf(),
+            field: field.into(),
+            value,
+            expected: expected.into(),
+        }
+    }
+
+    fn number(&self, field: &str, v: f64, rule: Rule) -> Result<f64, ScenarioError> {
+        if rule.holds(v) {
+            Ok(v)
+        } else {
+            Err(self.invalid(field, Some(fmt_num(v)), rule.expected()))
+        }
+    }
+
+    /// `value` checked against `rule` if given, else `default`.
+    fn optional(
+        &self,
+        field: &str,
+        value: Option<f64>,
+        default: f64,
+        rule: Rule,
+    ) -> Result<f64, ScenarioError> {
+        value.map_or(Ok(default), |v| self.number(field, v, rule))
+    }
+
+    /// An array of exactly `N` finite numbers; `layout` names its entries.
+    fn array<const N: usize>(
+        &self,
+        field: &str,
+        values: &[f64],
+        layout: &str,
+    ) -> Result<[f64; N], ScenarioError> {
+        let out: [f64; N] = values.try_into().map_err(|_| {
+            self.invalid(
+                field,
+                Some(fmt_array(values)),
+                format!("{N} numbers {layout}, got {}", values.len()),
+            )
+        })?;
+        for (i, v) in out.iter().enumerate() {
+            self.number(&format!("{field}[{i}]"), *v, Rule::Finite)?;
+        }
+        Ok(out)
+    }
+
+    /// An integer in `lo..=hi`; `what` describes it.
+    fn integer(
+        &self,
+        field: &str,
+        v: &Integer,
+        lo: usize,
+        hi: usize,
+        what: &str,
+        note: &str,
+    ) -> Result<usize, ScenarioError> {
+        let out_of_range = |shown: String| {
+            self.invalid(field, Some(shown), format!("{what} in {lo}..={hi}{note}"))
+        };
+        match v {
+            Integer::Value(v) => match usize::try_from(*v) {
+                Ok(u) if (lo..=hi).contains(&u) => Ok(u),
+                _ => Err(out_of_range(v.to_string())),
+            },
+            Integer::Huge(text) => Err(out_of_range(text.clone())),
+        }
+    }
+
+    pub(super) fn scenario(&self, raw: RawScenario) -> Result<Scenario, ScenarioError> {
+        let name = self.name(&raw.name)?;
+        let world = self.world(raw.world)?;
+        let quad_defaults = self.quad_params(
+            "quad_defaults",
+            &raw.quad_defaults.unwrap_or_default(),
+            QuadParams::default(),
+        )?;
+        let ball_defaults = self.ball_params(
+            "ball_defaults",
+            &raw.ball_defaults.unwrap_or_default(),
+            BallParams::default(),
+        )?;
+
+        self.count("quads", raw.quads.len(), MAX_QUADS, "quad", "[[quads]]")?;
+        self.count("balls", raw.balls.len(), MAX_BALLS, "ball", "[[balls]]")?;
+
+        let mut model = Model {
+            world,
+            quads: Vec::with_capacity(raw.quads.len()),
+            balls: Vec::with_capacity(raw.balls.len()),
+        };
+        let mut start = SceneState::default();
+        let mut quad_goals = Vec::with_capacity(raw.quads.len());
+        for (i, q) in raw.quads.iter().enumerate() {
+            let p = format!("quads[{i}]");
+            model
+                .quads
+                .push(self.quad_params(&p, &q.params, quad_defaults)?);
+            let s = self.array::<6>(&format!("{p}.start"), &q.start, "[x, y, θ, ẋ, ẏ, θ̇]")?;
+            start.quads.push(QuadState::from(s));
+            let goal = match &q.goal {
+                Some(g) => Some(QuadState::from(self.array::<6>(
+                    &format!("{p}.goal"),
+                    g,
+                    "[x, y, θ, ẋ, ẏ, θ̇]",
+                )?)),
+                None => None,
+            };
+            quad_goals.push(goal);
+        }
+        let mut ball_goals = Vec::with_capacity(raw.balls.len());
+        for (j, b) in raw.balls.iter().enumerate() {
+            let p = format!("balls[{j}]");
+            model
+                .balls
+                .push(self.ball_params(&p, &b.params, ball_defaults)?);
+            let s = self.array::<4>(&format!("{p}.start"), &b.start, "[x, y, ẋ, ẏ]")?;
+            start.balls.push(BallState::from(s));
+            let position =
+                Vector2::from(self.array::<2>(&format!("{p}.goal"), &b.goal, "[x, y]")?);
+            let tolerance =
+                self.optional(&format!("{p}.tolerance"), b.tolerance, 0.05, Rule::Positive)?;
+            let velocity = match &b.goal_velocity {
+                Some(v) => Some(Vector2::from(self.array::<2>(
+                    &format!("{p}.goal_velocity"),
+                    v,
+                    "[ẋ, ẏ]",
+                )?)),
+                None => None,
+            };
+            let velocity_tolerance = self.optional(
+                &format!("{p}.velocity_tolerance"),
+                b.velocity_tolerance,
+                0.5,
+                Rule::Positive,
+            )?;
+            ball_goals.push(BallGoal {
+                position,
+                tolerance,
+                velocity,
+                velocity_tolerance,
+            });
+        }
+
+        let (duration_min, duration_max) = self.task(&raw.task)?;
+        let plan = self.plan(&raw.plan.unwrap_or_default(), duration_min, duration_max)?;
+        self.contact_margin(&plan, &model)?;
+        let robustness = self.robustness(&raw.robustness.unwrap_or_default())?;
+        let sequence = match &raw.sequence {
+            Some(seq) => Some(self.sequence(seq, &plan, &model)?),
+            None => None,
+        };
+
+        self.start_state(&model, &start)?;
+        self.goals(&model, &quad_goals, &ball_goals)?;
+
+        Ok(Scenario {
+            path: self.path.to_path_buf(),
+            name,
+            description: raw.description,
+            task: Task {
+                model,
+                start,
+                quad_goals,
+                ball_goals,
+                duration_min,
+                duration_max,
+            },
+            plan,
+            robustness,
+            sequence,
+        })
+    }
+
+    fn name(&self, name: &str) -> Result<String, ScenarioError> {
+        let ok = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if ok {
+            Ok(name.to_string())
+        } else {
+            Err(self.invalid(
+                "name",
+                Some(format!("{name:?}")),
+                "a non-empty name of letters, digits, '-' and '_'",
+            ))
+        }
+    }
+
+    /// Gravity must be > 0: a planner for bouncing balls needs them to come
+    /// back down (with g = 0 there is no hover thrust and no ballistic arc).
+    fn world(&self, raw: Option<RawWorld>) -> Result<World, ScenarioError> {
+        let d = World::default();
+        let Some(raw) = raw else { return Ok(d) };
+        Ok(World {
+            gravity: self.optional("world.gravity", raw.gravity, d.gravity, Rule::Positive)?,
+            ground: self.optional("world.ground", raw.ground, d.ground, Rule::Finite)?,
+        })
+    }
+
+    fn quad_params(
+        &self,
+        table: &str,
+        raw: &RawQuadParams,
+        base: QuadParams,
+    ) -> Result<QuadParams, ScenarioError> {
+        let f = |key: &str, v: Option<f64>, d: f64, rule: Rule| {
+            self.optional(&format!("{table}.{key}"), v, d, rule)
+        };
+        Ok(QuadParams {
+            mass: f("mass", raw.mass, base.mass, Rule::Positive)?,
+            inertia: f("inertia", raw.inertia, base.inertia, Rule::Positive)?,
+            arm: f("arm", raw.arm, base.arm, Rule::Positive)?,
+            half_width: f(
+                "half_width",
+                raw.half_width,
+                base.half_width,
+                Rule::Positive,
+            )?,
+            half_height: f(
+                "half_height",
+                raw.half_height,
+                base.half_height,
+                Rule::Positive,
+            )?,
+            thrust_max: f(
+                "thrust_max",
+                raw.thrust_max,
+                base.thrust_max,
+                Rule::Positive,
+            )?,
+            pitch_max: f("pitch_max", raw.pitch_max, base.pitch_max, Rule::Pitch)?,
+        })
+    }
+
+    fn ball_params(
+        &self,
+        table: &str,
+        raw: &RawBallParams,
+        base: BallParams,
+    ) -> Result<BallParams, ScenarioError> {
+        let f = |key: &str, v: Option<f64>, d: f64, rule: Rule| {
+            self.optional(&format!("{table}.{key}"), v, d, rule)
+        };
+        Ok(BallParams {
+            mass: f("mass", raw.mass, base.mass, Rule::Positive)?,
+            radius: f("radius", raw.radius, base.radius, Rule::Positive)?,
+            restitution: f(
+                "restitution",
+                raw.restitution,
+                base.restitution,
+                Rule::Restitution,
+            )?,
+        })
+    }
+
+    fn count(
+        &self,
+        field: &str,
+        n: usize,
+        max: usize,
+        what: &str,
+        table: &str,
+    ) -> Result<(), ScenarioError> {
+        if (1..=max).contains(&n) {
+            Ok(())
+        } else {
+            Err(self.invalid(
+                field,
+                None,
+                format!(
+                    "between 1 and {max} {what}s (one {table} table each, at most {max}), got {n}"
+                ),
+            ))
+        }
+    }
+
+    /// `(duration_min, duration_max)`.
+    fn task(&self, raw: &RawTask) -> Result<(f64, f64), ScenarioError> {
+        let duration_max = self.number("task.duration_max", raw.duration_max, Rule::Positive)?;
+        let duration_min = self.optional(
+            "task.duration_min",
+            raw.duration_min,
+            0.0,
+            Rule::NonNegative,
+        )?;
+        if duration_min > duration_max {
+            return Err(self.invalid(
+                "task.duration_min",
+                Some(fmt_num(duration_min)),
+                format!("<= task.duration_max = {}", fmt_num(duration_max)),
+            ));
+        }
+        Ok((duration_min, duration_max))
+    }
+
+    fn plan(
+        &self,
+        raw: &RawPlan,
+        duration_min: f64,
+        duration_max: f64,
+    ) -> Result<PlanSettings, ScenarioError> {
+        let d = PlanSettings::default();
+        let int =
+            |field: &str, v: &Option<Integer>, default: usize, lo: usize, hi: usize, what: &str| {
+                v.as_ref()
+                    .map_or(Ok(default), |v| self.integer(field, v, lo, hi, what, ""))
+            };
+        let knots = int(
+            "plan.knots",
+            &raw.knots,
+            d.knots,
+            1,
+            MAX_KNOTS,
+            "an integer",
+        )?;
+        let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, Rule::Positive)?;
+        let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, Rule::Positive)?;
+        if h_min > h_max {
+            return Err(self.invalid(
+                "plan.h_min",
+                Some(fmt_num(h_min)),
+                format!("<= plan.h_max = {}", fmt_num(h_max)),
+            ));
+        }
+        // The grid's duration lies in [knots·h_min, knots·h_max]; it must meet
+        // [duration_min, duration_max]. A relative slack absorbs rounding
+        // (80 × 0.05 is not exactly 4.0).
+        let slack = 1e-12;
+        let n = knots as f64;
+        if n * h_max < duration_min * (1.0 - slack) {
+            return Err(self.invalid(
+                "plan.knots, plan.h_max",
+                Some(format!("{knots}, {}", fmt_num(h_max))),
+                format!(
+                    "knots × h_max >= task.duration_min = {} s, got {} s (the grid cannot reach the duration window)",
+                    fmt_num(duration_min),
+                    fmt_num(rounded(n * h_max))
+                ),
+            ));
+        }
+        if n * h_min > duration_max * (1.0 + slack) {
+            return Err(self.invalid(
+                "plan.knots, plan.h_min",
+                Some(format!("{knots}, {}", fmt_num(h_min))),
+                format!(
+                    "knots × h_min <= task.duration_max = {} s, got {} s (the grid cannot reach the duration window)",
+                    fmt_num(duration_max),
+                    fmt_num(rounded(n * h_min))
+                ),
+            ));
+        }
+        let max_impacts = int(
+            "plan.max_impacts",
+            &raw.max_impacts,
+            d.max_impacts,
+            0,
+            MAX_IMPACTS,
+            "an integer",
+        )?;
+        let candidates = int(
+            "plan.candidates",
+            &raw.candidates,
+            d.candidates,
+            1,
+            MAX_CANDIDATES,
+            "an integer",
+        )?;
+        let control_rate = self.optional(
+            "plan.control_rate",
+            raw.control_rate,
+            d.control_rate,
+            Rule::Positive,
+        )?;
+        if control_rate > MAX_CONTROL_RATE {
+            return Err(self.invalid(
+                "plan.control_rate",
+                Some(fmt_num(control_rate)),
+                format!("a number in (0, {}] Hz", fmt_num(MAX_CONTROL_RATE)),
+            ));
+        }
+        let samples = duration_max * control_rate;
+        if samples > MAX_CONTROL_SAMPLES {
+            return Err(self.invalid(
+                "plan.control_rate",
+                Some(fmt_num(control_rate)),
+                format!(
+                    "task.duration_max × plan.control_rate <= {} samples, got {}",
+                    MAX_CONTROL_SAMPLES, samples
+                ),
+            ));
+        }
+        let goal_margin = self.optional(
+            "plan.goal_margin",
+            raw.goal_margin,
+            d.goal_margin,
+            Rule::Fraction,
+        )?;
+        let replan = match raw.replan.as_deref() {
+            None => d.replan,
+            Some("round") => ReplanRule::Round,
+            Some("impact") => ReplanRule::Impact,
+            Some("never") => ReplanRule::Never,
+            Some(other) => {
+                return Err(self.invalid(
+                    "plan.replan",
+                    Some(format!("{other:?}")),
+                    "one of \"round\", \"impact\", \"never\"",
+                ))
+            }
+        };
+        let contact = match raw.contact.as_deref() {
+            None => d.contact,
+            Some("free") => ContactMode::Free,
+            Some("center") => ContactMode::Center,
+            Some(other) => {
+                return Err(self.invalid(
+                    "plan.contact",
+                    Some(format!("{other:?}")),
+                    "one of \"free\", \"center\"",
+                ))
+            }
+        };
+        let length = |field: &str, v: Option<f64>, default: f64| {
+            self.optional(field, v, default, Rule::NonNegative)
+        };
+        let time_limit = self.optional(
+            "plan.time_limit",
+            raw.time_limit,
+            d.time_limit,
+            Rule::Positive,
+        )?;
+        Ok(PlanSettings {
+            knots,
+            h_min,
+            h_max,
+            max_impacts,
+            candidates,
+            control_rate,
+            replan,
+            goal_margin,
+            contact,
+            contact_margin: length("plan.contact_margin", raw.contact_margin, d.contact_margin)?,
+            quad_separation: length(
+                "plan.quad_separation",
+                raw.quad_separation,
+                d.quad_separation,
+            )?,
+            clearance: length("plan.clearance", raw.clearance, d.clearance)?,
+            time_limit,
+            steps: d.steps,
+        })
+    }
+
+    /// A free contact point must fit on every quad's top face.
+    fn contact_margin(&self, plan: &PlanSettings, model: &Model) -> Result<(), ScenarioError> {
+        if plan.contact != ContactMode::Free {
+            return Ok(());
+        }
+        for (i, q) in model.quads.iter().enumerate() {
+            if plan.contact_margin >= q.half_width {
+                return Err(self.invalid(
+                    "plan.contact_margin",
+                    Some(fmt_num(plan.contact_margin)),
+                    format!(
+                        "less than every quad's half_width (quads[{i}].half_width = {}) with plan.contact = \"free\"",
+                        fmt_num(q.half_width)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn robustness(&self, raw: &RawRobustness) -> Result<RobustnessSettings, ScenarioError> {
+        let d = RobustnessSettings::default();
+        let trials = raw.trials.as_ref().map_or(Ok(d.trials), |v| {
+            self.integer("robustness.trials", v, 0, 10_000, "an integer", "")
+        })?;
+        let seed = match &raw.seed {
+            None => d.seed,
+            Some(Integer::Value(v)) if *v >= 0 => *v as u64,
+            Some(Integer::Value(v)) => {
+                return Err(self.invalid("robustness.seed", Some(v.to_string()), "an integer >= 0"))
+            }
+            Some(Integer::Huge(text)) => {
+                return Err(self.invalid(
+                    "robustness.seed",
+                    Some(text.clone()),
+                    format!("an integer in 0..={}", i64::MAX),
+                ))
+            }
+        };
+        let sigma = |field: &str, v: Option<f64>, default: f64| {
+            self.optional(field, v, default, Rule::NonNegative)
+        };
+        Ok(RobustnessSettings {
+            trials,
+            seed,
+            start_position: sigma(
+                "robustness.start_position",
+                raw.start_position,
+                d.start_position,
+            )?,
+            start_velocity: sigma(
+                "robustness.start_velocity",
+                raw.start_velocity,
+                d.start_velocity,
+            )?,
+            restitution: sigma("robustness.restitution", raw.restitution, d.restitution)?,
+            thrust: sigma("robustness.thrust", raw.thrust, d.thrust)?,
+        })
+    }
+
+    fn sequence(
+        &self,
+        raw: &RawSequence,
+        plan: &PlanSettings,
+        model: &Model,
+    ) -> Result<Vec<Impact>, ScenarioError> {
+        let (quads, balls) = (model.quads.len(), model.balls.len());
+        if raw.impacts.len() > plan.max_impacts {
+            return Err(self.invalid(
+                "sequence.impacts",
+                None,
+                format!(
+                    "at most plan.max_impacts = {} impacts, got {}",
+                    plan.max_impacts,
+                    raw.impacts.len()
+                ),
+            ));
+        }
+        let mut out: Vec<Impact> = Vec::with_capacity(raw.impacts.len());
+        let mut by_ball: HashMap<(usize, usize), usize> = HashMap::new();
+        let mut by_quad: HashMap<(usize, usize), usize> = HashMap::new();
+        for (i, imp) in raw.impacts.iter().enumerate() {
+            let p = format!("sequence.impacts[{i}]");
+            let quad = self.integer(
+                &format!("{p}.quad"),
+                &imp.quad,
+                0,
+                quads.saturating_sub(1),
+                "a quad index",
+                &format!(" (the scenario has {})", plural(quads, "quad", "quads")),
+            )?;
+            let ball = self.integer(
+                &format!("{p}.ball"),
+                &imp.ball,
+                0,
+                balls.saturating_sub(1),
+                "a ball index",
+                &format!(" (the scenario has {})", plural(balls, "ball", "balls")),
+            )?;
+            if plan.knots < 2 {
+                return Err(self.invalid(
+                    format!("{p}.knot"),
+                    Some(match &imp.knot {
+                        Integer::Value(v) => v.to_string(),
+                        Integer::Huge(text) => text.clone(),
+                    }),
+                    format!(
+                        "an interior knot of the grid, but plan.knots = {} has none",
+                        plan.knots
+                    ),
+                ));
+            }
+            let knot = self.integer(
+                &format!("{p}.knot"),
+                &imp.knot,
+                1,
+                plan.knots - 1,
+                "an interior knot",
+                &format!(" (plan.knots = {})", plan.knots),
+            )?;
+            let offset = match imp.offset {
+                None => None,
+                Some(v) => {
+                    let w = model.quads[quad].half_width;
+                    let field = format!("{p}.offset");
+                    let v = self.number(&field, v, Rule::Finite)?;
+                    if v.abs() > w {
+                        return Err(self.invalid(
+                            field,
+                            Some(fmt_num(v)),
+                            format!(
+                                "a point on quad {quad}'s top face, |offset| <= its half_width = {} m",
+                                fmt_num(w)
+                            ),
+                        ));
+                    }
+                    Some(v)
+                }
+            };
+            let spec = Impact {
+                quad,
+                ball,
+                knot,
+                offset,
+            };
+            let shown = format!("{{ quad = {quad}, ball = {ball}, knot = {knot} }}");
+            if let Some(prev) = by_ball.insert((ball, knot), i) {
+                return Err(self.invalid(
+                    p,
+                    Some(shown),
+                    format!("at most one impact per (ball, knot), but sequence.impacts[{prev}] also has ball {ball} at knot {knot}"),
+                ));
+            }
+            if let Some(prev) = by_quad.insert((quad, knot), i) {
+                return Err(self.invalid(
+                    p,
+                    Some(shown),
+                    format!("at most one impact per (quad, knot), but sequence.impacts[{prev}] also has quad {quad} at knot {knot}"),
+                ));
+            }
+            out.push(spec);
+        }
+        Ok(out)
+    }
+
+    fn start_state(&self, model: &Model, start: &SceneState) -> Result<(), ScenarioError> {
+        let found = geometry::overlaps(model, start);
+        let Some(first) = found.first() else {
+            return Ok(());
+        };
+        let ground = format!(
+            "the ground (world.ground = {})",
+            fmt_num(model.world.ground)
+        );
+        let (a, b, expected) = match first.pair {
+            Pair::QuadBall { quad, ball } => (
+                format!("quads[{quad}].start"),
+                format!("balls[{ball}].start"),
+                "the bodies apart at the start",
+            ),
+            Pair::BallBall { a, b } => (
+                format!("balls[{a}].start"),
+                format!("balls[{b}].start"),
+                "the bodies apart at the start",
+            ),
+            Pair::QuadQuad { a, b } => (
+                format!("quads[{a}].start"),
+                format!("quads[{b}].start"),
+                "the bodies apart at the start",
+            ),
+            Pair::QuadGround { quad } => (
+                format!("quads[{quad}].start"),
+                ground,
+                "every body above the ground at the start",
+            ),
+            Pair::BallGround { ball } => (
+                format!("balls[{ball}].start"),
+                ground,
+                "every body above the ground at the start",
+            ),
+        };
+        let more = match found.len() {
+            1 => String::new(),
+            n => format!(
+                " ({} more overlapping {})",
+                n - 1,
+                if n == 2 { "pair" } else { "pairs" }
+            ),
+        };
+        Err(ScenarioError::Overlap {
+            path: self.path.to_path_buf(),
+            first: a,
+            second: b,
+            distance: first.distance,
+            expected: format!("{expected}{more}"),
+        })
+    }
+
+    /// Goals the bodies could never reach without touching the ground (a
+    /// failure) are errors: a quad goal whose lowest corner is at or below
+    /// the ground, a ball goal centre at or below `ground + radius`.
+    fn goals(
+        &self,
+        model: &Model,
+        quad_goals: &[Option<QuadState>],
+        ball_goals: &[BallGoal],
+    ) -> Result<(), ScenarioError> {
+        let ground = model.world.ground;
+        for (i, (params, goal)) in model.quads.iter().zip(quad_goals).enumerate() {
+            let Some(goal) = goal else { continue };
+            let (clearance, _) = geometry::quad_ground(&model.world, params, goal);
+            if clearance <= 0.0 {
+                return Err(self.invalid(
+                    format!("quads[{i}].goal"),
+                    Some(fmt_array(goal.as_slice())),
+                    format!(
+                        "the quad above the ground (world.ground = {}), but its lowest corner is {:.4} m from it",
+                        fmt_num(ground),
+                        clearance
+                    ),
+                ));
+            }
+        }
+        for (j, (params, goal)) in model.balls.iter().zip(ball_goals).enumerate() {
+            let floor = ground + params.radius;
+            if goal.position[1] <= floor {
+                return Err(self.invalid(
+                    format!("balls[{j}].goal"),
+                    Some(fmt_array(goal.position.as_slice())),
+                    format!(
+                        "a centre above world.ground + radius = {} m (the ball must not touch the ground)",
+                        fmt_num(floor)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,334 @@
+//! The closed loop: TVLQR tracking in the hybrid simulator, with re-planning
+//! after impacts (the seed paper's low-frequency MPC).
+//!
+//! Re-plan rules ([`ReplanRule`]): `round` re-plans right after the impact
+//! that completes a round — every ball hit at most once since the last
+//! re-plan, and the next planned impact would hit a ball of the round
+//! again; `impact` re-plans after every planned impact; `never` tracks the
+//! first plan to the end. A re-plan starts from the simulated state, keeps
+//! the remaining impacts (their knots shifted), shrinks the horizon and is
+//! warm-started from the previous plan's remaining knots
+//! ([`crate::replan::shift`]). A re-plan that does not solve is recorded
+//! (with its error, if it could not even run) and the previous plan is
+//! kept. With `realtime`, a new plan takes effect only once its measured
+//! solve time has elapsed in simulated time.
+//!
+//! The run is judged by [`crate::verdict::judge`] against the task, and
+//! also fails when a planned impact did not happen or a contact happened
+//! that the plan did not have (a quad–ball impact not planned, a ball–ball
+//! collision).
+
+use crate::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
+use crate::optimize::{optimize, Outcome};
+use crate::problem::{CollocationSettings, Impact, Task, TrajoptError};
+use crate::replan::{shift, ActivePlan};
+use crate::tvlqr::{Tracker, TvlqrSettings};
+use crate::verdict::{judge, Verdict};
+use serde::{Deserialize, Serialize};
+use sim::hybrid::{Body, Controller, EventKind, SimLog, SimSettings, SimStatus, Simulator};
+
+/// When the closed loop re-plans (`[plan] replan`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReplanRule {
+    /// After every round of impacts (the seed paper's rule; the default).
+    #[default]
+    Round,
+    /// After every impact.
+    Impact,
+    /// Never: track the first plan to the end.
+    Never,
+}
+
+impl ReplanRule {
+    /// The scenario format's name: `round`, `impact` or `never`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ReplanRule::Round => "round",
+            ReplanRule::Impact => "impact",
+            ReplanRule::Never => "never",
+        }
+    }
+}
+
+/// Settings of a closed-loop run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LoopSettings {
+    /// TVLQR update rate, Hz (default 200): inputs are held for `1 / control_rate`.
+    pub control_rate: f64,
+    /// When to re-plan (default [`ReplanRule::Round`]).
+    pub replan: ReplanRule,
+    /// Delay each new plan by its measured solve time (default false).
+    pub realtime: bool,
+    /// TVLQR weights.
+    pub tvlqr: TvlqrSettings,
+    /// Simulator settings.
+    pub sim: SimSettings,
+}
+
+impl Default for LoopSettings {
+    fn default() -> Self {
+        Self {
+            control_rate: 200.0,
+            replan: ReplanRule::Round,
+            realtime: false,
+            tvlqr: TvlqrSettings::default(),
+            sim: SimSettings::default(),
+        }
+    }
+}
+
+/// One re-planning of a closed-loop run (plan-format.md, `simulation.replans`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanRecord {
+    /// Time at which the re-plan started, s.
+    pub t: f64,
+    /// Wall-clock time of the whole re-plan, s: warm start, NLP set-up,
+    /// IPOPT and the new TVLQR gains.
+    pub seconds: f64,
+    /// How the solve ended.
+    pub status: SolveStatus,
+    /// IPOPT iterations of the re-plan (extra key).
+    pub iterations: usize,
+    /// Why the re-plan could not run at all (extra key; absent when it ran).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// The record of a closed-loop run.
+#[derive(Debug, Clone)]
+pub struct LoopRun {
+    /// Samples and events.
+    pub log: SimLog,
+    /// How the run ended.
+    pub status: SimStatus,
+    /// Every re-plan, in time order.
+    pub replans: Vec<ReplanRecord>,
+    /// The verdict: the task's goals, and the planned contacts.
+    pub verdict: Verdict,
+}
+
+/// IPOPT settings of a warm-started re-plan, from those of the run (the
+/// user's extra options, applied last, still override them): start close
+/// to the central path of the previous solution, skip MUMPS's matrix
+/// scalings if MUMPS is the linear solver (their analysis cost 19 of the
+/// first re-plan's 55 ms on paper-two-by-two, for no fewer iterations;
+/// Volley's own solver, the default, has none), and stop at feasibility
+/// 1e-6 (defects, resets, guards: the plan's dynamics stay exact to that)
+/// with a scaled optimality error of 1e-5 instead of the cold solve's 1e-8,
+/// as an MPC step does: the next re-plan replaces the plan after the next
+/// impacts anyway. On paper-two-by-two this (with `mu_init` 1e-7 instead of
+/// 1e-6) takes the re-plans from 9 and 7 iterations to 3 and 3, with the
+/// same closed-loop ball errors to 0.1 mm. (The cold solve keeps MUMPS's
+/// scalings: without them it needs 54–82 iterations instead of 49–52.)
+pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
+    let mut s = run.clone();
+    s.ipopt_tol = 1e-5;
+    s.ipopt_constr_viol_tol = 1e-6;
+    s.ipopt_mu_strategy = "monotone".to_owned();
+    let mumps = s.linear_solver() == Some(LinearSolver::Mumps);
+    let extra = [
+        ("mumps_permuting_scaling", OptionValue::Int(0), mumps),
+        ("mumps_scaling", OptionValue::Int(0), mumps),
+        ("mu_init", OptionValue::Num(1e-7), true),
+        ("warm_start_bound_push", OptionValue::Num(1e-6), true),
+        ("warm_start_mult_bound_push", OptionValue::Num(1e-6), true),
+        ("warm_start_slack_bound_push", OptionValue::Num(1e-6), true),
+    ];
+    let given: Vec<String> = s.ipopt_options.iter().map(|o| o.key.clone()).collect();
+    let ours = extra
+        .into_iter()
+        .filter(|(key, _, applies)| *applies && !given.iter().any(|g| g == key))
+        .map(|(key, value, _)| IpoptOption {
+            key: key.to_owned(),
+            value,
+        });
+    s.ipopt_options = ours.chain(std::mem::take(&mut s.ipopt_options)).collect();
+    s
+}
+
+/// What a closed loop needs besides the first plan: the task, how it was
+/// planned, and how to run.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopProblem<'a> {
+    /// The task (its start is the run's start).
+    pub task: &'a Task,
+    /// The collocation settings of the first plan (re-plans shrink its grid).
+    pub collocation: &'a CollocationSettings,
+    /// The IPOPT settings of the first plan (re-plans use [`replan_ipopt`] of them).
+    pub ipopt: &'a IpoptSettings,
+    /// How to run.
+    pub settings: &'a LoopSettings,
+}
+
+/// Runs the closed loop from `first`, the solved plan of `impacts`.
+///
+/// # Errors
+/// [`TrajoptError::Simulator`] when the simulator cannot start (settings
+/// out of range, a start state that does not match the model), and
+/// [`TrajoptError::Invalid`] for invalid loop settings. A run that fails
+/// its task is an `Ok` whose verdict says why.
+pub fn run(
+    problem: LoopProblem<'_>,
+    impacts: &[Impact],
+    first: &Outcome,
+) -> Result<LoopRun, TrajoptError> {
+    let LoopProblem {
+        task,
+        collocation,
+        ipopt,
+        settings,
+    } = problem;
+    let rate = settings.control_rate;
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(TrajoptError::Invalid {
+            name: "control_rate".into(),
+            value: rate.to_string(),
+            expected: "a finite rate > 0 Hz".into(),
+        });
+    }
+    settings.tvlqr.validate()?;
+    let model = &task.model;
+    let dt = 1.0 / rate;
+    let mut sim = Simulator::new(model, task.start.clone(), rate, settings.sim.clone())?;
+    let mut cur = ActivePlan::new(first, impacts, 0.0);
+    let mut tracker = Tracker::new(model, &cur.trajectory, 0.0, dt, &settings.tvlqr);
+    let mut pending: Option<(f64, Tracker, ActivePlan)> = None;
+    let mut replans = Vec::new();
+    let mut unplanned: Vec<String> = Vec::new();
+    let mut round_balls: Vec<usize> = Vec::new();
+    let mut seen_events = 0;
+    let mut status = SimStatus::ReachedEnd;
+    let mut step = 0u64;
+    loop {
+        let t_end = pending.as_ref().map_or(cur.end(), |(_, _, c)| c.end());
+        let now = sim.time();
+        if now >= t_end - 1e-9 {
+            break;
+        }
+        step += 1;
+        let target = (step as f64 * dt).min(t_end);
+        status = sim.advance_to(target, &mut tracker);
+        if matches!(status, SimStatus::Terminated { .. }) {
+            break;
+        }
+        // Swap in a pending plan whose delay has elapsed.
+        if pending
+            .as_ref()
+            .is_some_and(|(t_on, _, _)| sim.time() >= *t_on - 1e-12)
+        {
+            if let Some((_, mut tr, mut c)) = pending.take() {
+                // Impacts during the delay belong to the new plan too.
+                let t0 = c.t0;
+                for e in sim.log().events.iter().filter(|e| e.t >= t0) {
+                    if let (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) =
+                        (e.kind, &e.bodies[..])
+                    {
+                        if c.claim(*i, *j).is_some() {
+                            tr.on_event(e);
+                        }
+                    }
+                }
+                tracker = tr;
+                cur = c;
+            }
+        }
+        // New events: match them to planned impacts.
+        let mut replan_due = false;
+        let events = &sim.log().events;
+        for e in &events[seen_events..] {
+            match (e.kind, &e.bodies[..]) {
+                (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => match cur.claim(*i, *j) {
+                    Some(_) => match settings.replan {
+                        ReplanRule::Impact => replan_due = true,
+                        ReplanRule::Round => {
+                            round_balls.push(*j);
+                            if let Some(next) = cur.remaining().next() {
+                                if round_balls.contains(&next.ball) {
+                                    replan_due = true;
+                                }
+                            }
+                        }
+                        ReplanRule::Never => {}
+                    },
+                    None => unplanned.push(format!(
+                        "quad {i} hit ball {j} at t = {:.3} s, which the plan did not have",
+                        e.t
+                    )),
+                },
+                (EventKind::BallBall, [Body::Ball(a), Body::Ball(b)]) => unplanned.push(format!(
+                    "balls {a} and {b} collided at t = {:.3} s, which the plan did not have",
+                    e.t
+                )),
+                _ => {}
+            }
+        }
+        seen_events = events.len();
+        if replan_due && cur.remaining().next().is_some() {
+            round_balls.clear();
+            let t_r = sim.time();
+            let clock = std::time::Instant::now();
+            let Some(next) = shift(&cur, t_r, sim.state(), task, collocation) else {
+                continue;
+            };
+            match optimize(
+                &next.task,
+                &next.impacts,
+                &next.settings,
+                &replan_ipopt(ipopt),
+                Some(&next.warm),
+            ) {
+                Ok(out) => {
+                    // Latency: the whole re-plan (warm start, NLP set-up,
+                    // IPOPT, extraction) and, when it is used, the new
+                    // plan's gains; not IPOPT alone.
+                    let next_tracker = out
+                        .solved()
+                        .then(|| Tracker::new(model, &out.trajectory, t_r, dt, &settings.tvlqr));
+                    let latency = clock.elapsed().as_secs_f64();
+                    replans.push(ReplanRecord {
+                        t: t_r,
+                        seconds: latency,
+                        status: out.solution.status,
+                        iterations: out.solution.iterations,
+                        error: None,
+                    });
+                    if let Some(next_tracker) = next_tracker {
+                        let plan = ActivePlan::new(&out, &next.impacts, t_r);
+                        let delay = if settings.realtime { latency } else { 0.0 };
+                        if delay <= 0.0 {
+                            tracker = next_tracker;
+                            cur = plan;
+                        } else {
+                            pending = Some((t_r + delay, next_tracker, plan));
+                        }
+                    }
+                }
+                Err(e) => replans.push(ReplanRecord {
+                    t: t_r,
+                    seconds: clock.elapsed().as_secs_f64(),
+                    status: SolveStatus::Error,
+                    iterations: 0,
+                    error: Some(e.to_string()),
+                }),
+            }
+        }
+    }
+    let log = sim.into_log();
+    let mut verdict = judge(task, &log, &status);
+    let missed = cur.remaining().map(|m| {
+        format!(
+            "the planned impact of quad {} on ball {} did not happen",
+            m.quad, m.ball
+        )
+    });
+    let missed: Vec<String> = missed.collect();
+    verdict.fail_with(unplanned.into_iter().chain(missed));
+    Ok(LoopRun {
+        log,
+        status,
+        replans,
+        verdict,
+    })
+}
