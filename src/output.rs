@@ -566,6 +566,7 @@ mod tests {
             status: trajopt::SolveStatus::IterationLimit,
             iterations: 12,
             error: None,
+            trajectory: None,
         };
         let v = serde_json::to_value(r).expect("serialise");
         assert_eq!(

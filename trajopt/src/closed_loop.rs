@@ -94,6 +94,11 @@ pub struct ReplanRecord {
     /// Why the re-plan could not run at all (extra key; absent when it ran).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The re-plan's trajectory (its times from `t`), when it solved and
+    /// was tracked from then on (plan-format.md: the same layout as the
+    /// plan's `trajectory`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trajectory: Option<crate::optimize::Trajectory>,
 }
 
 /// The record of a closed-loop run.
@@ -293,6 +298,7 @@ pub fn run(
                         status: out.solution.status,
                         iterations: out.solution.iterations,
                         error: None,
+                        trajectory: next_tracker.is_some().then(|| out.trajectory.clone()),
                     });
                     if let Some(next_tracker) = next_tracker {
                         let plan = ActivePlan::new(&out, &next.impacts, t_r);
@@ -311,6 +317,7 @@ pub fn run(
                     status: SolveStatus::Error,
                     iterations: 0,
                     error: Some(e.to_string()),
+                    trajectory: None,
                 }),
             }
         }

@@ -60,7 +60,8 @@ pub use ipopt::{
 pub use nlp::Nlp;
 pub use optimize::{optimize, ImpactRecord, Outcome, Trajectory, WarmStart};
 pub use problem::{
-    BallGoal, CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode, TrajoptError,
+    BallGoal, CollocationSettings, ContactMode, Impact, ImpactGuess, SequenceGuess, StepMode, Task,
+    TerminalMode, TrajoptError,
 };
 pub use replan::ActivePlan;
 pub use robustness::RobustnessSettings;

@@ -5,11 +5,11 @@ use crate::ipopt::{solve, IpoptSettings, Solution};
 use crate::layout::Layout;
 use crate::problem::{CollocationSettings, Impact, Task, TrajoptError};
 use crate::transcription::Transcription;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use sim::{BallState, QuadInput, QuadState};
 
 /// One planned impact of an optimized trajectory, with its pre/post states.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ImpactRecord {
     /// Quad index.
     pub quad: usize,
@@ -33,7 +33,7 @@ pub struct ImpactRecord {
 }
 
 /// An optimized trajectory at the knots.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Trajectory {
     /// Knot times `t_0 = 0, …, t_N`, s.
     pub t: Vec<f64>,

@@ -78,6 +78,39 @@ impl Impact {
     }
 }
 
+/// A planned impact as an impact-sequence search sees it (the
+/// `sequencer`'s abstract model), for the NLP's initial guess: where and
+/// when the quad meets the ball, and how the ball leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImpactGuess {
+    /// Time of the impact, s.
+    pub t: f64,
+    /// The quad's centre at the impact, m.
+    pub quad_position: Vector2<f64>,
+    /// The quad's velocity just before the impact, m/s.
+    pub quad_velocity: Vector2<f64>,
+    /// The quad's pitch at the impact, rad.
+    pub pitch: f64,
+    /// Where the ball meets the top face, in the quad's body x, m.
+    pub offset: f64,
+    /// The ball's position at the impact (its centre), m.
+    pub ball_position: Vector2<f64>,
+    /// The ball's velocity just after the impact, m/s.
+    pub ball_velocity_after: Vector2<f64>,
+}
+
+/// An abstract solution of a candidate sequence, handed to the NLP as its
+/// initial guess (issue: warm start from the sequencer): one
+/// [`ImpactGuess`] per impact of the sequence, in the sequence's order, and
+/// the final time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceGuess {
+    /// The final time T, s.
+    pub final_time: f64,
+    /// Per impact of the sequence, in its order.
+    pub impacts: Vec<ImpactGuess>,
+}
+
 /// Where a ball may meet a quad's top face at a planned impact.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
