@@ -210,8 +210,42 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             ),
         });
     }
+    rows.extend(batch_rows(&two));
     rows.extend(simulator_rows()?);
     Ok(rows)
+}
+
+/// K = 4 candidates (paper-two-by-two's sequence) solved one by one and on
+/// every core at once (trajopt::bench::solve_batch).
+fn batch_rows(two: &Scenario) -> Vec<Row> {
+    use trajopt::bench::{solve_batch, Job};
+    let job = Job {
+        task: two.task.clone(),
+        impacts: two.sequence.clone().unwrap_or_default(),
+        settings: two.plan.collocation(),
+    };
+    let jobs = vec![job; 4];
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let ipopt = IpoptSettings::default();
+    let (serial, solved_serial) = solve_batch(&jobs, &ipopt, 1);
+    let (parallel, solved_parallel) = solve_batch(&jobs, &ipopt, cores);
+    vec![
+        Row {
+            case: "4 candidates (paper-two-by-two), one by one".into(),
+            seconds: serial,
+            iterations: None,
+            note: format!("{solved_serial} of 4 solved"),
+        },
+        Row {
+            case: format!("4 candidates (paper-two-by-two), on {cores} cores"),
+            seconds: parallel,
+            iterations: None,
+            note: format!(
+                "{solved_parallel} of 4 solved; {:.2}x the one-by-one speed",
+                serial / parallel.max(1e-12)
+            ),
+        },
+    ]
 }
 
 /// The simulator's benchmark (`sim::bench`: 3 quads + 3 balls, 10 s at

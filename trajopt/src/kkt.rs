@@ -32,6 +32,8 @@ use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::linalg::amd;
 use faer::sparse::SymbolicSparseColMatRef;
 
+use crate::linsolve::Inertia;
+
 const NONE: usize = usize::MAX;
 
 /// Below this fraction of the largest entry of `K`, a pivot is zero.
@@ -40,15 +42,15 @@ pub const ZERO_PIVOT: f64 = 1e-20;
 /// Why a KKT matrix could not be analysed or factored.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum KktError {
-    /// A triplet index is outside `1..=n` (1-based, as IPOPT gives them).
+    /// A triplet index is outside `0..n`.
     #[error("entry {entry} at ({row}, {col}) is outside a {n}×{n} matrix")]
     IndexOutOfRange {
         /// Triplet position.
         entry: usize,
-        /// Its row (1-based).
-        row: i64,
-        /// Its column (1-based).
-        col: i64,
+        /// Its row (0-based).
+        row: usize,
+        /// Its column (0-based).
+        col: usize,
         /// The dimension.
         n: usize,
     },
@@ -66,6 +68,15 @@ pub enum KktError {
     /// A non-finite value.
     #[error("non-finite value in the matrix")]
     NotFinite,
+    /// A solve was asked of no factor (none yet, or the latest
+    /// factorization failed), or with a right-hand side of the wrong length.
+    #[error("no factor to solve with (or a right-hand side of {got} values for {n})")]
+    NotFactored {
+        /// Length of the right-hand side.
+        got: usize,
+        /// The dimension.
+        n: usize,
+    },
     /// The matrix is singular to working precision (`rank` of `n`).
     #[error("singular matrix (numerical rank {rank} of {n})")]
     Singular {
@@ -278,6 +289,8 @@ pub struct KktFactor {
     factored: bool,
     /// Pivots delayed in the latest factorization (summed over fronts).
     delayed: usize,
+    /// Inertia of the latest factor (through [`crate::linsolve::LdlSolver`]).
+    inertia: Option<Inertia>,
 }
 
 impl std::fmt::Debug for KktFactor {
@@ -293,25 +306,23 @@ impl std::fmt::Debug for KktFactor {
 
 impl KktFactor {
     /// Analyses the structure of an `n × n` symmetric matrix given by
-    /// 1-based triplets of either triangle (duplicates are summed).
+    /// 0-based triplets of either triangle (duplicates are summed).
     ///
     /// # Errors
-    /// [`KktError::IndexOutOfRange`] for an index outside `1..=n`,
+    /// [`KktError::IndexOutOfRange`] for an index outside `0..n`,
     /// [`KktError::Analysis`] if the ordering fails.
-    pub fn analyze(n: usize, rows: &[i32], cols: &[i32]) -> Result<Self, KktError> {
-        // Lower-triangle coordinates (row ≥ col), 0-based.
+    pub fn analyze(n: usize, rows: &[usize], cols: &[usize]) -> Result<Self, KktError> {
+        // Lower-triangle coordinates (row ≥ col).
         let mut coords: Vec<(usize, usize)> = Vec::with_capacity(rows.len());
         for (entry, (&r, &c)) in rows.iter().zip(cols).enumerate() {
-            let out = |x: i32| x < 1 || x as usize > n;
-            if out(r) || out(c) {
+            if r >= n || c >= n {
                 return Err(KktError::IndexOutOfRange {
                     entry,
-                    row: r.into(),
-                    col: c.into(),
+                    row: r,
+                    col: c,
                     n,
                 });
             }
-            let (r, c) = (r as usize - 1, c as usize - 1);
             coords.push((r.max(c), r.min(c)));
         }
         // Unique lower entries (plus the diagonal): the value slots, by
@@ -394,6 +405,7 @@ impl KktFactor {
             x: vec![0.0; n],
             factored: false,
             delayed: 0,
+            inertia: None,
         })
     }
 
@@ -1059,18 +1071,54 @@ fn update_contribution(f: &mut [f64], m: usize, nfs: usize, ne: usize, w: &[f64]
     }
 }
 
+impl crate::linsolve::LdlSolver for KktFactor {
+    fn analyse(n: usize, rows: &[usize], cols: &[usize]) -> Result<Self, KktError> {
+        Self::analyze(n, rows, cols)
+    }
+
+    fn factor(&mut self, values: &[f64], pivot_tolerance: f64) -> Result<Inertia, KktError> {
+        let negative = self.factorize(values, pivot_tolerance)?;
+        let inertia = Inertia {
+            positive: self.n - negative,
+            negative,
+            zero: 0,
+        };
+        self.inertia = Some(inertia);
+        Ok(inertia)
+    }
+
+    fn solve(&mut self, rhs: &mut [f64]) -> Result<(), KktError> {
+        if KktFactor::solve(self, rhs) {
+            Ok(())
+        } else {
+            Err(KktError::NotFactored {
+                got: rhs.len(),
+                n: self.n,
+            })
+        }
+    }
+
+    fn inertia(&self) -> Option<Inertia> {
+        if self.factored {
+            self.inertia
+        } else {
+            None
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A dense symmetric matrix as 1-based lower triplets.
-    fn triplets(a: &[Vec<f64>]) -> (Vec<i32>, Vec<i32>, Vec<f64>) {
+    /// A dense symmetric matrix as lower triplets.
+    fn triplets(a: &[Vec<f64>]) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
         let (mut r, mut c, mut v) = (Vec::new(), Vec::new(), Vec::new());
         for (i, row) in a.iter().enumerate() {
             for (j, &x) in row.iter().enumerate().take(i + 1) {
                 if x != 0.0 || i == j {
-                    r.push(i as i32 + 1);
-                    c.push(j as i32 + 1);
+                    r.push(i);
+                    c.push(j);
                     v.push(x);
                 }
             }

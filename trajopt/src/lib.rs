@@ -37,12 +37,14 @@
 //! implements the [`Nlp`] trait; [`ipopt`] is the only module with `unsafe`.
 #![deny(unsafe_code)]
 
+pub mod bench;
 pub mod closed_loop;
 pub mod defects;
 pub mod guess;
 pub mod ipopt;
 pub mod kkt;
 pub mod layout;
+pub mod linsolve;
 pub mod nlp;
 pub mod optimize;
 pub mod problem;

@@ -8,13 +8,13 @@ use trajopt::kkt::{KktError, KktFactor};
 /// The lower triangle of a symmetric matrix as 1-based triplets, with every
 /// diagonal entry present (as IPOPT gives them) and the off-diagonal zeros
 /// left out.
-fn triplets(a: &DMatrix<f64>) -> (Vec<i32>, Vec<i32>, Vec<f64>) {
+fn triplets(a: &DMatrix<f64>) -> (Vec<usize>, Vec<usize>, Vec<f64>) {
     let (mut r, mut c, mut v) = (Vec::new(), Vec::new(), Vec::new());
     for j in 0..a.ncols() {
         for i in j..a.nrows() {
             if a[(i, j)] != 0.0 || i == j {
-                r.push(i as i32 + 1);
-                c.push(j as i32 + 1);
+                r.push(i);
+                c.push(j);
                 v.push(a[(i, j)]);
             }
         }
@@ -153,19 +153,19 @@ fn a_singular_matrix_is_reported() {
 #[test]
 fn malformed_input_is_an_error() {
     assert_eq!(
-        KktFactor::analyze(2, &[1, 3], &[1, 1]).expect_err("out of range"),
+        KktFactor::analyze(2, &[0, 2], &[0, 0]).expect_err("out of range"),
         KktError::IndexOutOfRange {
             entry: 1,
-            row: 3,
-            col: 1,
+            row: 2,
+            col: 0,
             n: 2
         }
     );
     assert!(matches!(
-        KktFactor::analyze(2, &[0], &[1]),
+        KktFactor::analyze(2, &[0], &[7]),
         Err(KktError::IndexOutOfRange { entry: 0, .. })
     ));
-    let mut f = KktFactor::analyze(2, &[1, 2, 2], &[1, 1, 2]).expect("analysis");
+    let mut f = KktFactor::analyze(2, &[0, 1, 1], &[0, 0, 1]).expect("analysis");
     assert_eq!(
         f.factorize(&[1.0, 2.0], 1e-8),
         Err(KktError::ValueCount {
@@ -180,7 +180,7 @@ fn malformed_input_is_an_error() {
     let mut b = vec![1.0, 1.0];
     assert!(!f.solve(&mut b), "no factor after a failed factorization");
     // Duplicated triplets are summed: [[1, 2], [2, 1 + 4]].
-    let mut f = KktFactor::analyze(2, &[1, 2, 2, 2], &[1, 1, 2, 2]).expect("analysis");
+    let mut f = KktFactor::analyze(2, &[0, 1, 1, 1], &[0, 0, 1, 1]).expect("analysis");
     assert_eq!(
         f.factorize(&[1.0, 2.0, 1.0, 4.0], 1e-8)
             .expect("factorization"),
