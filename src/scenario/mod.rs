@@ -9,7 +9,8 @@
 //! 1. the toml crate parses it into a document whose keys and values carry
 //!    their spans (a syntax error, or a key or table given twice, is an
 //!    error at its line and column);
-//! 2. [`reader`] walks the document table by table: unknown keys, missing
+//! 2. [`reader`] walks the document table by table into its raw shape
+//!    ([`raw`]): unknown keys, missing
 //!    keys and wrong types are errors that name the field path
 //!    (`quads[0].mass`), the value as written and the line;
 //! 3. [`validate`] checks every number's range and the values against each
@@ -22,6 +23,7 @@
 //! `[ball_defaults]`, else the defaults of `shared/spec/physics.md`
 //! ([`sim::Model::default`] and friends).
 
+mod raw;
 mod reader;
 mod validate;
 
@@ -294,7 +296,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Scenario, ScenarioError> {
         }
     })?;
     let src = Source { text, path };
-    let raw = validate::read(src, doc.get_ref())?;
+    let raw = raw::read(src, doc.get_ref())?;
     validate::Validator { path }.scenario(raw)
 }
 
