@@ -188,6 +188,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             collocation: &collocation,
             ipopt: &ipopt,
             settings: &s.plan.closed_loop(),
+            deadline: None,
         };
         let r = run(problem, &seq(&s), &first)?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;

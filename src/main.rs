@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use sim::hybrid::{Hover, SimSettings, Simulator};
 use volley::output::{self, SimulationDoc, SimulationFile};
-use volley::scenario::{self, ScenarioError, MAX_CONTROL_SAMPLES};
+use volley::scenario::{self, ScenarioError, MAX_LOG_NUMBERS};
 
 /// Longest run `simulate` accepts, s.
 const MAX_DURATION: f64 = 3600.0;
@@ -172,6 +172,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 /// IPOPT settings from `--ipopt key=value` options.
+/// Each option is parsed and then checked against IPOPT itself (IPOPT's
+/// own complaint, one line, names what is wrong), before any work.
 fn ipopt_settings(options: &[String]) -> Result<trajopt::IpoptSettings> {
     let mut settings = trajopt::IpoptSettings::default();
     for text in options {
@@ -182,7 +184,54 @@ fn ipopt_settings(options: &[String]) -> Result<trajopt::IpoptSettings> {
         })?;
         settings.ipopt_options.push(option);
     }
-    Ok(settings)
+    trajopt::ipopt::check_options(&settings).map_err(|e| {
+        UsageError {
+            flag: "--ipopt",
+            value: options.join(" "),
+            expected: format!("options IPOPT accepts ({e})"),
+        }
+        .into()
+    })
+}
+
+/// `--out DIR` checked before any work: an existing non-directory, a place
+/// under `/proc` or `/sys`, or a place where the directory cannot be
+/// written (or, when missing, created: its nearest existing ancestor must
+/// be a writable directory) is bad input (exit 2). Nothing is created here;
+/// the directory is made when the first document is written.
+fn output_dir(out: &Path) -> Result<()> {
+    let bad = |why: String| UsageError {
+        flag: "--out",
+        value: out.display().to_string(),
+        expected: format!("a directory Volley can create and write ({why})"),
+    };
+    let absolute = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
+    if absolute.starts_with("/proc") || absolute.starts_with("/sys") {
+        return Err(bad("it is under /proc or /sys".into()).into());
+    }
+    let mut existing = absolute.as_path();
+    while !existing.exists() {
+        match existing.parent() {
+            Some(parent) => existing = parent,
+            None => return Err(bad("no part of it exists".into()).into()),
+        }
+    }
+    if !existing.is_dir() {
+        let why = if existing == absolute {
+            "it exists and is not a directory".to_string()
+        } else {
+            format!("{} is not a directory", existing.display())
+        };
+        return Err(bad(why).into());
+    }
+    output::probe_writable(existing)
+        .map_err(|e| bad(format!("cannot write in {}: {e}", existing.display())))?;
+    Ok(())
+}
+
+/// Creates `out` (checked by [`output_dir`]) for the documents.
+fn create_out(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))
 }
 
 /// An error of the trajectory optimizer: bad input (an `--ipopt` option
@@ -208,6 +257,7 @@ fn trajopt_error(e: trajopt::TrajoptError, options: &[String]) -> anyhow::Error 
 /// a scenario error: exit 2, nothing written.
 fn load_fixed(
     path: &Path,
+    out: &Path,
     options: &[String],
     steps: trajopt::StepMode,
 ) -> Result<(
@@ -217,7 +267,9 @@ fn load_fixed(
 )> {
     let mut scenario = scenario::load(path)?;
     scenario.plan.steps = steps;
-    let ipopt = ipopt_settings(options)?;
+    let mut ipopt = ipopt_settings(options)?;
+    // The whole run's budget bounds each solve too.
+    ipopt.ipopt_max_cpu_time = Some(scenario.plan.time_limit);
     let Some(sequence) = scenario.sequence.clone() else {
         return Err(UsageError {
             flag: "scenario",
@@ -226,6 +278,7 @@ fn load_fixed(
         }
         .into());
     };
+    output_dir(out)?;
     Ok((scenario, ipopt, sequence))
 }
 
@@ -238,13 +291,13 @@ fn plan(
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
     let started = std::time::Instant::now();
-    let (scenario, ipopt, sequence) = load_fixed(path, options, steps)?;
+    let (scenario, ipopt, sequence) = load_fixed(path, out, options, steps)?;
     let volley::plan::FixedRun {
         doc, outcome, run, ..
-    } = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime)
+    } = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime, started)
         .map_err(|e| trajopt_error(e, options))?;
     let replan_count = run.as_ref().map_or(0, |r| r.replans.len());
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
     volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
     let s = &outcome.solution;
@@ -287,7 +340,7 @@ fn optimize(
     options: &[String],
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
-    let (scenario, ipopt, sequence) = load_fixed(path, options, steps)?;
+    let (scenario, ipopt, sequence) = load_fixed(path, out, options, steps)?;
     let outcome = trajopt::optimize(
         &scenario.task,
         &sequence,
@@ -297,7 +350,7 @@ fn optimize(
     )
     .map_err(|e| trajopt_error(e, options))?;
     let doc = volley::plan::fixed_plan_doc(&scenario.name, &sequence, &outcome);
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
+    create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
     let s = &outcome.solution;
     println!(
@@ -325,24 +378,27 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
     if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
         return Err(UsageError {
             flag: "--duration",
-            value: duration.to_string(),
+            value: format!("{duration:?}"),
             expected: format!("a finite time > 0 and <= {MAX_DURATION} s"),
         }
         .into());
     }
     let scenario = scenario::load(path)?;
     let rate = scenario.plan.control_rate;
-    if duration * rate > MAX_CONTROL_SAMPLES {
+    let task = &scenario.task;
+    let per_sample = (8 * task.model.quads.len() + 4 * task.model.balls.len()) as f64;
+    if duration * rate * per_sample > MAX_LOG_NUMBERS {
         return Err(UsageError {
             flag: "--duration",
-            value: duration.to_string(),
+            value: format!("{duration:?}"),
             expected: format!(
-                "--duration × plan.control_rate ({rate} Hz) <= {MAX_CONTROL_SAMPLES} samples"
+                "--duration × plan.control_rate ({rate:?} Hz) × {per_sample} logged numbers per \
+                 sample <= {MAX_LOG_NUMBERS:e}"
             ),
         }
         .into());
     }
-    let task = &scenario.task;
+    output_dir(out)?;
     let mut sim = Simulator::new(
         &task.model,
         task.start.clone(),
@@ -359,9 +415,7 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
 
     let target = out.join("simulation.json");
     let cannot = || format!("cannot write {}", target.display());
-    output::check_finite(&file).with_context(cannot)?;
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("cannot create the directory {}", out.display()))?;
+    create_out(out)?;
     output::write_json(&target, &file).with_context(cannot)?;
 
     let sim = &file.simulation;

@@ -147,25 +147,45 @@ pub fn check_finite<T: Serialize + ?Sized>(value: &T) -> Result<(), OutputError>
 }
 
 /// Writes `value` as JSON (one line, then a newline) to `path`, after
-/// [`check_finite`]. The file is written to a temporary sibling first and
-/// renamed, so a reader never sees a partial document.
+/// [`check_finite`], atomically ([`write_atomic`]).
 pub fn write_json<T: Serialize + ?Sized>(path: &Path, value: &T) -> Result<(), OutputError> {
     check_finite(value)?;
     let mut text =
         serde_json::to_string(value).map_err(|e| OutputError::Serialize(e.to_string()))?;
     text.push('\n');
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` through a temporary sibling (`.NAME.tmp`)
+/// renamed over it, so that a reader never sees a partial file; on any
+/// error the temporary file is removed and `path` is left as it was.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    use std::io::Write as _;
     let write_err = |error| OutputError::Write {
         path: path.to_path_buf(),
         error,
     };
-    let mut tmp_name = path.file_name().unwrap_or_default().to_os_string();
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(path.file_name().unwrap_or_default());
     tmp_name.push(".tmp");
     let tmp = path.with_file_name(tmp_name);
-    std::fs::write(&tmp, text).map_err(write_err)?;
-    std::fs::rename(&tmp, path).map_err(|error| {
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
+        f.write_all(bytes)?;
+        f.sync_data()
+    });
+    let result = written.and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(error) = result {
         let _ = std::fs::remove_file(&tmp);
-        write_err(error)
-    })
+        return Err(write_err(error));
+    }
+    Ok(())
+}
+
+/// Checks that files can be created in `dir`: creates and removes a probe.
+pub fn probe_writable(dir: &Path) -> std::io::Result<()> {
+    let probe = dir.join(format!(".volley-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"")?;
+    std::fs::remove_file(&probe)
 }
 
 // ---------------------------------------------------------------------------

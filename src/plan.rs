@@ -162,7 +162,8 @@ pub struct FixedRun {
 
 /// Optimizes the scenario's fixed `sequence` and, if it solved, tracks it
 /// in closed loop (`realtime`: each re-plan takes effect after its measured
-/// solve time); the document records both.
+/// solve time); the document records both. The whole run ends by
+/// `[plan] time_limit` after `started`.
 ///
 /// # Errors
 /// Only when the optimizer or the closed loop could not run at all.
@@ -171,7 +172,9 @@ pub fn run_fixed(
     sequence: &[Impact],
     ipopt: &trajopt::IpoptSettings,
     realtime: bool,
+    started: std::time::Instant,
 ) -> Result<FixedRun, trajopt::TrajoptError> {
+    let deadline = started + std::time::Duration::from_secs_f64(scenario.plan.time_limit);
     let collocation = scenario.plan.collocation();
     let outcome = trajopt::optimize(&scenario.task, sequence, &collocation, ipopt, None)?;
     let mut doc = fixed_plan_doc(&scenario.name, sequence, &outcome);
@@ -193,6 +196,7 @@ pub fn run_fixed(
         collocation: &collocation,
         ipopt,
         settings: &settings,
+        deadline: Some(deadline),
     };
     let run = trajopt::closed_loop::run(problem, sequence, &outcome)?;
     doc.achieved = Some(run.verdict.achieved);

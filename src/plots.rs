@@ -111,10 +111,15 @@ pub fn write_plots(doc: &PlanDoc, task: &Task, dir: &Path) -> Result<Vec<PathBuf
     Ok(written)
 }
 
+/// Written atomically (a temporary sibling renamed over it), so a kill or
+/// a full disk never leaves a truncated figure.
 fn write_file(path: &Path, text: &str) -> Result<(), PlotError> {
-    std::fs::write(path, text).map_err(|error| PlotError::Write {
-        path: path.to_path_buf(),
-        error,
+    crate::output::write_atomic(path, text.as_bytes()).map_err(|e| match e {
+        crate::output::OutputError::Write { path, error } => PlotError::Write { path, error },
+        other => PlotError::Write {
+            path: path.to_path_buf(),
+            error: std::io::Error::other(other.to_string()),
+        },
     })
 }
 

@@ -191,7 +191,7 @@ fn nan_is_rejected() {
     bad(
         "nan_mass",
         &base_with("mass = 0.486", "mass = nan"),
-        &["quads[0].mass = nan: expected a finite number > 0"],
+        &["quads[0].mass = nan: expected a number in [0.001, 1000] kg"],
     );
     bad(
         "nan_start",
@@ -199,7 +199,7 @@ fn nan_is_rejected() {
             "start = [-1.5, 1.0, 0.0, 0.0]",
             "start = [-1.5, 1.0, nan, 0.0]",
         ),
-        &["balls[0].start[2] = nan: expected a finite number"],
+        &["balls[0].start[2] = nan: expected a number in [-100, 100] m/s"],
     );
 }
 
@@ -208,12 +208,12 @@ fn inf_is_rejected() {
     bad(
         "inf_duration",
         &base_with("duration_max = 4.0", "duration_max = inf"),
-        &["task.duration_max = inf: expected a finite number > 0"],
+        &["task.duration_max = inf: expected a number in (0, 600] s"],
     );
     bad(
         "neg_inf_ground",
         &base_with("gravity = 9.81\n", "gravity = 9.81\nground = -inf\n"),
-        &["world.ground = -inf: expected a finite number"],
+        &["world.ground = -inf: expected a number in [-1000, 1000] m"],
     );
 }
 
@@ -224,7 +224,7 @@ fn negative_mass() {
     bad(
         "neg_mass",
         &base_with("mass = 0.486", "mass = -0.5"),
-        &["quads[0].mass = -0.5: expected a finite number > 0"],
+        &["quads[0].mass = -0.5: expected a number in [0.001, 1000] kg"],
     );
 }
 
@@ -233,7 +233,7 @@ fn negative_mass_in_defaults() {
     bad(
         "neg_default_thrust",
         &base_with("[[quads]]", "[quad_defaults]\nthrust_max = -1\n[[quads]]"),
-        &["quad_defaults.thrust_max = -1.0: expected a finite number > 0"],
+        &["quad_defaults.thrust_max = -1.0: expected a number in (0, 1000] N"],
     );
 }
 
@@ -242,7 +242,7 @@ fn zero_radius() {
     bad(
         "zero_radius",
         &base_with("radius = 0.05", "radius = 0.0"),
-        &["balls[0].radius = 0.0: expected a finite number > 0"],
+        &["balls[0].radius = 0.0: expected a number in [0.001, 10] m"],
     );
 }
 
@@ -265,7 +265,7 @@ fn pitch_max_too_large() {
     bad(
         "pitch_max",
         &base_with("mass = 0.486", "mass = 0.486\npitch_max = 2.0"),
-        &["quads[0].pitch_max = 2.0: expected a number in (0, pi/2) rad"],
+        &["quads[0].pitch_max = 2.0: expected a number in (0, 1.5707963) rad"],
     );
 }
 
@@ -274,7 +274,7 @@ fn zero_gravity() {
     bad(
         "zero_gravity",
         &base_with("gravity = 9.81", "gravity = 0"),
-        &["world.gravity = 0.0: expected a finite number > 0"],
+        &["world.gravity = 0.0: expected a number in (0, 100] m/s²"],
     );
 }
 
@@ -367,7 +367,7 @@ fn control_rate_out_of_range() {
         &base_with("knots = 80", "knots = 80\ncontrol_rate = 1e6"),
         &[
             "plan.control_rate = 1000000.0",
-            "expected a number in (0, 100000.0] Hz",
+            "expected a number in [1, 100000] Hz",
         ],
     );
 }
@@ -716,12 +716,12 @@ fn contact_mode_and_margins() {
     bad(
         "clearance_negative",
         &base_with("knots = 80", "knots = 80\nclearance = -0.01"),
-        &["plan.clearance = -0.01: expected a finite number >= 0"],
+        &["plan.clearance = -0.01: expected a number in [0, 1] m"],
     );
     bad(
         "time_limit_zero",
         &base_with("knots = 80", "knots = 80\ntime_limit = 0"),
-        &["plan.time_limit = 0.0: expected a finite number > 0"],
+        &["plan.time_limit = 0.0: expected a number in (0, 86400] s"],
     );
 }
 
@@ -745,5 +745,69 @@ fn robustness_ranges() {
         "robustness_unknown",
         &format!("{BASE}[robustness]\nwind = 1.0\n"),
         &["unknown key `wind` in table [robustness]", "`trials`"],
+    );
+}
+
+// ----- physical ranges -------------------------------------------------------
+
+/// Numbers far outside the physical ranges are refused with the field, the
+/// value written compactly and the range (README, "Ranges").
+#[test]
+fn numbers_beyond_their_physical_ranges() {
+    for (case, from, to, needle) in [
+        (
+            "gravity_huge",
+            "gravity = 9.81",
+            "gravity = 1e308",
+            "world.gravity = 1e308: expected a number in (0, 100] m/s²",
+        ),
+        (
+            "ground_deep",
+            "gravity = 9.81\n",
+            "gravity = 9.81\nground = -1e308\n",
+            "world.ground = -1e308: expected a number in [-1000, 1000] m",
+        ),
+        (
+            "thrust_huge",
+            "mass = 0.486",
+            "mass = 0.486\nthrust_max = 1e300",
+            "quads[0].thrust_max = 1e300: expected a number in (0, 1000] N",
+        ),
+        (
+            "ball_far",
+            "start = [-1.5, 1.0, 0.0, 0.0]",
+            "start = [1e300, 1.0, 0.0, 0.0]",
+            "balls[0].start[0] = 1e300: expected a number in [-1000, 1000] m",
+        ),
+        (
+            "ball_fast",
+            "start = [-1.5, 1.0, 0.0, 0.0]",
+            "start = [-1.5, 1.0, 1e200, 0.0]",
+            "balls[0].start[2] = 1e200: expected a number in [-100, 100] m/s",
+        ),
+        (
+            "duration_huge",
+            "duration_max = 4.0",
+            "duration_max = 1e300",
+            "task.duration_max = 1e300: expected a number in (0, 600] s",
+        ),
+        (
+            "mass_tiny",
+            "mass = 0.486",
+            "mass = 1e-9",
+            "quads[0].mass = 1e-9: expected a number in [0.001, 1000] kg",
+        ),
+    ] {
+        bad(case, &base_with(from, to), &[needle]);
+    }
+}
+
+/// The collocation's size is capped: `knots × (quads + balls) <= 1280`.
+#[test]
+fn knots_times_bodies_is_capped() {
+    bad(
+        "knots_2000",
+        &base_with("knots = 80", "knots = 2000").replace("h_min = 0.005", "h_min = 0.001"),
+        &["plan.knots = 2000: expected plan.knots × bodies (quads + balls = 2) <= 1280, got 4000"],
     );
 }

@@ -20,8 +20,14 @@ fn scenario() -> Scenario {
 /// The plan document of `volley plan` (the library's `run_fixed`).
 fn plan_doc(s: &Scenario) -> PlanDoc {
     let seq = s.sequence.clone().expect("a fixed sequence");
-    let run = volley::plan::run_fixed(s, &seq, &trajopt::IpoptSettings::default(), false)
-        .expect("the NLP and the closed loop run");
+    let run = volley::plan::run_fixed(
+        s,
+        &seq,
+        &trajopt::IpoptSettings::default(),
+        false,
+        std::time::Instant::now(),
+    )
+    .expect("the NLP and the closed loop run");
     assert!(run.outcome.solved(), "{:?}", run.doc.failure);
     run.doc
 }

@@ -1273,11 +1273,12 @@ fn the_checker_rejects_corrupted_documents() {
 
 #[test]
 fn fast_ball_does_not_tunnel_through_the_quad() {
-    // 200 m/s: 1 m per 5 ms step, far more than quad + ball (15 cm).
+    // 100 m/s (the fastest a scenario may give): 0.5 m per 5 ms step, far
+    // more than quad + ball (15 cm).
     let case = Case::new(
         "fast",
         vec![hover_quad(0.0)],
-        vec![Ball::at([0.0, 3.0, 0.0, -200.0], [3.0, 1.0])],
+        vec![Ball::at([0.0, 3.0, 0.0, -100.0], [3.0, 1.0])],
         0.05,
     );
     let run = simulate(&case);

@@ -45,14 +45,26 @@ pub const MAX_QUADS: usize = 16;
 pub const MAX_BALLS: usize = 16;
 /// Largest `plan.knots`.
 pub const MAX_KNOTS: usize = 2000;
+/// Largest `plan.knots × (quads + balls)`: paper-single-ball at N = 640
+/// and paper-two-by-two at N = 320 (both 1280) solve in 11 s and 9 s on
+/// this machine kind (2 cores); beyond, a solve takes minutes.
+pub const MAX_KNOT_BODIES: usize = 1280;
 /// Largest `plan.max_impacts`.
 pub const MAX_IMPACTS: usize = 64;
 /// Largest `plan.candidates`.
 pub const MAX_CANDIDATES: usize = 64;
 /// Largest `plan.control_rate`, Hz.
 pub const MAX_CONTROL_RATE: f64 = 100_000.0;
-/// Largest number of control samples `task.duration_max × plan.control_rate`.
-pub const MAX_CONTROL_SAMPLES: f64 = 10_000_000.0;
+/// Largest number of control samples of a plan's horizon,
+/// `task.duration_max × plan.control_rate`: TVLQR keeps a gain (and a
+/// Riccati matrix) per sample and quad, 384 bytes each, so 10⁵ samples
+/// hold 38 MB per quad.
+pub const MAX_CONTROL_SAMPLES: f64 = 100_000.0;
+/// Largest number of logged numbers of a `simulate` run, `--duration ×
+/// plan.control_rate × (8 quads + 4 balls)` (a state and an input per quad,
+/// a state per ball, per sample): 10⁷ numbers are 80 MB in memory and
+/// about 200 MB of JSON.
+pub const MAX_LOG_NUMBERS: f64 = 10_000_000.0;
 /// Largest scenario file [`load`] reads, bytes (1 MiB).
 pub const MAX_FILE_BYTES: u64 = 1 << 20;
 

@@ -144,7 +144,7 @@ fn errors_name_field_and_value() {
     let e = err(&BASE.replace("[[balls]]", "thrust_max = -1\n[[balls]]"));
     assert_eq!(
         e,
-        "t.toml: quads[0].thrust_max = -1.0: expected a finite number > 0"
+        "t.toml: quads[0].thrust_max = -1.0: expected a number in (0, 1000] N"
     );
     let e = err(&BASE.replace("[-1.5, 1.0, 0.0, 0.0]", "[-1.5, 1.0, 0.0]"));
     assert_eq!(

@@ -18,51 +18,149 @@ use super::raw::{
 use super::reader::Integer;
 use super::{
     PlanSettings, Scenario, ScenarioError, MAX_BALLS, MAX_CANDIDATES, MAX_CONTROL_RATE,
-    MAX_CONTROL_SAMPLES, MAX_IMPACTS, MAX_KNOTS, MAX_QUADS,
+    MAX_CONTROL_SAMPLES, MAX_IMPACTS, MAX_KNOTS, MAX_KNOT_BODIES, MAX_QUADS,
 };
 
 // ---------------------------------------------------------------------------
 // Ranges: raw → Scenario.
 
-/// A range rule for one number.
+/// The range of one number of the format: bounds, open or closed, and a
+/// unit. Every number of a scenario has one (README, "Ranges"): beyond
+/// them a task is not a physical task this planner is for, and its numbers
+/// could make the solvers run without end.
 #[derive(Debug, Clone, Copy)]
-enum Rule {
-    /// Any finite number.
-    Finite,
-    /// Finite, > 0.
-    Positive,
-    /// Finite, ≥ 0.
-    NonNegative,
-    /// 0 < e ≤ 1.
-    Restitution,
-    /// 0 < θ < π/2.
-    Pitch,
-    /// 0 ≤ m < 1.
-    Fraction,
+struct Rule {
+    lo: f64,
+    lo_open: bool,
+    hi: f64,
+    hi_open: bool,
+    unit: &'static str,
 }
 
 impl Rule {
-    fn holds(self, v: f64) -> bool {
-        v.is_finite()
-            && match self {
-                Rule::Finite => true,
-                Rule::Positive => v > 0.0,
-                Rule::NonNegative => v >= 0.0,
-                Rule::Restitution => v > 0.0 && v <= 1.0,
-                Rule::Pitch => v > 0.0 && v < std::f64::consts::FRAC_PI_2,
-                Rule::Fraction => (0.0..1.0).contains(&v),
-            }
+    /// `[lo, hi]`.
+    const fn closed(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo,
+            lo_open: false,
+            hi,
+            hi_open: false,
+            unit,
+        }
     }
 
-    fn expected(self) -> &'static str {
-        match self {
-            Rule::Finite => "a finite number",
-            Rule::Positive => "a finite number > 0",
-            Rule::NonNegative => "a finite number >= 0",
-            Rule::Restitution => "a number in (0, 1]",
-            Rule::Pitch => "a number in (0, pi/2) rad",
-            Rule::Fraction => "a number in [0, 1)",
+    /// `(lo, hi]`.
+    const fn above(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo,
+            lo_open: true,
+            hi,
+            hi_open: false,
+            unit,
         }
+    }
+
+    /// `[lo, hi)`.
+    const fn below(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo,
+            lo_open: false,
+            hi,
+            hi_open: true,
+            unit,
+        }
+    }
+
+    /// `(lo, hi)`.
+    const fn open(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo,
+            lo_open: true,
+            hi,
+            hi_open: true,
+            unit,
+        }
+    }
+
+    fn holds(self, v: f64) -> bool {
+        let low = if self.lo_open {
+            v > self.lo
+        } else {
+            v >= self.lo
+        };
+        let high = if self.hi_open {
+            v < self.hi
+        } else {
+            v <= self.hi
+        };
+        v.is_finite() && low && high
+    }
+
+    fn expected(self) -> String {
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        format!(
+            "a number in {}{}, {}{}{unit}",
+            if self.lo_open { "(" } else { "[" },
+            short(self.lo),
+            short(self.hi),
+            if self.hi_open { ")" } else { "]" }
+        )
+    }
+}
+
+const PI: f64 = std::f64::consts::PI;
+
+/// Gravity must be > 0: a planner for bouncing balls needs them to come
+/// back down (with g = 0 there is no hover thrust and no ballistic arc).
+const GRAVITY: Rule = Rule::above(0.0, 100.0, "m/s²");
+/// Positions (starts, goals, the ground), per axis.
+const COORDINATE: Rule = Rule::closed(-1e3, 1e3, "m");
+/// Velocities, per axis.
+const SPEED: Rule = Rule::closed(-1e2, 1e2, "m/s");
+/// A quad's pitch.
+const ANGLE: Rule = Rule::closed(-PI, PI, "rad");
+/// A quad's rate of pitch.
+const ANGULAR_SPEED: Rule = Rule::closed(-1e2, 1e2, "rad/s");
+const MASS: Rule = Rule::closed(1e-3, 1e3, "kg");
+const INERTIA: Rule = Rule::closed(1e-6, 1e3, "kg·m²");
+/// Arms, half-widths, half-heights and radii.
+const SIZE: Rule = Rule::closed(1e-3, 10.0, "m");
+const THRUST: Rule = Rule::above(0.0, 1e3, "N");
+const PITCH_MAX: Rule = Rule::open(0.0, PI / 2.0, "rad");
+const RESTITUTION: Rule = Rule::above(0.0, 1.0, "");
+const TOLERANCE: Rule = Rule::above(0.0, 1e3, "m");
+const VELOCITY_TOLERANCE: Rule = Rule::above(0.0, 1e2, "m/s");
+const DURATION: Rule = Rule::above(0.0, 600.0, "s");
+const DURATION_MIN: Rule = Rule::closed(0.0, 600.0, "s");
+const STEP: Rule = Rule::closed(1e-4, 10.0, "s");
+const CONTROL_RATE: Rule = Rule::closed(1.0, MAX_CONTROL_RATE, "Hz");
+const FRACTION: Rule = Rule::below(0.0, 1.0, "");
+/// Contact margin, clearance, quad separation.
+const MARGIN: Rule = Rule::closed(0.0, 1.0, "m");
+const TIME_LIMIT: Rule = Rule::above(0.0, 86_400.0, "s");
+const SIGMA_POSITION: Rule = Rule::closed(0.0, 1.0, "m");
+const SIGMA_VELOCITY: Rule = Rule::closed(0.0, 10.0, "m/s");
+const SIGMA_RELATIVE: Rule = Rule::closed(0.0, 1.0, "");
+const OFFSET: Rule = Rule::closed(-10.0, 10.0, "m");
+
+/// The ranges of a quad state `[x, y, θ, ẋ, ẏ, θ̇]`.
+const QUAD_STATE: [Rule; 6] = [COORDINATE, COORDINATE, ANGLE, SPEED, SPEED, ANGULAR_SPEED];
+/// The ranges of a ball state `[x, y, ẋ, ẏ]`.
+const BALL_STATE: [Rule; 4] = [COORDINATE, COORDINATE, SPEED, SPEED];
+
+/// A bound as a person writes it: `1000`, `0.001`, `1e-6`, `1.5707963`.
+fn short(v: f64) -> String {
+    if v == v.trunc() && v.abs() < 1e6 {
+        format!("{}", v as i64)
+    } else if v.abs() < 1e-3 || v.abs() >= 1e6 {
+        format!("{v:e}")
+    } else {
+        let t = format!("{v:.7}");
+        t.trim_end_matches('0').trim_end_matches('.').to_string()
     }
 }
 
@@ -129,12 +227,14 @@ impl Validator<'_> {
         value.map_or(Ok(default), |v| self.number(field, v, rule))
     }
 
-    /// An array of exactly `N` finite numbers; `layout` names its entries.
+    /// An array of exactly `N` numbers, entry `i` in `rules[i]`; `layout`
+    /// names its entries.
     fn array<const N: usize>(
         &self,
         field: &str,
         values: &[f64],
         layout: &str,
+        rules: &[Rule; N],
     ) -> Result<[f64; N], ScenarioError> {
         let out: [f64; N] = values.try_into().map_err(|_| {
             self.invalid(
@@ -143,8 +243,8 @@ impl Validator<'_> {
                 format!("{N} numbers {layout}, got {}", values.len()),
             )
         })?;
-        for (i, v) in out.iter().enumerate() {
-            self.number(&format!("{field}[{i}]"), *v, Rule::Finite)?;
+        for (i, (v, rule)) in out.iter().zip(rules).enumerate() {
+            self.number(&format!("{field}[{i}]"), *v, *rule)?;
         }
         Ok(out)
     }
@@ -200,13 +300,19 @@ impl Validator<'_> {
             model
                 .quads
                 .push(self.quad_params(&p, &q.params, quad_defaults)?);
-            let s = self.array::<6>(&format!("{p}.start"), &q.start, "[x, y, θ, ẋ, ẏ, θ̇]")?;
+            let s = self.array::<6>(
+                &format!("{p}.start"),
+                &q.start,
+                "[x, y, θ, ẋ, ẏ, θ̇]",
+                &QUAD_STATE,
+            )?;
             start.quads.push(QuadState::from(s));
             let goal = match &q.goal {
                 Some(g) => Some(QuadState::from(self.array::<6>(
                     &format!("{p}.goal"),
                     g,
                     "[x, y, θ, ẋ, ẏ, θ̇]",
+                    &QUAD_STATE,
                 )?)),
                 None => None,
             };
@@ -218,17 +324,23 @@ impl Validator<'_> {
             model
                 .balls
                 .push(self.ball_params(&p, &b.params, ball_defaults)?);
-            let s = self.array::<4>(&format!("{p}.start"), &b.start, "[x, y, ẋ, ẏ]")?;
+            let s =
+                self.array::<4>(&format!("{p}.start"), &b.start, "[x, y, ẋ, ẏ]", &BALL_STATE)?;
             start.balls.push(BallState::from(s));
-            let position =
-                Vector2::from(self.array::<2>(&format!("{p}.goal"), &b.goal, "[x, y]")?);
+            let position = Vector2::from(self.array::<2>(
+                &format!("{p}.goal"),
+                &b.goal,
+                "[x, y]",
+                &[COORDINATE; 2],
+            )?);
             let tolerance =
-                self.optional(&format!("{p}.tolerance"), b.tolerance, 0.05, Rule::Positive)?;
+                self.optional(&format!("{p}.tolerance"), b.tolerance, 0.05, TOLERANCE)?;
             let velocity = match &b.goal_velocity {
                 Some(v) => Some(Vector2::from(self.array::<2>(
                     &format!("{p}.goal_velocity"),
                     v,
                     "[ẋ, ẏ]",
+                    &[SPEED; 2],
                 )?)),
                 None => None,
             };
@@ -236,7 +348,7 @@ impl Validator<'_> {
                 &format!("{p}.velocity_tolerance"),
                 b.velocity_tolerance,
                 0.5,
-                Rule::Positive,
+                VELOCITY_TOLERANCE,
             )?;
             ball_goals.push(BallGoal {
                 position,
@@ -247,7 +359,11 @@ impl Validator<'_> {
         }
 
         let (duration_min, duration_max) = self.task(&raw.task)?;
-        let plan = self.plan(&raw.plan.unwrap_or_default(), duration_min, duration_max)?;
+        let plan = self.plan(
+            &raw.plan.unwrap_or_default(),
+            (duration_min, duration_max),
+            (model.quads.len(), model.balls.len()),
+        )?;
         self.contact_margin(&plan, &model)?;
         let robustness = self.robustness(&raw.robustness.unwrap_or_default())?;
         let sequence = match &raw.sequence {
@@ -292,14 +408,12 @@ impl Validator<'_> {
         }
     }
 
-    /// Gravity must be > 0: a planner for bouncing balls needs them to come
-    /// back down (with g = 0 there is no hover thrust and no ballistic arc).
     fn world(&self, raw: Option<RawWorld>) -> Result<World, ScenarioError> {
         let d = World::default();
         let Some(raw) = raw else { return Ok(d) };
         Ok(World {
-            gravity: self.optional("world.gravity", raw.gravity, d.gravity, Rule::Positive)?,
-            ground: self.optional("world.ground", raw.ground, d.ground, Rule::Finite)?,
+            gravity: self.optional("world.gravity", raw.gravity, d.gravity, GRAVITY)?,
+            ground: self.optional("world.ground", raw.ground, d.ground, COORDINATE)?,
         })
     }
 
@@ -313,28 +427,13 @@ impl Validator<'_> {
             self.optional(&format!("{table}.{key}"), v, d, rule)
         };
         Ok(QuadParams {
-            mass: f("mass", raw.mass, base.mass, Rule::Positive)?,
-            inertia: f("inertia", raw.inertia, base.inertia, Rule::Positive)?,
-            arm: f("arm", raw.arm, base.arm, Rule::Positive)?,
-            half_width: f(
-                "half_width",
-                raw.half_width,
-                base.half_width,
-                Rule::Positive,
-            )?,
-            half_height: f(
-                "half_height",
-                raw.half_height,
-                base.half_height,
-                Rule::Positive,
-            )?,
-            thrust_max: f(
-                "thrust_max",
-                raw.thrust_max,
-                base.thrust_max,
-                Rule::Positive,
-            )?,
-            pitch_max: f("pitch_max", raw.pitch_max, base.pitch_max, Rule::Pitch)?,
+            mass: f("mass", raw.mass, base.mass, MASS)?,
+            inertia: f("inertia", raw.inertia, base.inertia, INERTIA)?,
+            arm: f("arm", raw.arm, base.arm, SIZE)?,
+            half_width: f("half_width", raw.half_width, base.half_width, SIZE)?,
+            half_height: f("half_height", raw.half_height, base.half_height, SIZE)?,
+            thrust_max: f("thrust_max", raw.thrust_max, base.thrust_max, THRUST)?,
+            pitch_max: f("pitch_max", raw.pitch_max, base.pitch_max, PITCH_MAX)?,
         })
     }
 
@@ -348,13 +447,13 @@ impl Validator<'_> {
             self.optional(&format!("{table}.{key}"), v, d, rule)
         };
         Ok(BallParams {
-            mass: f("mass", raw.mass, base.mass, Rule::Positive)?,
-            radius: f("radius", raw.radius, base.radius, Rule::Positive)?,
+            mass: f("mass", raw.mass, base.mass, MASS)?,
+            radius: f("radius", raw.radius, base.radius, SIZE)?,
             restitution: f(
                 "restitution",
                 raw.restitution,
                 base.restitution,
-                Rule::Restitution,
+                RESTITUTION,
             )?,
         })
     }
@@ -382,13 +481,9 @@ impl Validator<'_> {
 
     /// `(duration_min, duration_max)`.
     fn task(&self, raw: &RawTask) -> Result<(f64, f64), ScenarioError> {
-        let duration_max = self.number("task.duration_max", raw.duration_max, Rule::Positive)?;
-        let duration_min = self.optional(
-            "task.duration_min",
-            raw.duration_min,
-            0.0,
-            Rule::NonNegative,
-        )?;
+        let duration_max = self.number("task.duration_max", raw.duration_max, DURATION)?;
+        let duration_min =
+            self.optional("task.duration_min", raw.duration_min, 0.0, DURATION_MIN)?;
         if duration_min > duration_max {
             return Err(self.invalid(
                 "task.duration_min",
@@ -402,8 +497,8 @@ impl Validator<'_> {
     fn plan(
         &self,
         raw: &RawPlan,
-        duration_min: f64,
-        duration_max: f64,
+        (duration_min, duration_max): (f64, f64),
+        (quads, balls): (usize, usize),
     ) -> Result<PlanSettings, ScenarioError> {
         let d = PlanSettings::default();
         let int =
@@ -419,8 +514,8 @@ impl Validator<'_> {
             MAX_KNOTS,
             "an integer",
         )?;
-        let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, Rule::Positive)?;
-        let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, Rule::Positive)?;
+        let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, STEP)?;
+        let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, STEP)?;
         if h_min > h_max {
             return Err(self.invalid(
                 "plan.h_min",
@@ -455,6 +550,18 @@ impl Validator<'_> {
                 ),
             ));
         }
+        let bodies = quads + balls;
+        if knots * bodies > MAX_KNOT_BODIES {
+            return Err(self.invalid(
+                "plan.knots",
+                Some(knots.to_string()),
+                format!(
+                    "plan.knots × bodies (quads + balls = {bodies}) <= {MAX_KNOT_BODIES}, got {} \
+                     (the largest collocation problems that solve in about 10 s)",
+                    knots * bodies
+                ),
+            ));
+        }
         let max_impacts = int(
             "plan.max_impacts",
             &raw.max_impacts,
@@ -475,15 +582,8 @@ impl Validator<'_> {
             "plan.control_rate",
             raw.control_rate,
             d.control_rate,
-            Rule::Positive,
+            CONTROL_RATE,
         )?;
-        if control_rate > MAX_CONTROL_RATE {
-            return Err(self.invalid(
-                "plan.control_rate",
-                Some(fmt_num(control_rate)),
-                format!("a number in (0, {}] Hz", fmt_num(MAX_CONTROL_RATE)),
-            ));
-        }
         let samples = duration_max * control_rate;
         if samples > MAX_CONTROL_SAMPLES {
             return Err(self.invalid(
@@ -491,16 +591,13 @@ impl Validator<'_> {
                 Some(fmt_num(control_rate)),
                 format!(
                     "task.duration_max × plan.control_rate <= {} samples, got {}",
-                    MAX_CONTROL_SAMPLES, samples
+                    short(MAX_CONTROL_SAMPLES),
+                    short(samples.round())
                 ),
             ));
         }
-        let goal_margin = self.optional(
-            "plan.goal_margin",
-            raw.goal_margin,
-            d.goal_margin,
-            Rule::Fraction,
-        )?;
+        let goal_margin =
+            self.optional("plan.goal_margin", raw.goal_margin, d.goal_margin, FRACTION)?;
         let replan = match raw.replan.as_deref() {
             None => d.replan,
             Some("round") => ReplanRule::Round,
@@ -526,15 +623,10 @@ impl Validator<'_> {
                 ))
             }
         };
-        let length = |field: &str, v: Option<f64>, default: f64| {
-            self.optional(field, v, default, Rule::NonNegative)
-        };
-        let time_limit = self.optional(
-            "plan.time_limit",
-            raw.time_limit,
-            d.time_limit,
-            Rule::Positive,
-        )?;
+        let length =
+            |field: &str, v: Option<f64>, default: f64| self.optional(field, v, default, MARGIN);
+        let time_limit =
+            self.optional("plan.time_limit", raw.time_limit, d.time_limit, TIME_LIMIT)?;
         Ok(PlanSettings {
             knots,
             h_min,
@@ -596,8 +688,8 @@ impl Validator<'_> {
                 ))
             }
         };
-        let sigma = |field: &str, v: Option<f64>, default: f64| {
-            self.optional(field, v, default, Rule::NonNegative)
+        let sigma = |field: &str, v: Option<f64>, default: f64, rule: Rule| {
+            self.optional(field, v, default, rule)
         };
         Ok(RobustnessSettings {
             trials,
@@ -606,14 +698,21 @@ impl Validator<'_> {
                 "robustness.start_position",
                 raw.start_position,
                 d.start_position,
+                SIGMA_POSITION,
             )?,
             start_velocity: sigma(
                 "robustness.start_velocity",
                 raw.start_velocity,
                 d.start_velocity,
+                SIGMA_VELOCITY,
             )?,
-            restitution: sigma("robustness.restitution", raw.restitution, d.restitution)?,
-            thrust: sigma("robustness.thrust", raw.thrust, d.thrust)?,
+            restitution: sigma(
+                "robustness.restitution",
+                raw.restitution,
+                d.restitution,
+                SIGMA_RELATIVE,
+            )?,
+            thrust: sigma("robustness.thrust", raw.thrust, d.thrust, SIGMA_RELATIVE)?,
         })
     }
 
@@ -682,7 +781,7 @@ impl Validator<'_> {
                 Some(v) => {
                     let w = model.quads[quad].half_width;
                     let field = format!("{p}.offset");
-                    let v = self.number(&field, v, Rule::Finite)?;
+                    let v = self.number(&field, v, OFFSET)?;
                     if v.abs() > w {
                         return Err(self.invalid(
                             field,

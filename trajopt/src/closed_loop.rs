@@ -165,6 +165,10 @@ pub struct LoopProblem<'a> {
     pub ipopt: &'a IpoptSettings,
     /// How to run.
     pub settings: &'a LoopSettings,
+    /// When the run must stop (its share of the caller's wall-clock
+    /// budget), if ever: re-plans get IPOPT's `max_cpu_time` from what is
+    /// left, and a run still going at the deadline ends there, not achieved.
+    pub deadline: Option<std::time::Instant>,
 }
 
 /// Runs the closed loop from `first`, the solved plan of `impacts`.
@@ -184,6 +188,7 @@ pub fn run(
         collocation,
         ipopt,
         settings,
+        deadline,
     } = problem;
     let rate = settings.control_rate;
     if !(rate.is_finite() && rate > 0.0) {
@@ -206,10 +211,15 @@ pub fn run(
     let mut seen_events = 0;
     let mut status = SimStatus::ReachedEnd;
     let mut step = 0u64;
+    let mut out_of_time = None;
     loop {
         let t_end = pending.as_ref().map_or(cur.end(), |(_, _, c)| c.end());
         let now = sim.time();
         if now >= t_end - 1e-9 {
+            break;
+        }
+        if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            out_of_time = Some(now);
             break;
         }
         step += 1;
@@ -277,11 +287,16 @@ pub fn run(
             let Some(next) = shift(&cur, t_r, sim.state(), task, collocation) else {
                 continue;
             };
+            let mut replan_settings = replan_ipopt(ipopt);
+            if let Some(d) = deadline {
+                let left = d.saturating_duration_since(std::time::Instant::now());
+                replan_settings.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
+            }
             match optimize(
                 &next.task,
                 &next.impacts,
                 &next.settings,
-                &replan_ipopt(ipopt),
+                &replan_settings,
                 Some(&next.warm),
             ) {
                 Ok(out) => {
@@ -331,7 +346,9 @@ pub fn run(
         )
     });
     let missed: Vec<String> = missed.collect();
-    verdict.fail_with(unplanned.into_iter().chain(missed));
+    let late = out_of_time
+        .map(|t| format!("the time limit ran out at t = {t:.3} s of the run, before its end"));
+    verdict.fail_with(late.into_iter().chain(unplanned).chain(missed));
     Ok(LoopRun {
         log,
         status,

@@ -43,6 +43,7 @@ fn a_ball_arriving_off_schedule_does_not_destabilise_the_quad() {
         collocation: &collocation,
         ipopt: &IpoptSettings::default(),
         settings: &settings,
+        deadline: None,
     };
     let run = run(problem, &impacts, &first).expect("runs");
     assert!(
@@ -82,6 +83,7 @@ fn a_failed_replan_keeps_the_previous_plan_and_is_recorded() {
         collocation: &collocation,
         ipopt: &starved,
         settings: &LoopSettings::default(),
+        deadline: None,
     };
     let run = run(problem, &impacts, &first).expect("runs");
     assert!(!run.replans.is_empty());
@@ -123,6 +125,7 @@ fn the_replan_delay_is_applied_in_simulated_time() {
             collocation: &collocation,
             ipopt: &ipopt,
             settings: &settings,
+            deadline: None,
         };
         run(problem, &impacts, &first).expect("runs")
     };

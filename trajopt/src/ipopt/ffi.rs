@@ -175,39 +175,47 @@ impl Problem {
         Ok(problem)
     }
 
-    /// Sets one IPOPT option; IPOPT's refusal is [`IpoptError::OptionRejected`].
-    pub(super) fn set(&self, key: &str, value: &OptionValue) -> Result<(), IpoptError> {
+    /// Sets one IPOPT option; returns the value as IPOPT took it (an
+    /// integer given for a numeric option is a number). IPOPT's refusal
+    /// is [`IpoptError::OptionRejected`].
+    pub(super) fn set(&self, key: &str, value: &OptionValue) -> Result<OptionValue, IpoptError> {
         let rejected = || IpoptError::OptionRejected {
             key: key.to_owned(),
             value: value.to_string(),
+            reason: "unknown option or invalid value".to_owned(),
         };
         let c_key = CString::new(key).map_err(|_| rejected())?;
         let accepted = match value {
             OptionValue::Int(v) => {
                 // SAFETY: live problem, NUL-terminated key that outlives the call.
-                let ok = unsafe { sys::cnlp_add_int_option(self.0, c_key.as_ptr(), *v) };
+                if unsafe { sys::cnlp_add_int_option(self.0, c_key.as_ptr(), *v) } != 0 {
+                    Some(value.clone())
                 // An integer written for a numeric option ("tol=1") is a number.
                 // SAFETY: as above.
-                ok != 0
-                    || unsafe { sys::cnlp_add_num_option(self.0, c_key.as_ptr(), *v as f64) } != 0
+                } else if unsafe { sys::cnlp_add_num_option(self.0, c_key.as_ptr(), *v as f64) }
+                    != 0
+                {
+                    Some(OptionValue::Num(*v as f64))
+                } else {
+                    None
+                }
             }
             OptionValue::Num(v) => {
                 // SAFETY: live problem, NUL-terminated key that outlives the call.
-                unsafe { sys::cnlp_add_num_option(self.0, c_key.as_ptr(), *v) != 0 }
+                (unsafe { sys::cnlp_add_num_option(self.0, c_key.as_ptr(), *v) } != 0)
+                    .then(|| value.clone())
             }
             OptionValue::Str(v) => {
                 let c_value = CString::new(v.as_str()).map_err(|_| rejected())?;
                 // SAFETY: live problem, NUL-terminated key and value that
                 // outlive the call.
-                unsafe { sys::cnlp_add_str_option(self.0, c_key.as_ptr(), c_value.as_ptr()) != 0 }
+                (unsafe { sys::cnlp_add_str_option(self.0, c_key.as_ptr(), c_value.as_ptr()) } != 0)
+                    .then(|| value.clone())
             }
         };
-        if accepted {
-            Ok(())
-        } else {
-            Err(rejected())
-        }
+        accepted.ok_or_else(rejected)
     }
+
     /// Runs IPOPT on `session`: the returned point and multipliers (`None`
     /// where IPOPT never sized its result arrays), its status code and the
     /// wall time.
@@ -765,4 +773,50 @@ unsafe extern "C" fn intermediate_cb(
         s.iterations = s.iterations.max(usize::try_from(iter_count).unwrap_or(0));
         true
     })
+}
+
+/// Runs `work` with the process's standard output (file descriptor 1, C
+/// stdio flushed before and after) sent to an unnamed temporary file, and
+/// returns its result and what was written there. For checking options:
+/// IPOPT prints its reasons for refusing one, and the option's whole
+/// documentation, on standard output. Not for concurrent use: any other
+/// thread's output to the descriptor in the meantime is caught too.
+pub(super) fn capture_stdout<R>(work: impl FnOnce() -> R) -> (R, String) {
+    use std::io::{Read as _, Seek as _};
+    use std::os::fd::AsRawFd as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_TMPFILE)
+        .open(std::env::temp_dir());
+    let Ok(mut file) = file else {
+        return (work(), String::new());
+    };
+    // SAFETY: fflush(NULL) flushes every C output stream; dup of fd 1
+    // returns a new descriptor or -1.
+    let saved = unsafe {
+        libc::fflush(ptr::null_mut());
+        libc::dup(1)
+    };
+    if saved < 0 {
+        return (work(), String::new());
+    }
+    // SAFETY: both descriptors are open; dup2 makes fd 1 the file.
+    let redirected = unsafe { libc::dup2(file.as_raw_fd(), 1) } >= 0;
+    let result = work();
+    // SAFETY: flush C stdio into the file, put the saved descriptor back
+    // on fd 1 and close the copy.
+    unsafe {
+        libc::fflush(ptr::null_mut());
+        if redirected {
+            libc::dup2(saved, 1);
+        }
+        libc::close(saved);
+    }
+    let mut text = String::new();
+    if file.rewind().is_ok() {
+        let _ = file.read_to_string(&mut text);
+    }
+    (result, text)
 }

@@ -60,6 +60,41 @@ fn serialise(solver: Option<LinearSolver>) -> Option<MutexGuard<'static, ()>> {
     }
 }
 
+/// Checks that IPOPT accepts every extra option of `settings`, without
+/// letting IPOPT print on standard output, and returns the settings with
+/// each option typed as IPOPT took it (so that a solve sets it at the
+/// first try and IPOPT has nothing to print). A refused option is an
+/// [`IpoptError::OptionRejected`] whose reason is the first line IPOPT
+/// printed about it (IPOPT goes on to print the option's documentation).
+/// Meant for a program's start, before any concurrent work: it redirects
+/// the process's standard output while it runs.
+///
+/// # Errors
+/// Invalid settings, or the first option IPOPT refuses.
+pub fn check_options(settings: &IpoptSettings) -> Result<IpoptSettings, IpoptError> {
+    settings.validate()?;
+    let problem = ffi::Problem::create()?;
+    let mut checked = settings.clone();
+    for option in &mut checked.ipopt_options {
+        let (result, printed) =
+            ffi::capture_stdout(|| problem.set(option.key.trim(), &option.value));
+        match result {
+            Ok(value) => option.value = value,
+            Err(IpoptError::OptionRejected { key, value, .. }) => {
+                let reason = printed
+                    .lines()
+                    .map(str::trim)
+                    .find(|l| !l.is_empty())
+                    .unwrap_or("unknown option or invalid value")
+                    .to_owned();
+                return Err(IpoptError::OptionRejected { key, value, reason });
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(checked)
+}
+
 /// Solves `nlp` with IPOPT.
 ///
 /// Options are set from the typed settings first (`print_level`, `sb=yes`

@@ -27,12 +27,14 @@ pub enum IpoptError {
         reason: &'static str,
     },
     /// IPOPT rejected an option (unknown key, wrong type or bad value).
-    #[error("IPOPT rejected option `{key}` = `{value}` (unknown option or invalid value)")]
+    #[error("IPOPT rejected option `{key}` = `{value}`: {reason}")]
     OptionRejected {
         /// The option's key.
         key: String,
         /// The value as text.
         value: String,
+        /// Why, in IPOPT's words where known.
+        reason: String,
     },
     /// A problem dimension does not fit IPOPT's 32-bit `int` indices.
     #[error("problem dimension {what} = {value} does not fit IPOPT's 32-bit index")]
