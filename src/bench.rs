@@ -189,8 +189,9 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             ipopt: &ipopt,
             settings: &s.plan.closed_loop(),
             deadline: None,
+            plant: None,
         };
-        let r = run(problem, &seq(&s), &first)?;
+        let r = run(problem, trajopt::ActivePlan::new(&first, &seq(&s), 0.0))?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
         let mut lat: Vec<f64> = r.replans.iter().map(|p| p.seconds).collect();
         let max = lat.iter().copied().fold(0.0, f64::max);

@@ -6,6 +6,7 @@
 #![forbid(unsafe_code)]
 
 pub mod bench;
+pub mod evaluate;
 pub mod output;
 pub mod plan;
 pub mod plots;

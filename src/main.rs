@@ -89,6 +89,27 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Steps::PerInterval)]
         steps: Steps,
     },
+    /// Run the chosen plan of a plan.json in the world a scenario describes
+    /// (its bodies and starts; the planner keeps the plan's own task and
+    /// settings), or in N worlds drawn around it per its [robustness]
+    /// table, and write DIR/evaluation.json.
+    ///
+    /// Exit status: 0 when every trial achieved the task, 1 when one did
+    /// not, 2 for bad input (a plan or scenario that does not load, bodies
+    /// that do not match; nothing written).
+    Evaluate {
+        /// A plan document written by `volley plan`.
+        plan: PathBuf,
+        /// The world to run it in (TOML).
+        #[arg(long, value_name = "S.toml")]
+        scenario: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Perturbed worlds to draw (1: the world as given).
+        #[arg(long, default_value_t = 1, value_name = "N")]
+        trials: usize,
+    },
     /// Measure the planner: cold solves of the paper tasks, growth with N
     /// and with the number of balls, re-plan latency; prints a table.
     Bench {
@@ -162,6 +183,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             realtime,
             steps,
         } => plan(&scenario, &out, &ipopt, realtime, steps.into()),
+        Command::Evaluate {
+            plan,
+            scenario,
+            out,
+            trials,
+        } => evaluate(&plan, &scenario, &out, trials),
         Command::Bench { reps } => {
             let reps = reps.clamp(1, 100);
             let rows = volley::bench::run_all(Path::new(env!("CARGO_MANIFEST_DIR")), reps)?;
@@ -349,7 +376,13 @@ fn optimize(
         None,
     )
     .map_err(|e| trajopt_error(e, options))?;
-    let doc = volley::plan::fixed_plan_doc(&scenario.name, &sequence, &outcome);
+    let planning = volley::plan::PlanningDoc {
+        task: scenario.task.clone(),
+        collocation: scenario.plan.collocation(),
+        closed_loop: scenario.plan.closed_loop(),
+        ipopt: ipopt.clone(),
+    };
+    let doc = volley::plan::fixed_plan_doc(&scenario.name, &sequence, &outcome, planning);
     create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
     let s = &outcome.solution;
@@ -367,6 +400,52 @@ fn optimize(
         println!("failure: {f}");
     }
     Ok(if outcome.solved() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// Most trials `evaluate` draws.
+const MAX_TRIALS: usize = 10_000;
+
+/// `volley evaluate`: load the plan and the scenario, check their bodies,
+/// run the trials, write evaluation.json.
+fn evaluate(plan_path: &Path, scenario_path: &Path, out: &Path, trials: usize) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
+    if !(1..=MAX_TRIALS).contains(&trials) {
+        return Err(UsageError {
+            flag: "--trials",
+            value: trials.to_string(),
+            expected: format!("an integer in 1..={MAX_TRIALS}"),
+        }
+        .into());
+    }
+    let plan = volley::evaluate::load_plan(plan_path)?;
+    let scenario = scenario::load(scenario_path)?;
+    volley::evaluate::check_bodies(&plan, plan_path, &scenario)?;
+    output_dir(out)?;
+    let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started)
+        .context("the closed loop could not run")?;
+    create_out(out)?;
+    let target = out.join("evaluation.json");
+    output::write_json(&target, &doc)?;
+    println!(
+        "{} in {}: {} of {} trials achieved (rate {:.3}, Wilson 95 % lower bound {:.3}); wrote {}",
+        doc.plan,
+        doc.scenario,
+        doc.achieved,
+        doc.trials.len(),
+        doc.rate,
+        doc.lower_bound,
+        target.display()
+    );
+    for (k, t) in doc.trials.iter().enumerate().filter(|(_, t)| !t.achieved) {
+        if let Some(f) = &t.failure {
+            println!("  trial {k} (seed {}): {f}", t.seed);
+        }
+    }
+    Ok(if doc.achieved == doc.trials.len() {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
@@ -470,9 +549,11 @@ fn summary_line(file: &SimulationFile, target: &Path) -> String {
 
 /// 2 when the error (or one of its causes) is bad input, else 1.
 fn exit_status(err: &anyhow::Error) -> u8 {
-    let bad_input = err
-        .chain()
-        .any(|cause| cause.is::<ScenarioError>() || cause.is::<UsageError>());
+    let bad_input = err.chain().any(|cause| {
+        cause.is::<ScenarioError>()
+            || cause.is::<UsageError>()
+            || cause.is::<volley::evaluate::EvaluateError>()
+    });
     if bad_input {
         2
     } else {

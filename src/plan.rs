@@ -1,8 +1,11 @@
 //! The plan document (`plan-format.md`) and its parts, built from the
 //! typed results of the algorithm crates.
 
-use serde::Serialize;
-use trajopt::{Impact, Outcome, SolveStatus, Trajectory};
+use serde::{Deserialize, Serialize};
+use trajopt::{
+    CollocationSettings, Impact, IpoptSettings, LoopSettings, Outcome, SolveStatus, Task,
+    Trajectory, WarmStart,
+};
 
 use crate::output::SimulationDoc;
 
@@ -67,6 +70,21 @@ pub struct CandidateDoc {
     pub score: f64,
 }
 
+/// How the chosen plan was made, so that `volley evaluate` can run it again
+/// as `plan` did (extra key `planning` of plan.json): the task it was made
+/// for (its model is the planner's in every re-plan), and the settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanningDoc {
+    /// The task, with the full goal boxes.
+    pub task: Task,
+    /// The collocation settings of the first plan.
+    pub collocation: CollocationSettings,
+    /// The closed loop's settings.
+    pub closed_loop: LoopSettings,
+    /// IPOPT's settings (the `--ipopt` options included).
+    pub ipopt: IpoptSettings,
+}
+
 /// The plan document `volley optimize` / `volley plan` write.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanDoc {
@@ -86,6 +104,11 @@ pub struct PlanDoc {
     pub trajectory: Option<Trajectory>,
     /// The closed-loop run (`null` until it exists).
     pub simulation: Option<SimulationDoc>,
+    /// How the chosen plan was made (extra key).
+    pub planning: Option<PlanningDoc>,
+    /// The chosen plan's primal–dual point, the warm start of its first
+    /// re-plan (extra key).
+    pub point: Option<WarmStart>,
 }
 
 /// Score of an NLP outcome alone: the objective when solved, else a large
@@ -127,7 +150,12 @@ pub fn nlp_failure(out: &Outcome) -> String {
 
 /// The document of a fixed sequence's optimization (no closed loop:
 /// `achieved` and `simulation` are `null`).
-pub fn fixed_plan_doc(name: &str, sequence: &[Impact], out: &Outcome) -> PlanDoc {
+pub fn fixed_plan_doc(
+    name: &str,
+    sequence: &[Impact],
+    out: &Outcome,
+    planning: PlanningDoc,
+) -> PlanDoc {
     let solved = out.solved();
     PlanDoc {
         format: PLAN_FORMAT,
@@ -146,6 +174,8 @@ pub fn fixed_plan_doc(name: &str, sequence: &[Impact], out: &Outcome) -> PlanDoc
         chosen: Some(0),
         trajectory: Some(out.trajectory.clone()),
         simulation: None,
+        planning: Some(planning),
+        point: Some(out.point()),
     }
 }
 
@@ -177,7 +207,17 @@ pub fn run_fixed(
     let deadline = started + std::time::Duration::from_secs_f64(scenario.plan.time_limit);
     let collocation = scenario.plan.collocation();
     let outcome = trajopt::optimize(&scenario.task, sequence, &collocation, ipopt, None)?;
-    let mut doc = fixed_plan_doc(&scenario.name, sequence, &outcome);
+    let settings = trajopt::LoopSettings {
+        realtime,
+        ..scenario.plan.closed_loop()
+    };
+    let planning = PlanningDoc {
+        task: scenario.task.clone(),
+        collocation: collocation.clone(),
+        closed_loop: settings.clone(),
+        ipopt: ipopt.clone(),
+    };
+    let mut doc = fixed_plan_doc(&scenario.name, sequence, &outcome, planning);
     if !outcome.solved() {
         doc.achieved = Some(false);
         doc.candidates[0].achieved = Some(false);
@@ -187,18 +227,16 @@ pub fn run_fixed(
             run: None,
         });
     }
-    let settings = trajopt::LoopSettings {
-        realtime,
-        ..scenario.plan.closed_loop()
-    };
     let problem = trajopt::LoopProblem {
         task: &scenario.task,
         collocation: &collocation,
         ipopt,
         settings: &settings,
         deadline: Some(deadline),
+        plant: None,
     };
-    let run = trajopt::closed_loop::run(problem, sequence, &outcome)?;
+    let run =
+        trajopt::closed_loop::run(problem, trajopt::ActivePlan::new(&outcome, sequence, 0.0))?;
     doc.achieved = Some(run.verdict.achieved);
     doc.failure = run.verdict.failure.clone();
     doc.candidates[0].achieved = Some(run.verdict.achieved);

@@ -180,6 +180,8 @@ fn a_document_without_trajectory_or_simulation_is_refused() {
         chosen: None,
         trajectory: None,
         simulation: None,
+        planning: None,
+        point: None,
     };
     let dir = out_dir("plots-empty");
     match write_plots(&doc, &s.task, &dir) {

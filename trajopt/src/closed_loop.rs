@@ -19,9 +19,10 @@
 //! collision).
 
 use crate::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
-use crate::optimize::{optimize, Outcome};
-use crate::problem::{CollocationSettings, Impact, Task, TrajoptError};
+use crate::optimize::optimize;
+use crate::problem::{CollocationSettings, Task, TrajoptError};
 use crate::replan::{shift, ActivePlan};
+use crate::robustness::{noise_rng, Noisy, Plant};
 use crate::tvlqr::{Tracker, TvlqrSettings};
 use crate::verdict::{judge, Verdict};
 use serde::{Deserialize, Serialize};
@@ -101,6 +102,21 @@ pub struct ReplanRecord {
     pub trajectory: Option<crate::optimize::Trajectory>,
 }
 
+/// How a planned impact went in the simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImpactOutcome {
+    /// Quad index.
+    pub quad: usize,
+    /// Ball index.
+    pub ball: usize,
+    /// When it happened, s.
+    pub t: f64,
+    /// When the plan in effect had it, s.
+    pub planned_t: f64,
+    /// How far the ball's velocity after it was from the plan's, m/s.
+    pub velocity_error: f64,
+}
+
 /// The record of a closed-loop run.
 #[derive(Debug, Clone)]
 pub struct LoopRun {
@@ -110,6 +126,8 @@ pub struct LoopRun {
     pub status: SimStatus,
     /// Every re-plan, in time order.
     pub replans: Vec<ReplanRecord>,
+    /// Every planned impact that happened, in time order.
+    pub impacts: Vec<ImpactOutcome>,
     /// The verdict: the task's goals, and the planned contacts.
     pub verdict: Verdict,
 }
@@ -169,26 +187,28 @@ pub struct LoopProblem<'a> {
     /// budget), if ever: re-plans get IPOPT's `max_cpu_time` from what is
     /// left, and a run still going at the deadline ends there, not achieved.
     pub deadline: Option<std::time::Instant>,
+    /// The world the run happens in, when it is not the task's (its true
+    /// model, start and rotor noise, [`crate::robustness`]); the planner
+    /// still plans with the task's model, from the measured state.
+    pub plant: Option<&'a Plant>,
 }
 
-/// Runs the closed loop from `first`, the solved plan of `impacts`.
+/// Runs the closed loop from `first`, a solved plan from time 0
+/// ([`ActivePlan::new`]).
 ///
 /// # Errors
 /// [`TrajoptError::Simulator`] when the simulator cannot start (settings
 /// out of range, a start state that does not match the model), and
 /// [`TrajoptError::Invalid`] for invalid loop settings. A run that fails
 /// its task is an `Ok` whose verdict says why.
-pub fn run(
-    problem: LoopProblem<'_>,
-    impacts: &[Impact],
-    first: &Outcome,
-) -> Result<LoopRun, TrajoptError> {
+pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, TrajoptError> {
     let LoopProblem {
         task,
         collocation,
         ipopt,
         settings,
         deadline,
+        plant,
     } = problem;
     let rate = settings.control_rate;
     if !(rate.is_finite() && rate > 0.0) {
@@ -201,8 +221,17 @@ pub fn run(
     settings.tvlqr.validate()?;
     let model = &task.model;
     let dt = 1.0 / rate;
-    let mut sim = Simulator::new(model, task.start.clone(), rate, settings.sim.clone())?;
-    let mut cur = ActivePlan::new(first, impacts, 0.0);
+    let (world, start) = match plant {
+        Some(p) => (&p.model, p.start.clone()),
+        None => (&task.model, task.start.clone()),
+    };
+    let mut sim = Simulator::new(world, start, rate, settings.sim.clone())?;
+    let mut noise = plant
+        .and_then(|p| p.thrust_noise)
+        .map(|n| (noise_rng(&n), n.sigma));
+    let thrust_max: Vec<f64> = world.quads.iter().map(|q| q.thrust_max).collect();
+    let mut outcomes: Vec<ImpactOutcome> = Vec::new();
+    let mut cur = first;
     let mut tracker = Tracker::new(model, &cur.trajectory, 0.0, dt, &settings.tvlqr);
     let mut pending: Option<(f64, Tracker, ActivePlan)> = None;
     let mut replans = Vec::new();
@@ -224,7 +253,18 @@ pub fn run(
         }
         step += 1;
         let target = (step as f64 * dt).min(t_end);
-        status = sim.advance_to(target, &mut tracker);
+        status = match &mut noise {
+            Some((rng, sigma)) => sim.advance_to(
+                target,
+                &mut Noisy {
+                    inner: &mut tracker,
+                    rng,
+                    sigma: *sigma,
+                    thrust_max: &thrust_max,
+                },
+            ),
+            None => sim.advance_to(target, &mut tracker),
+        };
         if matches!(status, SimStatus::Terminated { .. }) {
             break;
         }
@@ -255,18 +295,21 @@ pub fn run(
         for e in &events[seen_events..] {
             match (e.kind, &e.bodies[..]) {
                 (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => match cur.claim(*i, *j) {
-                    Some(_) => match settings.replan {
-                        ReplanRule::Impact => replan_due = true,
-                        ReplanRule::Round => {
-                            round_balls.push(*j);
-                            if let Some(next) = cur.remaining().next() {
-                                if round_balls.contains(&next.ball) {
-                                    replan_due = true;
+                    Some(m) => {
+                        outcomes.push(impact_outcome(&cur, m, e));
+                        match settings.replan {
+                            ReplanRule::Impact => replan_due = true,
+                            ReplanRule::Round => {
+                                round_balls.push(*j);
+                                if let Some(next) = cur.remaining().next() {
+                                    if round_balls.contains(&next.ball) {
+                                        replan_due = true;
+                                    }
                                 }
                             }
+                            ReplanRule::Never => {}
                         }
-                        ReplanRule::Never => {}
-                    },
+                    }
                     None => unplanned.push(format!(
                         "quad {i} hit ball {j} at t = {:.3} s, which the plan did not have",
                         e.t
@@ -349,10 +392,44 @@ pub fn run(
     let late = out_of_time
         .map(|t| format!("the time limit ran out at t = {t:.3} s of the run, before its end"));
     verdict.fail_with(late.into_iter().chain(unplanned).chain(missed));
+    if !verdict.achieved {
+        if let Some(worst) = outcomes
+            .iter()
+            .max_by(|a, b| a.velocity_error.total_cmp(&b.velocity_error))
+            .filter(|w| w.velocity_error > 1e-3)
+        {
+            verdict.fail_with([format!(
+                "the impact that went most wrong: quad {} on ball {} at t = {:.3} s (planned \
+                 {:.3} s), the ball left {:.3} m/s off its planned velocity",
+                worst.quad, worst.ball, worst.t, worst.planned_t, worst.velocity_error
+            )]);
+        }
+    }
     Ok(LoopRun {
         log,
         status,
         replans,
+        impacts: outcomes,
         verdict,
     })
+}
+
+/// How planned impact `m` of `plan` went at event `e`: its time against the
+/// plan's, and the ball's velocity after it against the plan's.
+fn impact_outcome(plan: &ActivePlan, m: usize, e: &sim::hybrid::Event) -> ImpactOutcome {
+    let imp = &plan.impacts[m];
+    let planned = plan.trajectory.impacts.get(m);
+    let velocity_error = match (planned, e.post.get(1)) {
+        (Some(p), Some(post)) if post.len() == 4 => {
+            (post[2] - p.ball_post[2]).hypot(post[3] - p.ball_post[3])
+        }
+        _ => 0.0,
+    };
+    ImpactOutcome {
+        quad: imp.quad,
+        ball: imp.ball,
+        t: e.t,
+        planned_t: planned.map_or(e.t, |p| plan.t0 + p.t),
+        velocity_error,
+    }
 }

@@ -66,6 +66,6 @@ pub use problem::{
     TerminalMode, TrajoptError,
 };
 pub use replan::ActivePlan;
-pub use robustness::RobustnessSettings;
+pub use robustness::{Plant, Robustness, RobustnessSettings};
 pub use tvlqr::{Tracker, TvlqrSettings};
 pub use verdict::{judge, Verdict};

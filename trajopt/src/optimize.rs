@@ -59,6 +59,16 @@ pub struct Outcome {
 }
 
 impl Outcome {
+    /// The primal–dual point of the solve (a warm start of the same structure).
+    pub fn point(&self) -> WarmStart {
+        WarmStart {
+            x: self.solution.x.clone(),
+            lambda: self.solution.lambda.clone(),
+            z_lower: self.solution.z_lower.clone(),
+            z_upper: self.solution.z_upper.clone(),
+        }
+    }
+
     /// Whether IPOPT converged (to its tolerances or to its acceptable ones).
     pub fn solved(&self) -> bool {
         self.solution.status.is_solved()
@@ -66,7 +76,7 @@ impl Outcome {
 }
 
 /// A warm start: a previous primal–dual point of the same structure.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WarmStart {
     /// Primal point.
     pub x: Vec<f64>,

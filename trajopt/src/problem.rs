@@ -31,7 +31,7 @@ impl BallGoal {
 }
 
 /// A planning task: bodies, start, goals and the time window.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Task {
     /// Physical model.
     pub model: Model,

@@ -32,16 +32,22 @@ pub struct ActivePlan {
 impl ActivePlan {
     /// The plan of a solve of `impacts` that starts at time `t0`.
     pub fn new(outcome: &Outcome, impacts: &[Impact], t0: f64) -> Self {
+        Self::from_parts(outcome.trajectory.clone(), outcome.point(), impacts, t0)
+    }
+
+    /// A plan from its parts: a trajectory, the primal–dual point it came
+    /// from, its impacts, and its start time.
+    pub fn from_parts(
+        trajectory: Trajectory,
+        point: WarmStart,
+        impacts: &[Impact],
+        t0: f64,
+    ) -> Self {
         let mut sorted = impacts.to_vec();
         sorted.sort_by_key(|m| m.knot);
         Self {
-            trajectory: outcome.trajectory.clone(),
-            point: WarmStart {
-                x: outcome.solution.x.clone(),
-                lambda: outcome.solution.lambda.clone(),
-                z_lower: outcome.solution.z_lower.clone(),
-                z_upper: outcome.solution.z_upper.clone(),
-            },
+            trajectory,
+            point,
             done: vec![false; sorted.len()],
             impacts: sorted,
             t0,

@@ -1,10 +1,35 @@
 //! Perturbed worlds for judging a plan's robustness (`[robustness]`).
 //!
-//! A trial re-runs the closed loop of a plan in a world drawn from a seeded
-//! generator: ball start positions and velocities, restitution, and a
-//! multiplicative noise on every rotor's thrust drawn every control period.
+//! A trial runs a plan's closed loop in a world drawn from a seeded
+//! generator: each ball's start position and velocity (normal, σ per
+//! axis), each ball's restitution (relative normal, clamped to (0, 1]) and
+//! a multiplicative noise on every rotor's thrust, `u ← u (1 + σ ξ)`
+//! clamped to `[0, thrust_max]`, drawn afresh every control period. The
+//! planner does not know the world: it plans and re-plans with the task's
+//! nominal model from the measured state, as a real system would.
+//!
+//! Trial `k` of a run with seed `s` uses the seed `s + k`: the world is
+//! drawn from ChaCha8 seeded with it (stream 0) and the thrust noise from
+//! the same seed's stream 1, so the same seed gives the same worlds on
+//! every machine, and any one trial can be re-run alone. A drawn start
+//! that overlaps another body or the ground is drawn again (at most 16
+//! times, then the nominal start is kept).
+//!
+//! The success rate of `n` trials with `k` achieved is reported with its
+//! Wilson score interval's lower bound at 95 % ([`wilson_lower_bound`]),
+//! which the robust ranking sorts by.
 
+use rand::{RngExt as _, SeedableRng as _};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use sim::hybrid::{Controller, Event};
+use sim::{Model, QuadInput, SceneState};
+
+use crate::closed_loop::{run, LoopProblem, LoopRun};
+use crate::problem::{Task, TrajoptError};
+use crate::replan::ActivePlan;
 
 /// How candidates are tried under perturbation (scenario-format.md, `[robustness]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -35,5 +60,306 @@ impl Default for RobustnessSettings {
             restitution: 0.05,
             thrust: 0.02,
         }
+    }
+}
+
+impl RobustnessSettings {
+    /// Checks that every σ is finite and `>= 0`.
+    ///
+    /// # Errors
+    /// [`TrajoptError::Invalid`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), TrajoptError> {
+        for (name, v) in [
+            ("start_position", self.start_position),
+            ("start_velocity", self.start_velocity),
+            ("restitution", self.restitution),
+            ("thrust", self.thrust),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(TrajoptError::Invalid {
+                    name: format!("robustness.{name}"),
+                    value: v.to_string(),
+                    expected: "a finite σ >= 0".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The seed of trial `k`.
+    pub fn trial_seed(&self, k: usize) -> u64 {
+        self.seed.wrapping_add(k as u64)
+    }
+}
+
+/// A multiplicative noise on every rotor's thrust, drawn every control period.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ThrustNoise {
+    /// Relative σ.
+    pub sigma: f64,
+    /// Seed of its generator (ChaCha8, stream 1).
+    pub seed: u64,
+}
+
+/// The world a closed loop runs in, when it is not the task's own: the
+/// bodies' true parameters, the true start, and the rotors' noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plant {
+    /// The true physical model (same bodies as the task's).
+    pub model: Model,
+    /// The true start.
+    pub start: SceneState,
+    /// The rotors' thrust noise, if any.
+    pub thrust_noise: Option<ThrustNoise>,
+}
+
+impl Plant {
+    /// The task's own world: its model, its start, no noise.
+    pub fn nominal(task: &Task) -> Self {
+        Self {
+            model: task.model.clone(),
+            start: task.start.clone(),
+            thrust_noise: None,
+        }
+    }
+
+    /// The world of trial seed `seed`, drawn around `nominal` (module
+    /// documentation).
+    pub fn perturbed(nominal: &Plant, settings: &RobustnessSettings, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(0);
+        let mut normal = || -> f64 { rng.sample(StandardNormal) };
+        let mut model = nominal.model.clone();
+        for b in &mut model.balls {
+            let e = b.restitution * (1.0 + settings.restitution * normal());
+            b.restitution = e.clamp(1e-3, 1.0);
+        }
+        let mut start = nominal.start.clone();
+        for _ in 0..16 {
+            let mut drawn = nominal.start.clone();
+            for x in &mut drawn.balls {
+                for a in 0..2 {
+                    x[a] += settings.start_position * normal();
+                    x[2 + a] += settings.start_velocity * normal();
+                }
+            }
+            if sim::geometry::overlaps(&model, &drawn).is_empty() {
+                start = drawn;
+                break;
+            }
+        }
+        let thrust_noise = (settings.thrust > 0.0).then_some(ThrustNoise {
+            sigma: settings.thrust,
+            seed,
+        });
+        Self {
+            model,
+            start,
+            thrust_noise,
+        }
+    }
+}
+
+/// A controller's inputs with the rotors' noise on them.
+pub(crate) struct Noisy<'a, C: Controller> {
+    pub inner: &'a mut C,
+    pub rng: &'a mut ChaCha8Rng,
+    pub sigma: f64,
+    pub thrust_max: &'a [f64],
+}
+
+/// The generator of a thrust noise.
+pub(crate) fn noise_rng(noise: &ThrustNoise) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(noise.seed);
+    rng.set_stream(1);
+    rng
+}
+
+impl<C: Controller> Controller for Noisy<'_, C> {
+    fn control(&mut self, t: f64, state: &SceneState, inputs: &mut [QuadInput]) {
+        self.inner.control(t, state, inputs);
+        for (u, &max) in inputs.iter_mut().zip(self.thrust_max) {
+            for v in u.iter_mut() {
+                let xi: f64 = self.rng.sample(StandardNormal);
+                *v = (*v * (1.0 + self.sigma * xi)).clamp(0.0, max);
+            }
+        }
+    }
+
+    fn on_event(&mut self, event: &Event) {
+        self.inner.on_event(event);
+    }
+}
+
+/// The lower bound of the Wilson score interval of `k` successes in `n`
+/// trials at 95 % (`z = 1.96`); 0 for `n = 0`.
+pub fn wilson_lower_bound(k: usize, n: usize) -> f64 {
+    if n == 0 {
+        return 0.0;
+    }
+    let z = 1.959_963_984_540_054_f64;
+    let (k, n) = (k as f64, n as f64);
+    let p = k / n;
+    let z2 = z * z;
+    let centre = p + z2 / (2.0 * n);
+    let spread = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    ((centre - spread) / (1.0 + z2 / n)).max(0.0)
+}
+
+/// One perturbed closed-loop run.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// Its seed.
+    pub seed: u64,
+    /// Its run.
+    pub run: LoopRun,
+}
+
+/// The success rate of some trials (plan-format.md, a candidate's `robustness`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Robustness {
+    /// Trials run.
+    pub trials: usize,
+    /// Trials achieved.
+    pub achieved: usize,
+    /// `achieved / trials`.
+    pub rate: f64,
+    /// The Wilson 95 % lower bound of the rate.
+    pub lower_bound: f64,
+}
+
+impl Robustness {
+    /// The summary of `trials`.
+    pub fn of(trials: &[Trial]) -> Self {
+        let n = trials.len();
+        let k = trials.iter().filter(|t| t.run.verdict.achieved).count();
+        Self {
+            trials: n,
+            achieved: k,
+            rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
+            lower_bound: wilson_lower_bound(k, n),
+        }
+    }
+}
+
+/// Runs `settings.trials` perturbed closed loops of `first` around the
+/// world `nominal` (the problem's own plant, or the task's), concurrently
+/// on every core (re-plans included), in trial order.
+///
+/// # Errors
+/// The first trial whose closed loop could not run at all.
+pub fn trials(
+    problem: LoopProblem<'_>,
+    nominal: &Plant,
+    first: &ActivePlan,
+    settings: &RobustnessSettings,
+) -> Result<Vec<Trial>, TrajoptError> {
+    settings.validate()?;
+    (0..settings.trials)
+        .into_par_iter()
+        .map(|k| {
+            let seed = settings.trial_seed(k);
+            let plant = Plant::perturbed(nominal, settings, seed);
+            let run = run(
+                LoopProblem {
+                    plant: Some(&plant),
+                    ..problem
+                },
+                first.clone(),
+            )?;
+            Ok(Trial { seed, run })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sim::{BallParams, QuadParams};
+
+    fn plant() -> Plant {
+        Plant {
+            model: Model {
+                quads: vec![QuadParams::default()],
+                balls: vec![BallParams::default(); 2],
+                ..Model::default()
+            },
+            start: SceneState {
+                quads: vec![sim::QuadState::new(0.0, 0.4, 0.0, 0.0, 0.0, 0.0)],
+                balls: vec![
+                    sim::BallState::new(-1.0, 1.0, 0.0, 0.0),
+                    sim::BallState::new(1.0, 1.0, 0.0, 0.0),
+                ],
+            },
+            thrust_noise: None,
+        }
+    }
+
+    #[test]
+    fn the_same_seed_draws_the_same_world_and_another_seed_another() {
+        let s = RobustnessSettings::default();
+        let a = Plant::perturbed(&plant(), &s, 7);
+        let b = Plant::perturbed(&plant(), &s, 7);
+        let c = Plant::perturbed(&plant(), &s, 8);
+        assert_eq!(a, b);
+        assert_ne!(a.start, c.start);
+        assert_ne!(a.model.balls[0].restitution, c.model.balls[0].restitution);
+        // The draws have the configured spread: over 400 seeds the start
+        // positions' standard deviation is within 10 % of σ = 2 cm, and
+        // restitutions stay in (0, 1].
+        let dx: Vec<f64> = (0..400)
+            .map(|k| Plant::perturbed(&plant(), &s, k).start.balls[0][0] + 1.0)
+            .collect();
+        let sd = (dx.iter().map(|d| d * d).sum::<f64>() / dx.len() as f64).sqrt();
+        assert!((sd - 0.02).abs() < 0.002, "σ = {sd}");
+        assert!((0..400).all(|k| {
+            let e = Plant::perturbed(&plant(), &s, k).model.balls[1].restitution;
+            e > 0.0 && e <= 1.0
+        }));
+        assert_eq!(a.thrust_noise.map(|n| n.sigma), Some(0.02));
+    }
+
+    #[test]
+    fn wilson_lower_bounds() {
+        // 19 of 20: 0.7639 (the classic value); 0 of n: 0; n of n < 1.
+        assert!((wilson_lower_bound(19, 20) - 0.7639).abs() < 1e-4);
+        assert_eq!(wilson_lower_bound(0, 10), 0.0);
+        assert!((wilson_lower_bound(1, 1) - 0.2065).abs() < 1e-4);
+        assert!(wilson_lower_bound(100, 100) < 1.0);
+        assert_eq!(wilson_lower_bound(0, 0), 0.0);
+    }
+
+    #[test]
+    fn thrust_noise_is_seeded_and_clamped() {
+        struct Fixed;
+        impl Controller for Fixed {
+            fn control(&mut self, _: f64, _: &SceneState, inputs: &mut [QuadInput]) {
+                inputs.fill(QuadInput::new(3.0, 5.99));
+            }
+        }
+        let draw = |seed: u64| {
+            let mut rng = noise_rng(&ThrustNoise { sigma: 0.02, seed });
+            let mut inner = Fixed;
+            let mut c = Noisy {
+                inner: &mut inner,
+                rng: &mut rng,
+                sigma: 0.02,
+                thrust_max: &[6.0],
+            };
+            let state = plant().start;
+            (0..200)
+                .map(|k| {
+                    let mut u = [QuadInput::zeros()];
+                    c.control(k as f64 * 0.005, &state, &mut u);
+                    u[0]
+                })
+                .collect::<Vec<_>>()
+        };
+        let (a, b, c) = (draw(3), draw(3), draw(4));
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert!(a.iter().all(|u| u[0] > 2.5 && u[0] < 3.5 && u[1] <= 6.0));
+        let mean = a.iter().map(|u| u[0]).sum::<f64>() / a.len() as f64;
+        assert!((mean - 3.0).abs() < 0.02, "mean {mean}");
     }
 }

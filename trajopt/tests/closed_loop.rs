@@ -44,8 +44,9 @@ fn a_ball_arriving_off_schedule_does_not_destabilise_the_quad() {
         ipopt: &IpoptSettings::default(),
         settings: &settings,
         deadline: None,
+        plant: None,
     };
-    let run = run(problem, &impacts, &first).expect("runs");
+    let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
     assert!(
         matches!(run.status, SimStatus::ReachedEnd),
         "{:?}",
@@ -84,8 +85,9 @@ fn a_failed_replan_keeps_the_previous_plan_and_is_recorded() {
         ipopt: &starved,
         settings: &LoopSettings::default(),
         deadline: None,
+        plant: None,
     };
-    let run = run(problem, &impacts, &first).expect("runs");
+    let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
     assert!(!run.replans.is_empty());
     for r in &run.replans {
         assert_eq!(r.status, SolveStatus::IterationLimit);
@@ -126,8 +128,9 @@ fn the_replan_delay_is_applied_in_simulated_time() {
             ipopt: &ipopt,
             settings: &settings,
             deadline: None,
+            plant: None,
         };
-        run(problem, &impacts, &first).expect("runs")
+        run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs")
     };
     let never = go(ReplanRule::Never, false);
     let delayed = go(ReplanRule::Round, true);
