@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod evaluate;
 pub mod output;
+pub mod pipeline;
 pub mod plan;
 pub mod plots;
 pub mod scenario;

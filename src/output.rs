@@ -586,6 +586,7 @@ mod tests {
             status: trajopt::SolveStatus::IterationLimit,
             iterations: 12,
             error: None,
+            worst_constraint: None,
             trajectory: None,
         };
         let v = serde_json::to_value(r).expect("serialise");

@@ -8,6 +8,7 @@ use trajopt::{
 };
 
 use crate::output::SimulationDoc;
+use crate::pipeline::{evaluate, Candidate, PipelineSettings, Progress, Proposal, Source, Stage};
 
 /// The `format` key of a plan document.
 pub const PLAN_FORMAT: &str = "volley-plan/1";
@@ -66,7 +67,11 @@ pub struct CandidateDoc {
     pub achieved: Option<bool>,
     /// Why it was not achieved, or not evaluated (extra key).
     pub failure: Option<String>,
-    /// What the ranking sorted by (lower is better).
+    /// Its perturbed trials (absent when `[robustness] trials = 0` or it
+    /// was not achieved).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robustness: Option<trajopt::Robustness>,
+    /// What the ranking sorted by (lower is better; `crate::pipeline`).
     pub score: f64,
 }
 
@@ -169,6 +174,7 @@ pub fn fixed_plan_doc(
             nlp: Some(NlpDoc::of(out)),
             achieved: None,
             failure: (!solved).then(|| nlp_failure(out)),
+            robustness: None,
             score: nlp_score(out),
         }],
         chosen: Some(0),
@@ -177,6 +183,102 @@ pub fn fixed_plan_doc(
         planning: Some(planning),
         point: Some(out.point()),
     }
+}
+
+/// The document of a pipeline's ranked candidates: every candidate in
+/// rank order, the best chosen, its first trajectory, its closed-loop run
+/// and its primal–dual point. `failure` says why the task was not achieved
+/// (the best candidate's reason), or that no candidate was evaluated.
+pub fn ranked_plan_doc(name: &str, candidates: &[Candidate], planning: PlanningDoc) -> PlanDoc {
+    let docs: Vec<CandidateDoc> = candidates.iter().map(candidate_doc).collect();
+    let best = candidates.first();
+    let outcome = best.and_then(Candidate::outcome);
+    let run = best.and_then(Candidate::run);
+    let achieved = best.is_some_and(Candidate::achieved);
+    let failure = match best {
+        None => Some("no candidate sequence was found".to_owned()),
+        Some(b) if !achieved => b.failure.clone(),
+        Some(_) => None,
+    };
+    PlanDoc {
+        format: PLAN_FORMAT,
+        scenario: name.to_owned(),
+        achieved: Some(achieved),
+        failure,
+        candidates: docs,
+        chosen: best.map(|_| 0),
+        trajectory: outcome.map(|o| o.trajectory.clone()),
+        simulation: run.map(SimulationDoc::of_loop),
+        planning: Some(planning),
+        point: outcome.map(Outcome::point),
+    }
+}
+
+/// A candidate's entry in `candidates`.
+pub fn candidate_doc(c: &Candidate) -> CandidateDoc {
+    let ran = c.run().is_some();
+    CandidateDoc {
+        sequence: c.proposal.sequence.clone(),
+        source: c.proposal.source.as_str(),
+        abstract_cost: c.proposal.abstract_cost,
+        nlp: c.outcome().map(NlpDoc::of),
+        achieved: Some(ran && c.achieved()),
+        failure: c.failure.clone(),
+        robustness: c.robustness(),
+        score: c.score,
+    }
+}
+
+/// A plan of ranked candidates: the document, and the candidates.
+#[derive(Debug, Clone)]
+pub struct PlanRun {
+    /// The plan document.
+    pub doc: PlanDoc,
+    /// The candidates, best first.
+    pub candidates: Vec<Candidate>,
+}
+
+/// What a scenario's `[plan]` and the command line give the pipeline, and
+/// how it is recorded (`planning`).
+pub fn pipeline_settings(
+    scenario: &crate::scenario::Scenario,
+    ipopt: &IpoptSettings,
+    realtime: bool,
+) -> (PipelineSettings, PlanningDoc) {
+    let closed_loop = trajopt::LoopSettings {
+        realtime,
+        ..scenario.plan.closed_loop()
+    };
+    let settings = PipelineSettings {
+        collocation: scenario.plan.collocation(),
+        closed_loop: closed_loop.clone(),
+        ipopt: ipopt.clone(),
+        robustness: scenario.robustness,
+        time_limit: scenario.plan.time_limit,
+    };
+    let planning = PlanningDoc {
+        task: scenario.task.clone(),
+        collocation: settings.collocation.clone(),
+        closed_loop,
+        ipopt: ipopt.clone(),
+    };
+    (settings, planning)
+}
+
+/// Evaluates `proposals` for the scenario (the pipeline) and builds the
+/// plan document; the run ends by `[plan] time_limit` after `started`.
+pub fn run_proposals(
+    scenario: &crate::scenario::Scenario,
+    proposals: Vec<Proposal>,
+    ipopt: &IpoptSettings,
+    realtime: bool,
+    started: std::time::Instant,
+    progress: &dyn Progress,
+) -> PlanRun {
+    let (settings, planning) = pipeline_settings(scenario, ipopt, realtime);
+    let candidates = evaluate(&scenario.task, proposals, &settings, started, progress);
+    let doc = ranked_plan_doc(&scenario.name, &candidates, planning);
+    PlanRun { doc, candidates }
 }
 
 /// A fixed sequence planned and, when its NLP solved, run in closed loop.
@@ -192,11 +294,12 @@ pub struct FixedRun {
 
 /// Optimizes the scenario's fixed `sequence` and, if it solved, tracks it
 /// in closed loop (`realtime`: each re-plan takes effect after its measured
-/// solve time); the document records both. The whole run ends by
+/// solve time) and tries it under perturbation (`[robustness]`): the
+/// pipeline with the one fixed proposal. The whole run ends by
 /// `[plan] time_limit` after `started`.
 ///
 /// # Errors
-/// Only when the optimizer or the closed loop could not run at all.
+/// Only when the optimizer could not run at all.
 pub fn run_fixed(
     scenario: &crate::scenario::Scenario,
     sequence: &[Impact],
@@ -204,47 +307,38 @@ pub fn run_fixed(
     realtime: bool,
     started: std::time::Instant,
 ) -> Result<FixedRun, trajopt::TrajoptError> {
-    let deadline = started + std::time::Duration::from_secs_f64(scenario.plan.time_limit);
-    let collocation = scenario.plan.collocation();
-    let outcome = trajopt::optimize(&scenario.task, sequence, &collocation, ipopt, None)?;
-    let settings = trajopt::LoopSettings {
-        realtime,
-        ..scenario.plan.closed_loop()
+    let proposal = Proposal {
+        sequence: sequence.to_vec(),
+        source: Source::Fixed,
+        abstract_cost: None,
+        guess: None,
     };
-    let planning = PlanningDoc {
-        task: scenario.task.clone(),
-        collocation: collocation.clone(),
-        closed_loop: settings.clone(),
-        ipopt: ipopt.clone(),
-    };
-    let mut doc = fixed_plan_doc(&scenario.name, sequence, &outcome, planning);
-    if !outcome.solved() {
-        doc.achieved = Some(false);
-        doc.candidates[0].achieved = Some(false);
-        return Ok(FixedRun {
-            doc,
-            outcome,
-            run: None,
-        });
-    }
-    let problem = trajopt::LoopProblem {
-        task: &scenario.task,
-        collocation: &collocation,
-        ipopt,
-        settings: &settings,
-        deadline: Some(deadline),
-        plant: None,
-    };
-    let run =
-        trajopt::closed_loop::run(problem, trajopt::ActivePlan::new(&outcome, sequence, 0.0))?;
-    doc.achieved = Some(run.verdict.achieved);
-    doc.failure = run.verdict.failure.clone();
-    doc.candidates[0].achieved = Some(run.verdict.achieved);
-    doc.candidates[0].failure = run.verdict.failure.clone();
-    doc.simulation = Some(SimulationDoc::of_loop(&run));
-    Ok(FixedRun {
+    let PlanRun {
         doc,
-        outcome,
-        run: Some(run),
-    })
+        mut candidates,
+    } = run_proposals(scenario, vec![proposal], ipopt, realtime, started, &());
+    let Some(best) = candidates.pop() else {
+        return Err(trajopt::TrajoptError::Invalid {
+            name: "candidates".into(),
+            value: "none".into(),
+            expected: "the fixed sequence evaluated".into(),
+        });
+    };
+    match best.stage {
+        Stage::Evaluated { outcome, run, .. } => Ok(FixedRun {
+            doc,
+            outcome: *outcome,
+            run: run.map(|r| *r),
+        }),
+        Stage::Error(e) => Err(trajopt::TrajoptError::Invalid {
+            name: "the fixed sequence".into(),
+            value: "its NLP".into(),
+            expected: format!("an NLP that runs ({e})"),
+        }),
+        Stage::CutOff => Err(trajopt::TrajoptError::Invalid {
+            name: "plan.time_limit".into(),
+            value: scenario.plan.time_limit.to_string(),
+            expected: "time for the fixed sequence's NLP".into(),
+        }),
+    }
 }

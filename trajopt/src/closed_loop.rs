@@ -95,6 +95,10 @@ pub struct ReplanRecord {
     /// Why the re-plan could not run at all (extra key; absent when it ran).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+    /// The worst violated constraint of a re-plan that did not solve, in
+    /// words (extra key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub worst_constraint: Option<String>,
     /// The re-plan's trajectory (its times from `t`), when it solved and
     /// was tracked from then on (plan-format.md: the same layout as the
     /// plan's `trajectory`).
@@ -147,6 +151,9 @@ pub struct LoopRun {
 /// scalings: without them it needs 54–82 iterations instead of 49–52.)
 pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
     let mut s = run.clone();
+    // A re-plan is an MPC step: one that needs more than this is not worth
+    // waiting for (the previous plan is kept).
+    s.ipopt_max_iter = s.ipopt_max_iter.min(REPLAN_MAX_ITER);
     s.ipopt_tol = 1e-5;
     s.ipopt_constr_viol_tol = 1e-6;
     s.ipopt_mu_strategy = "monotone".to_owned();
@@ -170,6 +177,15 @@ pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
     s.ipopt_options = ours.chain(std::mem::take(&mut s.ipopt_options)).collect();
     s
 }
+
+/// Most IPOPT iterations of a re-plan (warm-started re-plans of the paper
+/// tasks take 3–16).
+const REPLAN_MAX_ITER: usize = 100;
+
+/// The goal margin of a final re-plan's second try: after the last impact
+/// the balls fly freely and exactly as measured, so a plan that ends with
+/// them anywhere inside their boxes achieves the task.
+const FINAL_GOAL_MARGIN: f64 = 0.02;
 
 /// What a closed loop needs besides the first plan: the task, how it was
 /// planned, and how to run.
@@ -301,10 +317,13 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                             ReplanRule::Impact => replan_due = true,
                             ReplanRule::Round => {
                                 round_balls.push(*j);
-                                if let Some(next) = cur.remaining().next() {
-                                    if round_balls.contains(&next.ball) {
+                                match cur.remaining().next() {
+                                    Some(next) if round_balls.contains(&next.ball) => {
                                         replan_due = true;
                                     }
+                                    Some(_) => {}
+                                    // The last impact: a final re-plan times the end.
+                                    None => replan_due = true,
                                 }
                             }
                             ReplanRule::Never => {}
@@ -323,11 +342,11 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             }
         }
         seen_events = events.len();
-        if replan_due && cur.remaining().next().is_some() {
+        if replan_due {
             round_balls.clear();
             let t_r = sim.time();
             let clock = std::time::Instant::now();
-            let Some(next) = shift(&cur, t_r, sim.state(), task, collocation) else {
+            let Some(mut next) = shift(&cur, t_r, sim.state(), task, collocation) else {
                 continue;
             };
             let mut replan_settings = replan_ipopt(ipopt);
@@ -335,13 +354,27 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                 let left = d.saturating_duration_since(std::time::Instant::now());
                 replan_settings.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
             }
-            match optimize(
+            let mut solved = optimize(
                 &next.task,
                 &next.impacts,
                 &next.settings,
                 &replan_settings,
                 Some(&next.warm),
-            ) {
+            );
+            if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
+                // The final re-plan: the balls' free flights may miss the
+                // shrunk boxes at every end time the quads can make, and
+                // still pass through the full ones.
+                next.settings.goal_margin = FINAL_GOAL_MARGIN;
+                solved = optimize(
+                    &next.task,
+                    &next.impacts,
+                    &next.settings,
+                    &replan_settings,
+                    Some(&next.warm),
+                );
+            }
+            match solved {
                 Ok(out) => {
                     // Latency: the whole re-plan (warm start, NLP set-up,
                     // IPOPT, extraction) and, when it is used, the new
@@ -356,6 +389,9 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                         status: out.solution.status,
                         iterations: out.solution.iterations,
                         error: None,
+                        worst_constraint: (!out.solved())
+                            .then(|| out.worst_constraint.clone())
+                            .flatten(),
                         trajectory: next_tracker.is_some().then(|| out.trajectory.clone()),
                     });
                     if let Some(next_tracker) = next_tracker {
@@ -375,6 +411,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                     status: SolveStatus::Error,
                     iterations: 0,
                     error: Some(e.to_string()),
+                    worst_constraint: None,
                     trajectory: None,
                 }),
             }

@@ -1,12 +1,16 @@
 //! Re-planning from a plan in progress: the warm-start shift.
 //!
-//! A re-plan at time `t_r` keeps the impacts that have not happened, starts
-//! at the first knot `k_r` of the current plan after `t_r` (its grid
-//! shrinks to `N − k_r` intervals, every remaining impact knot moves down
-//! by `k_r`), starts from the measured state, and is warm-started from the
-//! current plan's primal–dual point: new knot `j ≥ 1` takes old knot
-//! `k_r + j` ([`Layout::shift_map`]), the first step spans from `t_r` to
-//! old knot `k_r + 1`, and knot 0 is the measured state.
+//! A re-plan at time `t_r`, inside the current plan's interval
+//! `[t_s, t_{s+1})`, keeps the impacts that have not happened, starts from
+//! the measured state at `t_r` in place of knot `s` (its grid shrinks to
+//! `N − s` intervals, every remaining impact knot moves down by `s`), and
+//! is warm-started from the current plan's primal–dual point: new knot
+//! `j ≥ 1` takes old knot `s + j` ([`Layout::shift_map`]) and the first
+//! step spans from `t_r` to old knot `s + 1`. No time is lost: the new
+//! grid reaches every old knot after `t_r`, at its time — except that a
+//! first step under `h_min` is not allowed, so when `t_r` is that close to
+//! `t_{s+1}`, knot `s + 1` is the one replaced (and the first step reaches
+//! `t_{s+2}`).
 
 use crate::layout::Layout;
 use crate::optimize::{Outcome, Trajectory, WarmStart};
@@ -83,8 +87,9 @@ impl ActivePlan {
 /// A re-planning problem: the shifted task, impacts and grid, and the warm start.
 #[derive(Debug, Clone)]
 pub struct Shift {
-    /// The first knot of the current plan that the new one starts at (the
-    /// new plan's knot 0 is the measured state at `t_r`).
+    /// The knot `s` of the current plan that the measured state at `t_r`
+    /// replaces (the last knot at or before `t_r`; the new plan's knot `j`
+    /// is the old knot `s + j`).
     pub knot: usize,
     /// The task from `t_r`: the measured start, the duration window shortened by `t_r`.
     pub task: Task,
@@ -109,22 +114,34 @@ pub fn shift(
     let tr = &plan.trajectory;
     let n = tr.t.len() - 1;
     let rel = t_r - plan.t0;
+    // The first knot after t_r, and the one before it, which the measured
+    // state replaces; or, when t_r is less than h_min before that first
+    // knot, the first knot itself (the new first step then reaches the
+    // knot after it: a step under h_min is not allowed).
     let k_r = tr.t.partition_point(|&t| t <= rel + 1e-9);
     if k_r >= n {
         return None;
     }
+    let s = if tr.t[k_r] - rel >= settings.h_min {
+        k_r - 1
+    } else {
+        k_r
+    };
     let remaining: Vec<Impact> = plan.remaining().copied().collect();
-    if remaining.iter().any(|m| m.knot <= k_r) {
+    if remaining.iter().any(|m| m.knot <= s) {
         return None;
     }
     let shifted: Vec<Impact> = remaining
         .iter()
         .map(|m| Impact {
-            knot: m.knot - k_r,
+            knot: m.knot - s,
             ..*m
         })
         .collect();
-    let n_new = n - k_r;
+    if s >= n {
+        return None;
+    }
+    let n_new = n - s;
     let mut settings = settings.clone();
     settings.knots = n_new;
     if n_new < 2 {
@@ -141,16 +158,16 @@ pub fn shift(
     let tie = settings.steps == StepMode::PerSegment;
     let old = Layout::new(n, nq, nb, &plan.impacts).with_step_ties(tie);
     let new = Layout::new(n_new, nq, nb, &shifted).with_step_ties(tie);
-    let (var_map, row_map) = new.shift_map(&old, k_r);
+    let (var_map, row_map) = new.shift_map(&old, s);
     let pick = |v: &[f64], map: &[Option<usize>]| -> Vec<f64> {
         map.iter()
             .map(|o| o.and_then(|i| v.get(i).copied()).unwrap_or(0.0))
             .collect()
     };
     let mut x = pick(&plan.point.x, &var_map);
-    // New knot j ≥ 1 stands for old knot k_r + j: the first step spans from
+    // New knot j ≥ 1 stands for old knot s + j: the first step spans from
     // now to that knot's time.
-    if let Some(&t1) = tr.t.get(k_r + 1) {
+    if let Some(&t1) = tr.t.get(s + 1) {
         x[new.step(0)] = (t1 - rel).clamp(settings.h_min, settings.h_max);
     }
     for i in 0..nq {
@@ -166,7 +183,7 @@ pub fn shift(
         z_upper: pick(&plan.point.z_upper, &var_map),
     };
     Some(Shift {
-        knot: k_r,
+        knot: s,
         task,
         impacts: new.impacts.clone(),
         settings,

@@ -183,10 +183,10 @@ fn the_warm_start_shift_at_a_later_knot_continues_the_plan() {
         p
     };
     let tr = &first.trajectory;
-    // Re-plan just before knot 30 (between the first and second impacts)
+    // Re-plan just after knot 30 (between the first and second impacts)
     // from the planned state there.
     let k = 30;
-    let t_r = tr.t[k] - 1e-8;
+    let t_r = tr.t[k] + 1e-8;
     let state = sim::SceneState {
         quads: vec![tr.quads[0][k]],
         balls: vec![tr.balls[0][k]],
@@ -197,6 +197,11 @@ fn the_warm_start_shift_at_a_later_knot_continues_the_plan() {
     let knots: Vec<usize> = s.impacts.iter().map(|m| m.knot).collect();
     assert_eq!(knots, vec![45 - k, 70 - k]);
     assert!((s.task.duration_max - (4.0 - t_r)).abs() < 1e-12);
+    let l_step = trajopt::layout::Layout::new(80 - k, 1, 1, &s.impacts);
+    assert!(
+        (s.warm.x[l_step.step(0)] - (tr.t[k + 1] - t_r)).abs() < 1e-12,
+        "the first step spans from t_r to knot k + 1"
+    );
     let l_old = trajopt::layout::Layout::new(80, 1, 1, &impacts);
     let l_new = trajopt::layout::Layout::new(80 - k, 1, 1, &s.impacts);
     // Knot j of the warm start is knot k + j of the plan.
