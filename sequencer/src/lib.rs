@@ -1,9 +1,234 @@
-//! Impact-sequence search for Volley.
+//! Impact-sequence search for Volley: which quad hits which ball when.
 //!
-//! Proposes ranked candidate impact sequences (which quad hits which ball at
-//! which knot) for the collocation NLP of `trajopt`. The MILP (good_lp + CBC)
-//! and graph-search (petgraph) implementations arrive with their issue; this
-//! crate currently only fixes the shared vocabulary.
+//! The seed paper fixes the impact sequence by hand; brute force is
+//! `O((quads·balls)^impacts)`. This crate proposes ranked, structurally
+//! distinct candidate sequences for the collocation NLP of `trajopt`, each
+//! with an abstract solution (ball flights, quad positions, impact times,
+//! offsets) as the NLP's initial guess. One trait, [`Sequencer`], two
+//! implementations: [`Milp`] (good_lp + CBC) and [`GraphSearch`]
+//! (petgraph); [`round_robin`] is the seed-style baseline, and
+//! [`propose_all`] merges them.
+//!
+//! # The abstract model
+//!
+//! Every approximation below trades exactness for linearity; the NLP, which
+//! starts from the model's solution, restores the exact physics
+//! (`sim::dynamics`, `sim::reset`).
+//!
+//! **Time.** Impacts fall on slots `0 = t_0 < t_1 < … < t_S ≤ min(duration_max, N·h_max)`:
+//! a uniform grid of `δ = max(slot, duration_max / max_slots)` (long tasks
+//! get a coarser grid), plus each ball's free-fall time to each quad's
+//! starting contact height (`y_q0 + h + R`; without it a coarse grid can
+//! miss every first contact of a ball dropped from rest), points closer
+//! than `δ/4` merged. The final time is a decision: one end slot `T = t_e`
+//! among the slots with `t ≥ duration_min`, chosen by binaries `e_s`
+//! (`Σ e_s = 1`); impacts happen at slots `1 ≤ s < e`.
+//!
+//! **Balls.** Between slots a ball is exactly ballistic (the flight of
+//! `sim::dynamics::ball_flight`, linear in the state for fixed slot times):
+//! `p(s+1) = p(s) + δ_s v⁺(s) − (0, g δ_s²/2)`, `v(s+1) = v⁺(s) − (0, g δ_s)`,
+//! `v⁺ = v + Σ_q Δv_{q,b,s}`. The dynamics hold over the whole horizon (after
+//! the end too), so nothing is relaxed by the end choice. The ground needs
+//! no rows: a flight is concave in time, so it stays above the lower of its
+//! two ends — the start, an impact (on a quad, above its floor) or the goal
+//! box. Apexes stay below `y_cap` = highest start or goal + `apex_margin`:
+//! `y + (v⁺)²/(2g) ≤ y_cap` by tangent rows.
+//!
+//! **The impact** of quad q on ball b at slot s (indicator `z_{qbs}`),
+//! with relative approach speed `w = ẏ_q − v_b ≥ approach_speed_min`. The
+//! exact reset (physics.md) with the impulse along the quad's normal
+//! `n = (−sin θ, cos θ)`, a central contact and a ball falling relative to
+//! the quad gives `Δv_b = c w cos θ · n`, `c = (1 + e) m_q / (m_q + m_b)`:
+//! the finite-mass law, linear in the velocities (no heavy-quad
+//! approximation). So `Δv_y = c w cos²θ`, `Δv_x = −c w sin θ cos θ`,
+//! `|Δv_x| / Δv_y = tan θ`. With the *tilt loss* `ξ = c w sin²θ = Δv_x²/Δv_y`:
+//!
+//! ```text
+//! Δv_y + ξ = c w                        (vertical law: the quad's upward speed adds to the rebound)
+//! |Δv_x| ≤ tan(cone_fraction · pitch_max) Δv_y          (cone tied to the attitude bound)
+//! ξ ≥ ±2 r_i Δv_x − r_i² Δv_y,  ξ ≤ tan² Δv_y           (tangents of Δv_x²/Δv_y, 4 slopes r_i)
+//! Δv_q = −(m_b / m_q) Δv_b                               (recoil)
+//! ```
+//!
+//! `ξ` is charged in the cost, so it sits on its lower envelope: a kick near
+//! the cone's edge costs the vertical impulse that tilting costs in
+//! reality (≈ cos²θ). Neglected: the relative horizontal speed of ball and
+//! quad in `v_n` (a term `∝ sin θ`), the quad's spin, and the angular term
+//! `k²/I_q` of an off-centre contact, which weakens the impulse by the
+//! factor `(1/m_b + 1/m_q) / (1/m_b + 1/m_q + s²/I_q)`: the model keeps
+//! `|s| ≤ offset_max` (0.1 m: at most ~11 % for the default bodies).
+//!
+//! **Contact.** At an impact the ball sits on the top face:
+//! `y_b − y_q = h + R` (the face at θ = 0) and `|x_b − x_q| ≤ s_max`,
+//! `s_max = min(offset_max, half_width − contact_margin)` with
+//! `contact = "free"`, `0` with `"center"`.
+//!
+//! **Quads** are double integrators: acceleration `a` constant over each
+//! slot interval, `x(s+1) = x + δ ẋ⁺ + δ² a/2`, `ẋ(s+1) = ẋ⁺ + δ a`. Their
+//! thrust `U ≤ 2 thrust_max · thrust_fraction` along the normal gives the
+//! inner triangle of the reachable set `{(U/m) n − g ŷ}`:
+//! `0 ≤ a_y + g ≤ (U_max/m) cos(pitch_max)`, `|a_x| ≤ tan(pitch_max)(a_y + g)`.
+//! Velocities `|ẋ|, |ẏ| ≤ quad_speed_max`; lowest corner above
+//! `ground + ground_clearance` at the tilt bound; x within the starts' and
+//! goals' range ± `arena_margin`.
+//!
+//! **Other constraints.** Balls end inside their goal boxes (and velocity
+//! boxes) shrunk by `1 − goal_margin` at the end slot; quads with a goal
+//! end on it. A quad serves at most one ball per slot, its impacts are
+//! `impact_gap` apart, and so are a ball's. Quads keep their left-to-right
+//! start order, `x_j − x_i ≥ w_i + w_j + quad_separation` at every slot
+//! (a fixed order needs no binaries; pairs that start too close in x or
+//! whose goals swap them get no order row but a lazy keep-apart
+//! disjunction, below). Issue 14 item 4: at an impact slot no other ball
+//! is inside the impacting quad's rectangle grown by the ball's radius and
+//! `clearance`, and no two quads overlap: these four-sided disjunctions
+//! are added lazily, only where a solution violates them (with binaries
+//! in the MILP, the nearest side in an LP), at most [`eval`]-bounded rounds.
+//!
+//! **Cost.** What makes a plan fragile, not a constant per impact (which
+//! drives the optimum to one long lob at the cone's edge):
+//!
+//! ```text
+//! J = cost_impact · #impacts
+//!   + cost_flight · Σ (2/3) (v⁺)³ / g      (= ∫ v_y² dt of the flight after each impact: τ³ growth, apex, flight time)
+//!   + cost_tilt   · Σ ξ                    (closeness to the cone's edge)
+//!   + cost_hit    · Σ w                    (impact speed)
+//!   + cost_goal_speed · Σ_b |v_x(T)| + |v_y(T)|  (speed at the goal)
+//!   + cost_travel · Σ_q ∫ |ẋ| + |ẏ| dt      (quad travel)
+//! ```
+//!
+//! (`(v⁺)³` by tangents in perspective form.) The tilt loss is convex in the
+//! kick, so carrying a ball across by several small kicks is cheaper than
+//! by one large one.
+//!
+//! **Disjunctions: convex hull, not big-M.** A weak big-M relaxation
+//! stalls CBC with 50 % gaps. Each possible impact `(q, b, s)` has its own
+//! copies of the ball's and the quad's states at `s`, scaled by `z`
+//! (`lo·z ≤ x¹ ≤ hi·z`), on which every impact row is homogeneous; the
+//! states are the sum of the copies and of a no-impact copy scaled by
+//! `1 − Σ z` (the hull of "impact by one of the quads, or none"). The end
+//! slot's goal rows are in the same hull form. The few remaining big-M
+//! (lazy keep-apart rows) take `M` from the bounds of the expression they
+//! relax, so each is as small as the task's bounds allow.
+//!
+//! # The MILP ([`Milp`])
+//!
+//! Binaries `x_{b,k,q,s}`: ball b's k-th impact is by quad q at slot s
+//! (`z_{qbs} = Σ_k x_{b,k,q,s}`), with rank rows "rank k by slot s only if
+//! rank k−1 by the latest slot `impact_gap` earlier". The ranks make the
+//! structure linear: `u_{b,k,q} = Σ_s x_{b,k,q,s}`.
+//!
+//! **Top K structurally distinct.** The structure of a sequence is, per
+//! ball, the list of its servers in time order ([`Structure`]): two
+//! candidates are distinct when they differ in which quad serves which
+//! ball in which order, not in timing. After each solve the structure
+//! `L` found is cut off by the no-good
+//! `Σ_b Σ_{k<|L_b|} u_{b,k,L_b[k]} − Σ_b a_{b,|L_b|} ≤ Σ_b |L_b| − 1`
+//! (`a_{b,k}` = ball b has a k-th impact), which removes exactly that
+//! structure (every timing of it) and nothing else — unlike cuts on impact
+//! counts, which remove every order of the same counts. The next solve is
+//! offered the best remaining graph-search solution as a MIP start (warm
+//! start); the one time budget is shared by all K solves. Each solution
+//! found is polished by the LP of its choice.
+//!
+//! # The graph search ([`GraphSearch`])
+//!
+//! For each of up to 12 end slots and each ball, a layered DAG (petgraph)
+//! of feasible `(quad, slot)` impacts: edges are vertical flights, exactly
+//! ballistic between the quads' starting contact heights, checked for the
+//! apex bound, the quad's vertical speed and approach speed at each kick,
+//! and the quad's reach of the ball's nominal (straight-line) x. A
+//! dynamic programme keeps the best `graph_paths` labels per node; each
+//! complete path gets the horizontal channel that carries the ball to its
+//! goal with the least tilt loss (`Δv_x,k ∝ Δv_y,k (T − t_k)`, inside the
+//! cone). A best-first merge of the balls' path lists (a heap over index
+//! tuples, at most `graph_expansions` pops) keeps the combinations free of
+//! quad conflicts (a quad needed at two places or too soon: the
+//! multi-agent path-finding conflict), and the most promising ones are
+//! solved exactly by the abstract model's LP, one feasible solution per
+//! structure, at most `graph_evaluations` LPs. Its costs are therefore the
+//! same model's costs as the MILP's.
+//!
+//! # Slots to knots
+//!
+//! [`knots_for_times`]: the N knot intervals are shared among the segments
+//! between consecutive distinct impact times (and 0, T) in proportion to
+//! their durations, then moved so that each segment has at least
+//! `knots_per_segment_min` intervals and a step `duration / intervals` in
+//! `[h_min, h_max]`; an impact's knot is the sum of the intervals before it.
+//!
+//! # Solver and threads
+//!
+//! CBC through good_lp (`coin_cbc`) with the `singlethread-cbc` feature:
+//! Debian's libcbc is not built thread-safe, and the feature puts every CBC
+//! call behind one global lock (coin_cbc's docs), so the sequencer may be
+//! called from several threads (rayon workers) at once: their CBC solves
+//! queue, everything else runs in parallel. A solve's time limit counts
+//! from when it holds the lock.
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 
+pub mod bench;
+mod candidate;
+mod error;
+mod eval;
+mod graph;
+mod milp;
+mod model;
+mod program;
+mod round_robin;
+mod settings;
+
+pub use candidate::{knots_for_times, Candidate, Source};
+pub use error::SequencerError;
+pub use graph::{GraphReport, GraphSearch};
+pub use milp::{Milp, MilpReport, MilpSolve};
+pub use model::{Choice, SlotImpact, Structure};
+pub use round_robin::{
+    round_robin, round_robin_servers, ROUND_ROBIN_INFEASIBLE_COST, ROUND_ROBIN_PERIOD,
+    ROUND_ROBIN_TAIL,
+};
+pub use settings::SequencerSettings;
 pub use trajopt;
+
+use std::collections::HashSet;
+use std::time::Instant;
+use trajopt::Task;
+
+/// A sequencer: proposes candidate impact sequences for a task.
+pub trait Sequencer {
+    /// Up to `settings.candidates` structurally distinct candidates, best
+    /// (lowest abstract cost) first; empty when none is feasible.
+    fn propose(&self, task: &Task, settings: &SequencerSettings)
+        -> Result<Vec<Candidate>, SequencerError>;
+}
+
+/// Everything the sequencer proposes: the graph search's and (when its
+/// model has at most `milp_max_binaries` binaries) the MILP's candidates,
+/// warm-started from the graph's, within `time_limit` together; merged,
+/// one per structure (the cheaper), the best `candidates` by abstract
+/// cost; then the round-robin baseline, last.
+pub fn propose_all(task: &Task, settings: &SequencerSettings) -> Result<Vec<Candidate>, SequencerError> {
+    let t0 = Instant::now();
+    settings.validate()?;
+    let (graph, _) = GraphSearch.run(task, settings)?;
+    let mut all = graph.clone();
+    let left = settings.time_limit - t0.elapsed().as_secs_f64();
+    if left > 0.05 && Milp::binaries(task, settings)? <= settings.milp_max_binaries {
+        let mut s = settings.clone();
+        s.time_limit = left;
+        all.extend(Milp.run(task, &s, &graph)?.0);
+    }
+    all.sort_by(|a, b| a.abstract_cost.total_cmp(&b.abstract_cost));
+    let nb = task.model.balls.len();
+    let mut seen = HashSet::new();
+    let mut out: Vec<Candidate> = all
+        .into_iter()
+        .filter(|c| seen.insert(c.structure(nb)))
+        .take(settings.candidates)
+        .collect();
+    if let Some(rr) = round_robin(task, settings)? {
+        out.push(rr);
+    }
+    Ok(out)
+}

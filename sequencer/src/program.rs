@@ -1,0 +1,324 @@
+//! A small linear (mixed-integer) program representation, solved by CBC
+//! through good_lp.
+//!
+//! The abstract model is written once against this type ([`crate::model`]):
+//! columns carry their bounds, so every big-M is computed from the bounds
+//! of the expression it relaxes ([`Program::gated_le`]) and is as small as
+//! the task allows. The same builder yields the MILP (binaries free) and the
+//! LP of one discrete choice (binaries replaced by constants), so the two
+//! agree exactly on every fixed choice — the property the oracle test checks.
+
+use good_lp::solvers::coin_cbc::coin_cbc;
+use good_lp::{variable, Expression, ProblemVariables, ResolutionError, Solution, SolverModel};
+
+/// An affine expression `Σ a_i x_i + c` over the program's columns.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Aff {
+    pub terms: Vec<(usize, f64)>,
+    pub c: f64,
+}
+
+impl Aff {
+    /// The constant `c`.
+    pub fn konst(c: f64) -> Self {
+        Self {
+            terms: Vec::new(),
+            c,
+        }
+    }
+    /// The column `x`.
+    pub fn var(x: usize) -> Self {
+        Self {
+            terms: vec![(x, 1.0)],
+            c: 0.0,
+        }
+    }
+    /// `self += a x`.
+    pub fn add(&mut self, x: usize, a: f64) -> &mut Self {
+        if a != 0.0 {
+            self.terms.push((x, a));
+        }
+        self
+    }
+    /// `self += s · other`.
+    pub fn add_aff(&mut self, other: &Aff, s: f64) -> &mut Self {
+        if s != 0.0 {
+            self.terms
+                .extend(other.terms.iter().map(|&(x, a)| (x, a * s)));
+            self.c += other.c * s;
+        }
+        self
+    }
+    /// `self += c`.
+    pub fn add_c(&mut self, c: f64) -> &mut Self {
+        self.c += c;
+        self
+    }
+    /// Whether it is a constant (no columns).
+    pub fn is_const(&self) -> bool {
+        self.terms.iter().all(|&(_, a)| a == 0.0)
+    }
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Col {
+    pub lo: f64,
+    pub hi: f64,
+    pub integer: bool,
+    pub obj: f64,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct Row {
+    pub terms: Vec<(usize, f64)>,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// Columns with bounds, rows `lo ≤ Σ a x ≤ hi`, a linear objective to minimise.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Program {
+    pub cols: Vec<Col>,
+    pub rows: Vec<Row>,
+    pub obj_c: f64,
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Ended {
+    /// Proven optimal.
+    Optimal,
+    /// Stopped by the time limit with an incumbent.
+    TimeLimit,
+}
+
+/// A solution: column values, objective, and (MILP) the best bound.
+#[derive(Debug, Clone)]
+pub(crate) struct Solved {
+    pub x: Vec<f64>,
+    pub objective: f64,
+    pub bound: f64,
+    pub ended: Ended,
+}
+
+/// Why a solve gave no solution (not an error of the search: the choice is infeasible,
+/// or the time ran out before an incumbent).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum NoSolution {
+    Infeasible,
+    NoIncumbent,
+    Failed(String),
+}
+
+impl Program {
+    /// A new continuous column in `[lo, hi]`.
+    pub fn col(&mut self, lo: f64, hi: f64) -> usize {
+        let (lo, hi) = if lo <= hi { (lo, hi) } else { (hi, lo) };
+        self.cols.push(Col {
+            lo,
+            hi,
+            integer: false,
+            obj: 0.0,
+        });
+        self.cols.len() - 1
+    }
+    /// A new binary column.
+    pub fn binary(&mut self) -> usize {
+        self.cols.push(Col {
+            lo: 0.0,
+            hi: 1.0,
+            integer: true,
+            obj: 0.0,
+        });
+        self.cols.len() - 1
+    }
+    /// Number of integer columns.
+    pub fn binaries(&self) -> usize {
+        self.cols.iter().filter(|c| c.integer).count()
+    }
+    /// Adds `a · e` to the objective.
+    pub fn cost(&mut self, e: &Aff, a: f64) {
+        for &(x, b) in &e.terms {
+            self.cols[x].obj += a * b;
+        }
+        self.obj_c += a * e.c;
+    }
+    /// `lo ≤ e ≤ hi`.
+    pub fn row(&mut self, e: &Aff, lo: f64, hi: f64) {
+        if e.is_const() {
+            return;
+        }
+        self.rows.push(Row {
+            terms: e.terms.clone(),
+            lo: lo - e.c,
+            hi: hi - e.c,
+        });
+    }
+    /// `e ≤ 0`.
+    pub fn le0(&mut self, e: &Aff) {
+        self.row(e, f64::NEG_INFINITY, 0.0);
+    }
+    /// `e = 0`.
+    pub fn eq0(&mut self, e: &Aff) {
+        self.row(e, 0.0, 0.0);
+    }
+    /// Largest value of `e` over the column bounds.
+    pub fn sup(&self, e: &Aff) -> f64 {
+        e.c + e
+            .terms
+            .iter()
+            .map(|&(x, a)| {
+                if a > 0.0 {
+                    a * self.cols[x].hi
+                } else {
+                    a * self.cols[x].lo
+                }
+            })
+            .sum::<f64>()
+    }
+    /// `e ≤ 0` where the indicator `g` (an affine expression of binaries,
+    /// 0 or 1) is 1: `e ≤ M (1 − g)` with `M = sup e` from the bounds. A
+    /// constant `g` gives the plain row or none.
+    pub fn gated_le(&mut self, e: &Aff, g: &Aff) {
+        if g.is_const() {
+            if g.c > 0.5 {
+                self.le0(e);
+            }
+            return;
+        }
+        let m = self.sup(e);
+        if m <= 0.0 {
+            return;
+        }
+        // e + M g ≤ M
+        let mut r = e.clone();
+        r.add_aff(g, m).add_c(-m);
+        self.le0(&r);
+    }
+    /// Largest row violation of `x` (bounds included).
+    pub fn violation(&self, x: &[f64]) -> f64 {
+        let mut v: f64 = 0.0;
+        for (c, &xi) in self.cols.iter().zip(x) {
+            v = v.max(c.lo - xi).max(xi - c.hi);
+        }
+        for r in &self.rows {
+            let a: f64 = r.terms.iter().map(|&(i, c)| c * x[i]).sum();
+            v = v.max(r.lo - a).max(a - r.hi);
+        }
+        v
+    }
+
+    /// Objective at `x`.
+    pub fn objective(&self, x: &[f64]) -> f64 {
+        self.obj_c
+            + self
+                .cols
+                .iter()
+                .zip(x)
+                .map(|(c, xi)| c.obj * xi)
+                .sum::<f64>()
+    }
+
+    /// Solves with CBC through good_lp within `seconds` (wall clock), from
+    /// the optional MIP start `start`.
+    pub fn solve(&self, seconds: f64, start: Option<&[f64]>) -> Result<Solved, NoSolution> {
+        let mut vars = ProblemVariables::new();
+        let cols: Vec<good_lp::Variable> = self
+            .cols
+            .iter()
+            .map(|c| {
+                let mut d = variable().min(c.lo).max(c.hi);
+                if c.integer {
+                    d = d.integer();
+                }
+                vars.add(d)
+            })
+            .collect();
+        let mut obj = Expression::with_capacity(self.cols.len());
+        for (c, v) in self.cols.iter().zip(&cols) {
+            if c.obj != 0.0 {
+                obj.add_mul(c.obj, *v);
+            }
+        }
+        let mut problem = vars.minimise(obj).using(coin_cbc);
+        problem.set_parameter("log", "0");
+        problem.set_parameter("timeMode", "elapsed");
+        problem.set_parameter("sec", &format!("{:.3}", seconds.max(0.01)));
+        problem.set_parameter("ratioGap", "0");
+        problem.set_parameter("allowableGap", "1e-7");
+        // Measured on the abstract model: CBC's cut generators and primal
+        // heuristics cost more node time than they save here (the graph
+        // search's MIP starts give the incumbents).
+        problem.set_parameter("cuts", "off");
+        problem.set_parameter("heuristics", "off");
+        if let Ok(o) = std::env::var("SEQ_CBC") {
+            for kv in o.split(',') {
+                if let Some((k, v)) = kv.split_once('=') {
+                    problem.set_parameter(k, v);
+                }
+            }
+        }
+        for r in &self.rows {
+            let mut e = Expression::with_capacity(r.terms.len());
+            for &(i, a) in &r.terms {
+                e.add_mul(a, cols[i]);
+            }
+            if r.lo == r.hi {
+                problem.add_constraint(e.eq(r.lo));
+            } else {
+                if r.lo.is_finite() {
+                    problem.add_constraint(e.clone().geq(r.lo));
+                }
+                if r.hi.is_finite() {
+                    problem.add_constraint(e.leq(r.hi));
+                }
+            }
+        }
+        if let Some(s) = start {
+            use good_lp::WithInitialSolution;
+            problem = problem.with_initial_solution(cols.iter().copied().zip(s.iter().copied()));
+        }
+        let integer = self.cols.iter().any(|c| c.integer);
+        match problem.solve() {
+            Ok(sol) => {
+                let x: Vec<f64> = cols.iter().map(|v| sol.value(*v)).collect();
+                let raw = sol.model();
+                let timed = matches!(sol.status(), good_lp::solvers::SolutionStatus::TimeLimit);
+                let fractional = self
+                    .cols
+                    .iter()
+                    .zip(&x)
+                    .any(|(c, v)| c.integer && (v - v.round()).abs() > 1e-5);
+                if x.iter().any(|v| !v.is_finite()) || fractional || self.violation(&x) > 1e-4 {
+                    // A time-limited stop without an incumbent hands back an infeasible point.
+                    return Err(if timed {
+                        NoSolution::NoIncumbent
+                    } else {
+                        NoSolution::Infeasible
+                    });
+                }
+                let objective = self.objective(&x);
+                let bound = if integer {
+                    let b = raw.best_possible_value() + self.obj_c;
+                    if b.is_finite() {
+                        b.min(objective)
+                    } else {
+                        objective
+                    }
+                } else {
+                    objective
+                };
+                Ok(Solved {
+                    x,
+                    objective,
+                    bound: if timed { bound } else { objective },
+                    ended: if timed { Ended::TimeLimit } else { Ended::Optimal },
+                })
+            }
+            Err(ResolutionError::Infeasible) | Err(ResolutionError::Unbounded) => {
+                Err(NoSolution::Infeasible)
+            }
+            Err(e) => Err(NoSolution::Failed(e.to_string())),
+        }
+    }
+}
