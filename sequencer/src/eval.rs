@@ -120,6 +120,9 @@ impl Apart {
 /// are not kept in order overlapping at a slot.
 pub(crate) fn violations(ctx: &Ctx, sol: &AbstractSolution) -> Vec<Apart> {
     let mut v = Vec::new();
+    if !ctx.set.keep_apart {
+        return v;
+    }
     if ctx.nb > 1 {
         for m in &sol.choice.impacts {
             for b in 0..ctx.nb {
@@ -193,7 +196,7 @@ pub(crate) fn evaluate(
             }
         };
         let sol = AbstractSolution::decode(ctx, &lay, choice.clone(), &solved.x, solved.objective);
-        if !apart {
+        if !apart || !ctx.set.keep_apart {
             return Some(sol);
         }
         let v = violations(ctx, &sol);

@@ -63,8 +63,10 @@
 //! `s_max = min(offset_max, half_width − contact_margin)` with
 //! `contact = "free"`, `0` with `"center"`.
 //!
-//! **Quads** are double integrators: acceleration `a` constant over each
-//! slot interval, `x(s+1) = x + δ ẋ⁺ + δ² a/2`, `ẋ(s+1) = ẋ⁺ + δ a`. Their
+//! **Quads** are double integrators: acceleration constant over each half
+//! of a slot interval (`a₁`, `a₂`: one per interval cannot dip and rise
+//! before an early impact), `x(s+1) = x + δ ẋ⁺ + (3a₁ + a₂) δ²/8`,
+//! `ẋ(s+1) = ẋ⁺ + (a₁ + a₂) δ/2`. Their
 //! thrust `U ≤ 2 thrust_max · thrust_fraction` along the normal gives the
 //! inner triangle of the reachable set `{(U/m) n − g ŷ}`:
 //! `0 ≤ a_y + g ≤ (U_max/m) cos(pitch_max)`, `|a_x| ≤ tan(pitch_max)(a_y + g)`.
@@ -194,6 +196,52 @@ pub use trajopt;
 use std::collections::HashSet;
 use std::time::Instant;
 use trajopt::Task;
+
+/// The slot grid of the abstract model for a task: slot times, the range
+/// of end slots, and the most impacts per ball.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// Slot times `t_0 = 0 < … < t_S`, s.
+    pub times: Vec<f64>,
+    /// Smallest end slot.
+    pub end_min: usize,
+    /// Largest end slot.
+    pub end_max: usize,
+    /// At most this many impacts on one ball.
+    pub ranks: usize,
+}
+
+/// The abstract model's slot grid for `task`, or `None` when it has no
+/// room for a plan.
+pub fn grid(task: &Task, settings: &SequencerSettings) -> Result<Option<Grid>, SequencerError> {
+    Ok(model::Ctx::new(task, settings)?.map(|c| Grid {
+        times: c.times.clone(),
+        end_min: c.end_min,
+        end_max: c.end_max,
+        ranks: c.ranks,
+    }))
+}
+
+/// Whether `choice` obeys the abstract model's combinatorial rules (slots
+/// `1 ≤ s < end`, the impact budgets, `impact_gap` between a quad's and
+/// between a ball's impacts).
+pub fn is_valid(task: &Task, settings: &SequencerSettings, choice: &Choice) -> Result<bool, SequencerError> {
+    Ok(model::Ctx::new(task, settings)?.is_some_and(|c| c.valid(choice)))
+}
+
+/// The abstract cost of a fixed choice (its LP), or `None` when the choice
+/// is invalid or infeasible.
+pub fn choice_cost(
+    task: &Task,
+    settings: &SequencerSettings,
+    choice: &Choice,
+) -> Result<Option<f64>, SequencerError> {
+    let Some(ctx) = model::Ctx::new(task, settings)? else {
+        return Ok(None);
+    };
+    let deadline = Instant::now() + std::time::Duration::from_secs_f64(settings.time_limit.max(1.0));
+    Ok(eval::evaluate(&ctx, &choice.clone().normalized(), deadline, true).map(|s| s.cost))
+}
 
 /// A sequencer: proposes candidate impact sequences for a task.
 pub trait Sequencer {

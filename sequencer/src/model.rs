@@ -677,7 +677,8 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
             if s < n {
                 let ax_max = qc.tan_acc * qc.a_n;
-                a.push([p.col(-ax_max, ax_max), p.col(-g, qc.a_n - g)]);
+                let mut half = || [p.col(-ax_max, ax_max), p.col(-g, qc.a_n - g)];
+                a.push([half(), half()]);
             }
         }
         quad.push(v);
@@ -865,7 +866,9 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             let dt = ctx.dt(s);
             let [x0, y0, u0, v0] = quad[q][s];
             let [x1, y1, u1, v1] = quad[q][s + 1];
-            let [ax, ay] = acc[q][s];
+            // Two accelerations per slot interval, one per half:
+            // x(s+1) = x + δ ẋ⁺ + (3 a₁ + a₂) δ²/8, ẋ(s+1) = ẋ⁺ + (a₁ + a₂) δ/2.
+            let [[ax1, ay1], [ax2, ay2]] = acc[q][s];
             let mut up = Aff::var(u0);
             let mut vp = Aff::var(v0);
             for b in 0..nb {
@@ -875,23 +878,26 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
                     vp.add(dy, -rec);
                 }
             }
+            let d2 = dt * dt / 8.0;
             let mut r = Aff::var(x1);
-            r.add(x0, -1.0).add_aff(&up, -dt).add(ax, -0.5 * dt * dt);
+            r.add(x0, -1.0).add_aff(&up, -dt).add(ax1, -3.0 * d2).add(ax2, -d2);
             p.eq0(&r);
             let mut r = Aff::var(y1);
-            r.add(y0, -1.0).add_aff(&vp, -dt).add(ay, -0.5 * dt * dt);
+            r.add(y0, -1.0).add_aff(&vp, -dt).add(ay1, -3.0 * d2).add(ay2, -d2);
             p.eq0(&r);
             let mut r = Aff::var(u1);
-            r.add_aff(&up, -1.0).add(ax, -dt);
+            r.add_aff(&up, -1.0).add(ax1, -0.5 * dt).add(ax2, -0.5 * dt);
             p.eq0(&r);
             let mut r = Aff::var(v1);
-            r.add_aff(&vp, -1.0).add(ay, -dt);
+            r.add_aff(&vp, -1.0).add(ay1, -0.5 * dt).add(ay2, -0.5 * dt);
             p.eq0(&r);
             // Thrust cone: |a_x| ≤ tan(pitch_max) (a_y + g).
-            for sg in [1.0, -1.0] {
-                let mut r = Aff::default();
-                r.add(ax, sg).add(ay, -qc.tan_acc).add_c(-qc.tan_acc * g);
-                p.le0(&r);
+            for [ax, ay] in acc[q][s] {
+                for sg in [1.0, -1.0] {
+                    let mut r = Aff::default();
+                    r.add(ax, sg).add(ay, -qc.tan_acc).add_c(-qc.tan_acc * g);
+                    p.le0(&r);
+                }
             }
         }
     }

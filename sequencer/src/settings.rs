@@ -35,6 +35,10 @@ pub struct SequencerSettings {
     /// How far another ball stays from a quad's rectangle at that quad's impact slots, m
     /// (default 0.02; 0 = off).
     pub clearance: f64,
+    /// Whether the lazy keep-apart rows of issue 14 item 4 are added (default true). In an
+    /// LP of a fixed choice the nearest side is taken (a heuristic), in the MILP the
+    /// disjunction is exact; the oracle test switches them off to compare the two exactly.
+    pub keep_apart: bool,
     /// Wall-clock budget of one search (the MILP's top-K solves together;
     /// the graph search's), s (default 2.0).
     pub time_limit: f64,
@@ -105,6 +109,7 @@ impl Default for SequencerSettings {
             contact_margin: 0.05,
             quad_separation: 0.05,
             clearance: 0.02,
+            keep_apart: true,
             time_limit: 2.0,
             slot: 0.2,
             max_slots: 30,

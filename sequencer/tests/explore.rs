@@ -3,18 +3,16 @@ use sequencer::*;
 
 #[test]
 fn explore() {
-    for (name, t, mi) in [("1x1", common::single_ball(), 8), ("2x2", common::two_by_two(), 8), ("3x3", common::rotation(), 12)] {
-        let mut s = SequencerSettings::default();
-        s.max_impacts = mi; s.max_impacts_per_ball = mi;
-        let (c, r) = GraphSearch.run(&t, &s).unwrap();
-        println!("{name} graph: {r:?}");
-        for c in &c { println!("  {:.3} {:?} T={}", c.abstract_cost, c.sequence.iter().map(|m| (m.quad, m.ball, m.knot)).collect::<Vec<_>>(), c.guess.final_time); }
-        println!("  milp binaries {}", Milp::binaries(&t, &s).unwrap());
-        if name == "1x1" {
-            let mut s2 = s.clone(); s2.time_limit = 10.0; s2.candidates = 3;
-            let (c, r) = Milp.run(&t, &s2, &c).unwrap();
-            println!("  milp {:?}", r.solves.iter().map(|s| (s.seconds, s.objective, s.bound)).collect::<Vec<_>>());
-            for c in &c { println!("  {:.3} {:?} T={}", c.abstract_cost, c.sequence.iter().map(|m| (m.quad, m.ball, m.knot)).collect::<Vec<_>>(), c.guess.final_time); }
+    let t = common::task(&[(-1.0, 0.4)], &[[-1.0, 1.1, 0.0, 0.0]], &[(-0.6, 1.0)], 0.1, 1.8);
+    let set = SequencerSettings { slot: 0.3, max_slots: 8, impact_gap: 0.3, max_impacts: 4, max_impacts_per_ball: 3, candidates: 3, time_limit: 60.0, keep_apart: false, ..Default::default() };
+    println!("{:?}", grid(&t, &set).unwrap());
+    let g = grid(&t, &set).unwrap().unwrap();
+    for s in 1..g.times.len()-1 {
+        for e in s+1..g.times.len() {
+            let c = Choice { impacts: vec![SlotImpact{slot:s,quad:0,ball:0}], end: e };
+            println!("hit {s} end {e}: {:?}", choice_cost(&t, &set, &c).unwrap());
         }
     }
+    let (c, _r) = GraphSearch.run(&t, &set).unwrap();
+    println!("graph {}", c.len());
 }
