@@ -24,7 +24,14 @@ pub fn transport_task(nq: usize, nb: usize, duration_max: f64) -> Task {
                 .map(|i| Vector6::new(x(i), 0.4, 0.0, 0.0, 0.0, 0.0))
                 .collect(),
             balls: (0..nb)
-                .map(|j| Vector4::new(x(j % nq) + 0.1 * (j / nq) as f64, 1.0 + 0.3 * (j / nq) as f64, 0.0, 0.0))
+                .map(|j| {
+                    Vector4::new(
+                        x(j % nq) + 0.1 * (j / nq) as f64,
+                        1.0 + 0.3 * (j / nq) as f64,
+                        0.0,
+                        0.0,
+                    )
+                })
                 .collect(),
         },
         quad_goals: vec![None; nq],

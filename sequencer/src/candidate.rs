@@ -74,7 +74,11 @@ impl Candidate {
 /// at least `knots_per_segment_min` intervals and its step
 /// `duration / intervals` lies in `[h_min, h_max]`. Returns the knot index
 /// of each time, or `None` when no such split exists.
-pub fn knots_for_times(times: &[f64], final_time: f64, set: &SequencerSettings) -> Option<Vec<usize>> {
+pub fn knots_for_times(
+    times: &[f64],
+    final_time: f64,
+    set: &SequencerSettings,
+) -> Option<Vec<usize>> {
     let n = set.knots;
     if !(final_time.is_finite() && final_time > 0.0) {
         return None;
@@ -210,7 +214,11 @@ pub(crate) fn place(
 }
 
 /// The candidate of an abstract solution.
-pub(crate) fn from_solution(ctx: &Ctx, sol: &AbstractSolution, source: Source) -> Option<Candidate> {
+pub(crate) fn from_solution(
+    ctx: &Ctx,
+    sol: &AbstractSolution,
+    source: Source,
+) -> Option<Candidate> {
     let mut items = Vec::with_capacity(sol.impacts.len());
     for m in &sol.impacts {
         let (q, b, s) = (m.at.quad, m.at.ball, m.at.slot);

@@ -75,7 +75,13 @@ impl Apart {
         (ax - (o[0] - q[0]).abs()).min(ay - (o[1] - q[1]).abs())
     }
     /// Adds the row of the side the solution is nearest to (the LP's choice).
-    pub(crate) fn add_side(&self, ctx: &Ctx, p: &mut Program, lay: &Layout, sol: &AbstractSolution) {
+    pub(crate) fn add_side(
+        &self,
+        ctx: &Ctx,
+        p: &mut Program,
+        lay: &Layout,
+        sol: &AbstractSolution,
+    ) {
         let (ax, ay) = self.extents(ctx);
         let q = sol.quads[self.quad][self.slot];
         let o = match self.other {
@@ -185,7 +191,9 @@ pub(crate) fn evaluate(
     let (mut p, lay) = build(ctx, &Mode::Fixed(choice));
     let mut last = None;
     for _ in 0..=APART_ROUNDS {
-        let left = deadline.saturating_duration_since(Instant::now()).as_secs_f64();
+        let left = deadline
+            .saturating_duration_since(Instant::now())
+            .as_secs_f64();
         if left <= 0.0 {
             return None;
         }

@@ -134,7 +134,11 @@ impl Search<'_> {
     /// `None` above the apex bound.
     fn flight(&self, y: f64, vp: f64) -> Option<f64> {
         let ctx = self.ctx;
-        let apex = if vp > 0.0 { y + vp * vp / (2.0 * ctx.g) } else { y };
+        let apex = if vp > 0.0 {
+            y + vp * vp / (2.0 * ctx.g)
+        } else {
+            y
+        };
         if apex > ctx.y_cap + 1e-9 {
             return None;
         }
@@ -224,7 +228,8 @@ impl Search<'_> {
                             let y = bc.start[1] + bc.start[3] * t - 0.5 * g * t * t;
                             let vv = bc.start[3] - g * t;
                             labels.entry(v).or_default().push(Label {
-                                cost: ctx.set.cost_travel * (x_nom(t) - ctx.quads[quad].start[0]).abs(),
+                                cost: ctx.set.cost_travel
+                                    * (x_nom(t) - ctx.quads[quad].start[0]).abs(),
                                 y,
                                 v: vv,
                                 hits: Vec::new(),
@@ -236,14 +241,15 @@ impl Search<'_> {
                             };
                             let y2 = self.contact_height(quad, b);
                             let vp = (y2 - l.y) / tau + 0.5 * g * tau;
-                            let (Some(kc), Some(fc)) = (self.kick(q, b, l.v, vp), self.flight(l.y, vp))
+                            let (Some(kc), Some(fc)) =
+                                (self.kick(q, b, l.v, vp), self.flight(l.y, vp))
                             else {
                                 continue;
                             };
                             let mut hits = l.hits.clone();
                             hits.push((us, q, vp - l.v));
-                            let travel =
-                                ctx.set.cost_travel * (x_nom(ctx.t(slot)) - ctx.quads[quad].start[0]).abs();
+                            let travel = ctx.set.cost_travel
+                                * (x_nom(ctx.t(slot)) - ctx.quads[quad].start[0]).abs();
                             labels.entry(v).or_default().push(Label {
                                 cost: l.cost + kc + fc + travel,
                                 y: y2,
@@ -315,7 +321,11 @@ impl Search<'_> {
         let t_end = ctx.t(end);
         let free = bc.start[0] + bc.start[2] * t_end;
         let d = bc.goal[0] - free;
-        let d_eff = if d.abs() <= bc.tol { 0.0 } else { d - bc.tol * d.signum() };
+        let d_eff = if d.abs() <= bc.tol {
+            0.0
+        } else {
+            d - bc.tol * d.signum()
+        };
         let denom: f64 = hits
             .iter()
             .map(|&(s, _, dy)| dy * (t_end - ctx.t(s)).powi(2))
@@ -370,7 +380,9 @@ struct Combo {
 impl Eq for Combo {}
 impl Ord for Combo {
     fn cmp(&self, o: &Self) -> Ordering {
-        o.cost.total_cmp(&self.cost).then_with(|| o.idx.cmp(&self.idx))
+        o.cost
+            .total_cmp(&self.cost)
+            .then_with(|| o.idx.cmp(&self.idx))
     }
 }
 impl PartialOrd for Combo {
@@ -462,7 +474,9 @@ impl GraphSearch {
             if Instant::now() >= deadline {
                 break;
             }
-            let lists: Vec<Vec<BallPath>> = (0..ctx.nb).map(|b| search.ball_paths(b, end, keep)).collect();
+            let lists: Vec<Vec<BallPath>> = (0..ctx.nb)
+                .map(|b| search.ball_paths(b, end, keep))
+                .collect();
             report.ball_paths += lists.iter().map(Vec::len).sum::<usize>();
             if lists.iter().any(Vec::is_empty) {
                 continue;
@@ -483,7 +497,12 @@ impl GraphSearch {
                 if pops > per_end_budget || found >= set.graph_evaluations {
                     break;
                 }
-                let paths: Vec<&BallPath> = c.idx.iter().enumerate().map(|(b, &i)| &lists[b][i]).collect();
+                let paths: Vec<&BallPath> = c
+                    .idx
+                    .iter()
+                    .enumerate()
+                    .map(|(b, &i)| &lists[b][i])
+                    .collect();
                 if compatible(ctx, &paths) {
                     found += 1;
                     let impacts = paths

@@ -225,7 +225,11 @@ pub fn grid(task: &Task, settings: &SequencerSettings) -> Result<Option<Grid>, S
 /// Whether `choice` obeys the abstract model's combinatorial rules (slots
 /// `1 ≤ s < end`, the impact budgets, `impact_gap` between a quad's and
 /// between a ball's impacts).
-pub fn is_valid(task: &Task, settings: &SequencerSettings, choice: &Choice) -> Result<bool, SequencerError> {
+pub fn is_valid(
+    task: &Task,
+    settings: &SequencerSettings,
+    choice: &Choice,
+) -> Result<bool, SequencerError> {
     Ok(model::Ctx::new(task, settings)?.is_some_and(|c| c.valid(choice)))
 }
 
@@ -239,7 +243,8 @@ pub fn choice_cost(
     let Some(ctx) = model::Ctx::new(task, settings)? else {
         return Ok(None);
     };
-    let deadline = Instant::now() + std::time::Duration::from_secs_f64(settings.time_limit.max(1.0));
+    let deadline =
+        Instant::now() + std::time::Duration::from_secs_f64(settings.time_limit.max(1.0));
     Ok(eval::evaluate(&ctx, &choice.clone().normalized(), deadline, true).map(|s| s.cost))
 }
 
@@ -247,8 +252,11 @@ pub fn choice_cost(
 pub trait Sequencer {
     /// Up to `settings.candidates` structurally distinct candidates, best
     /// (lowest abstract cost) first; empty when none is feasible.
-    fn propose(&self, task: &Task, settings: &SequencerSettings)
-        -> Result<Vec<Candidate>, SequencerError>;
+    fn propose(
+        &self,
+        task: &Task,
+        settings: &SequencerSettings,
+    ) -> Result<Vec<Candidate>, SequencerError>;
 }
 
 /// Everything the sequencer proposes: the graph search's and (when its
@@ -256,7 +264,10 @@ pub trait Sequencer {
 /// warm-started from the graph's, within `time_limit` together; merged,
 /// one per structure (the cheaper), the best `candidates` by abstract
 /// cost; then the round-robin baseline, last.
-pub fn propose_all(task: &Task, settings: &SequencerSettings) -> Result<Vec<Candidate>, SequencerError> {
+pub fn propose_all(
+    task: &Task,
+    settings: &SequencerSettings,
+) -> Result<Vec<Candidate>, SequencerError> {
     let t0 = Instant::now();
     settings.validate()?;
     let (graph, _) = GraphSearch.run(task, settings)?;

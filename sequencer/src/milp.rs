@@ -152,7 +152,9 @@ fn milp_start(p: &Program, lay: &Layout, choice: &Choice, deadline: Instant) -> 
     let c = (*lay.end.get(choice.end)?)?;
     fixed.cols[c].lo = 1.0;
     fixed.cols[c].hi = 1.0;
-    let left = deadline.saturating_duration_since(Instant::now()).as_secs_f64();
+    let left = deadline
+        .saturating_duration_since(Instant::now())
+        .as_secs_f64();
     let s = fixed.solve(left.min(0.5), None).ok()?;
     (p.violation(&s.x) < 1e-6).then_some(s.x)
 }
@@ -164,7 +166,11 @@ impl Milp {
         let Some(ctx) = Ctx::new(task, settings)? else {
             return Ok(0);
         };
-        let per_rank: usize = ctx.earliest.iter().map(|&e| ctx.slots.saturating_sub(e)).sum();
+        let per_rank: usize = ctx
+            .earliest
+            .iter()
+            .map(|&e| ctx.slots.saturating_sub(e))
+            .sum();
         Ok(ctx.nb * ctx.nq * per_rank + (ctx.end_max + 1 - ctx.end_min))
     }
 
@@ -206,7 +212,11 @@ impl Milp {
             if found.len() >= k_wanted {
                 break;
             }
-            let left = deadline.saturating_duration_since(Instant::now()).as_secs_f64();
+            // CBC overshoots its limit by a root-node LP or so: keep 5 % aside.
+            let left = deadline
+                .saturating_duration_since(Instant::now())
+                .as_secs_f64()
+                - 0.05 * settings.time_limit;
             if left <= 0.01 {
                 break;
             }
@@ -247,7 +257,8 @@ impl Milp {
             let st = choice.structure(ctx.nb);
             // Polish: the exact LP of the choice (the same rows with the
             // binaries fixed) gives the continuous rest and the cost.
-            if let Some(polished) = evaluate(&ctx, &choice, deadline + Duration::from_secs(1), true) {
+            if let Some(polished) = evaluate(&ctx, &choice, deadline + Duration::from_secs(1), true)
+            {
                 sol = polished;
             }
             no_good(&mut p, &lay, &st);

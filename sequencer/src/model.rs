@@ -3,6 +3,9 @@
 //! ([`Structure`]), and the one builder ([`build`]) of the MILP and of the
 //! LP of a fixed choice.
 
+// Index loops over (quad, ball, slot) read as the model's sums.
+#![allow(clippy::needless_range_loop)]
+
 use crate::program::{Aff, Program};
 use crate::{SequencerError, SequencerSettings};
 use serde::{Deserialize, Serialize};
@@ -174,8 +177,7 @@ impl Ctx {
         if !ground.is_finite() {
             return Err(invalid("ground", ground.to_string(), "finite"));
         }
-        if !(task.duration_max.is_finite() && task.duration_max > 0.0 && task.duration_max <= 1e4)
-        {
+        if !(task.duration_max.is_finite() && task.duration_max > 0.0 && task.duration_max <= 1e4) {
             return Err(invalid(
                 "duration_max",
                 task.duration_max.to_string(),
@@ -346,9 +348,8 @@ impl Ctx {
             .zip(&task.quad_goals)
             .map(|((p, s), goal)| {
                 let tan_acc = p.pitch_max.tan();
-                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass
-                    * p.pitch_max.cos())
-                .max(g * 1.05);
+                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass * p.pitch_max.cos())
+                    .max(g * 1.05);
                 let y_min = (ground
                     + p.half_height * p.pitch_max.cos()
                     + p.half_width * p.pitch_max.sin()
@@ -880,10 +881,16 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
             let d2 = dt * dt / 8.0;
             let mut r = Aff::var(x1);
-            r.add(x0, -1.0).add_aff(&up, -dt).add(ax1, -3.0 * d2).add(ax2, -d2);
+            r.add(x0, -1.0)
+                .add_aff(&up, -dt)
+                .add(ax1, -3.0 * d2)
+                .add(ax2, -d2);
             p.eq0(&r);
             let mut r = Aff::var(y1);
-            r.add(y0, -1.0).add_aff(&vp, -dt).add(ay1, -3.0 * d2).add(ay2, -d2);
+            r.add(y0, -1.0)
+                .add_aff(&vp, -dt)
+                .add(ay1, -3.0 * d2)
+                .add(ay2, -d2);
             p.eq0(&r);
             let mut r = Aff::var(u1);
             r.add_aff(&up, -1.0).add(ax1, -0.5 * dt).add(ax2, -0.5 * dt);

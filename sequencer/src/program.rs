@@ -246,17 +246,12 @@ impl Program {
         problem.set_parameter("sec", &format!("{:.3}", seconds.max(0.01)));
         problem.set_parameter("ratioGap", "0");
         problem.set_parameter("allowableGap", "1e-7");
-        // Measured on the abstract model: CBC's cut generators and primal
-        // heuristics cost more node time than they save here (the graph
-        // search's MIP starts give the incumbents).
+        // Measured on the abstract model: CBC's cut generators cost more
+        // node time than they save; its primal heuristics too, once a MIP
+        // start (the graph search's) gives an incumbent.
         problem.set_parameter("cuts", "off");
-        problem.set_parameter("heuristics", "off");
-        if let Ok(o) = std::env::var("SEQ_CBC") {
-            for kv in o.split(',') {
-                if let Some((k, v)) = kv.split_once('=') {
-                    problem.set_parameter(k, v);
-                }
-            }
+        if start.is_some() {
+            problem.set_parameter("heuristics", "off");
         }
         for r in &self.rows {
             let mut e = Expression::with_capacity(r.terms.len());
@@ -275,6 +270,9 @@ impl Program {
             }
         }
         if let Some(s) = start {
+            // CBC 2.10's preprocessing crashes (SIGSEGV) on some MIP starts
+            // of this model (3×3×12 rotation); without it the start is used.
+            problem.set_parameter("preprocess", "off");
             use good_lp::WithInitialSolution;
             problem = problem.with_initial_solution(cols.iter().copied().zip(s.iter().copied()));
         }
@@ -312,7 +310,11 @@ impl Program {
                     x,
                     objective,
                     bound: if timed { bound } else { objective },
-                    ended: if timed { Ended::TimeLimit } else { Ended::Optimal },
+                    ended: if timed {
+                        Ended::TimeLimit
+                    } else {
+                        Ended::Optimal
+                    },
                 })
             }
             Err(ResolutionError::Infeasible) | Err(ResolutionError::Unbounded) => {

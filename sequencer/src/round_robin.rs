@@ -1,6 +1,6 @@
 //! The seed-style round-robin baseline (issue 13, item 8).
 
-use crate::candidate::{from_solution, place, Candidate, Source};
+use crate::candidate::{place, Candidate, Source};
 use crate::eval::evaluate;
 use crate::model::{Choice, Ctx, SlotImpact};
 use crate::{SequencerError, SequencerSettings};
@@ -41,9 +41,9 @@ pub fn round_robin_servers(nq: usize, nb: usize, j: usize) -> Vec<usize> {
 ///   on two balls at one knot, the later ball's impact moves to the next
 ///   free knot (the NLP needs one ball per quad and knot).
 ///
-/// Its `abstract_cost` is the abstract model's cost of the same impacts on
-/// its slot grid where that is feasible (the guess is then the model's
-/// solution), else [`ROUND_ROBIN_INFEASIBLE_COST`] with a ballistic guess:
+/// Its `abstract_cost` is the abstract model's cost of the same impacts
+/// (times moved to the nearest slots) where that is feasible, else
+/// [`ROUND_ROBIN_INFEASIBLE_COST`]. Its guess keeps the rule's own times:
 /// the ball flies exactly ballistic from its start to each impact, at the
 /// server's contact height and at x spaced evenly towards the goal, and on
 /// to its goal at the final time. `None` when the rule gives no impact
@@ -56,7 +56,9 @@ pub fn round_robin(
     let model = &task.model;
     let (nq, nb) = (model.quads.len(), model.balls.len());
     let g = model.world.gravity;
-    let t_end = task.duration_max.min(settings.knots as f64 * settings.h_max);
+    let t_end = task
+        .duration_max
+        .min(settings.knots as f64 * settings.h_max);
     let last = task.duration_max - ROUND_ROBIN_TAIL;
     // (time, quad, ball)
     let mut imps: Vec<(f64, usize, usize)> = Vec::new();
@@ -86,7 +88,8 @@ pub fn round_robin(
         return Ok(None);
     }
 
-    // The abstract model's view, where feasible.
+    // The abstract model's cost of the same impacts on its grid, where feasible.
+    let mut cost = ROUND_ROBIN_INFEASIBLE_COST;
     if let Some(ctx) = ctx.as_ref() {
         let impacts: Vec<SlotImpact> = imps
             .iter()
@@ -103,14 +106,11 @@ pub fn round_robin(
         .normalized();
         let deadline = Instant::now() + Duration::from_secs_f64(settings.time_limit.min(1.0));
         if let Some(sol) = evaluate(ctx, &ch, deadline, true) {
-            if let Some(mut c) = from_solution(ctx, &sol, Source::RoundRobin) {
-                c.abstract_cost = sol.cost;
-                return Ok(Some(c));
-            }
+            cost = sol.cost;
         }
     }
 
-    // Ballistic guess.
+    // Ballistic guess at the rule's own times.
     let mut items = Vec::with_capacity(imps.len());
     for j in 0..nb {
         let mine: Vec<(f64, usize)> = imps
@@ -178,13 +178,7 @@ pub fn round_robin(
             v_in = Vector2::new(v_after[0], v_after[1] - g * tau);
         }
     }
-    let mut c = match place(
-        items.clone(),
-        t_end,
-        Source::RoundRobin,
-        ROUND_ROBIN_INFEASIBLE_COST,
-        settings,
-    ) {
+    let mut c = match place(items.clone(), t_end, Source::RoundRobin, cost, settings) {
         Some(c) => c,
         None => return Ok(None),
     };

@@ -84,8 +84,9 @@ pub struct SequencerSettings {
     pub cost_travel: f64,
     /// Weight of the approach speed of each impact, s/m (default 0.1).
     pub cost_hit: f64,
-    /// The MILP is skipped by [`crate::propose_all`] above this many binaries (default 2500):
-    /// the graph search carries large budgets.
+    /// The MILP is skipped by [`crate::propose_all`] above this many binaries (default 300:
+    /// the 1×1 tasks; beyond, CBC's gap stays above 90 % within seconds and the graph
+    /// search carries the budget).
     pub milp_max_binaries: usize,
     /// Graph search: best partial paths kept per node of a ball's layered graph (default 12).
     pub graph_paths: usize,
@@ -130,7 +131,7 @@ impl Default for SequencerSettings {
             cost_goal_speed: 0.5,
             cost_travel: 0.1,
             cost_hit: 0.1,
-            milp_max_binaries: 2500,
+            milp_max_binaries: 300,
             graph_paths: 12,
             graph_expansions: 20_000,
             graph_evaluations: 40,

@@ -8,7 +8,9 @@
 
 mod common;
 
-use sequencer::{choice_cost, grid, is_valid, Choice, Milp, SequencerSettings, SlotImpact, Structure};
+use sequencer::{
+    choice_cost, grid, is_valid, Choice, Milp, SequencerSettings, SlotImpact, Structure,
+};
 use std::collections::HashMap;
 use trajopt::Task;
 
@@ -16,7 +18,10 @@ use trajopt::Task;
 struct Rng(u64);
 impl Rng {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
     fn range(&mut self, a: f64, b: f64) -> f64 {
@@ -28,11 +33,18 @@ fn instance(seed: u64) -> (Task, SequencerSettings) {
     let mut r = Rng(seed.wrapping_mul(0x9E3779B97F4A7C15) ^ 0xD1B54A32D192ED03);
     let nq = 1 + (seed % 2) as usize;
     let nb = 1 + ((seed / 2) % 2) as usize;
-    let quads: Vec<(f64, f64)> = (0..nq).map(|i| (-1.0 + 1.6 * i as f64 + r.range(-0.1, 0.1), 0.4)).collect();
+    let quads: Vec<(f64, f64)> = (0..nq)
+        .map(|i| (-1.0 + 1.6 * i as f64 + r.range(-0.1, 0.1), 0.4))
+        .collect();
     let balls: Vec<[f64; 4]> = (0..nb)
         .map(|j| {
             let q = quads[j % nq];
-            [q.0 + r.range(-0.1, 0.1), r.range(0.9, 1.3), r.range(-0.2, 0.2), 0.0]
+            [
+                q.0 + r.range(-0.1, 0.1),
+                r.range(0.9, 1.3),
+                r.range(-0.2, 0.2),
+                0.0,
+            ]
         })
         .collect();
     let goals: Vec<(f64, f64)> = balls
@@ -59,7 +71,7 @@ fn instance(seed: u64) -> (Task, SequencerSettings) {
 
 /// Every valid choice, by recursion over slots (each quad: nothing or one ball).
 fn enumerate(task: &Task, set: &SequencerSettings) -> Vec<Choice> {
-    let Some(g) = grid(task, set).unwrap() else {
+    let Some(g) = grid(task, set).expect("grid") else {
         return Vec::new();
     };
     let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
@@ -69,7 +81,7 @@ fn enumerate(task: &Task, set: &SequencerSettings) -> Vec<Choice> {
         while let Some((s, imps)) = stack.pop() {
             if s >= end {
                 let c = Choice { impacts: imps, end }.normalized();
-                if is_valid(task, set, &c).unwrap() {
+                if is_valid(task, set, &c).expect("valid") {
                     out.push(c);
                 }
                 continue;
@@ -85,7 +97,11 @@ fn enumerate(task: &Task, set: &SequencerSettings) -> Vec<Choice> {
                             continue;
                         }
                         let mut o2 = o.clone();
-                        o2.push(SlotImpact { slot: s, quad: q, ball: b });
+                        o2.push(SlotImpact {
+                            slot: s,
+                            quad: q,
+                            ball: b,
+                        });
                         next.push(o2);
                     }
                 }
@@ -98,9 +114,13 @@ fn enumerate(task: &Task, set: &SequencerSettings) -> Vec<Choice> {
                     continue;
                 }
                 // Prune early: the partial choice must already obey the gaps.
-                let partial = Choice { impacts: v.clone(), end }.normalized();
+                let partial = Choice {
+                    impacts: v.clone(),
+                    end,
+                }
+                .normalized();
                 let ok = is_valid(task, set, &Choice { end, ..partial });
-                if ok.unwrap() {
+                if ok.expect("valid") {
                     stack.push((s + 1, v));
                 }
             }
@@ -120,7 +140,7 @@ fn milp_matches_brute_force_on_small_instances() {
         let choices = enumerate(&task, &set);
         let mut best: HashMap<Structure, f64> = HashMap::new();
         for c in &choices {
-            if let Some(cost) = choice_cost(&task, &set, c).unwrap() {
+            if let Some(cost) = choice_cost(&task, &set, c).expect("lp") {
                 let st = c.structure(task.model.balls.len());
                 let e = best.entry(st).or_insert(f64::INFINITY);
                 *e = e.min(cost);
@@ -128,7 +148,7 @@ fn milp_matches_brute_force_on_small_instances() {
         }
         let mut ranked: Vec<(f64, Structure)> = best.into_iter().map(|(s, c)| (c, s)).collect();
         ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let (cands, report) = Milp.run(&task, &set, &[]).unwrap();
+        let (cands, report) = Milp.run(&task, &set, &[]).expect("milp");
         instances += 1;
         println!(
             "seed {seed}: {}x{}, {} choices, {} feasible structures, MILP {} candidates, solves {:?}",
@@ -139,9 +159,17 @@ fn milp_matches_brute_force_on_small_instances() {
             cands.len(),
             report.solves.iter().map(|s| (s.seconds, s.optimal)).collect::<Vec<_>>()
         );
-        assert!(report.solves.iter().all(|s| s.optimal), "seed {seed}: a solve hit its time limit");
+        assert!(
+            report.solves.iter().all(|s| s.optimal),
+            "seed {seed}: a solve hit its time limit"
+        );
         let k = set.candidates.min(ranked.len());
-        assert_eq!(cands.len(), k, "seed {seed}: MILP found {} of {k}", cands.len());
+        assert_eq!(
+            cands.len(),
+            k,
+            "seed {seed}: MILP found {} of {k}",
+            cands.len()
+        );
         if ranked.is_empty() {
             continue;
         }
@@ -167,10 +195,16 @@ fn milp_matches_brute_force_on_small_instances() {
                 .iter()
                 .filter(|(c2, _)| (c2 - c).abs() <= tol(*c))
                 .any(|(_, s2)| *s2 == cands[i].structure(nb));
-            assert!(tied || cands[i].structure(nb) == *st, "seed {seed}: {i}-th structure differs");
+            assert!(
+                tied || cands[i].structure(nb) == *st,
+                "seed {seed}: {i}-th structure differs"
+            );
         }
         agree_topk += 1;
     }
     println!("oracle: {instances} instances, {feasible_instances} feasible, best agrees {agree_best}, top-K agrees {agree_topk}");
-    assert!(feasible_instances >= 4, "too few feasible instances to be a test");
+    assert!(
+        feasible_instances >= 4,
+        "too few feasible instances to be a test"
+    );
 }

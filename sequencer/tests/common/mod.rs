@@ -7,7 +7,13 @@ use trajopt::{BallGoal, Task};
 
 /// A task with default bodies: quads at `quads` (x, y) at rest, balls at
 /// `balls` (x, y, vx, vy), goals `goals` (x, y) with tolerance `tol`.
-pub fn task(quads: &[(f64, f64)], balls: &[[f64; 4]], goals: &[(f64, f64)], tol: f64, t_max: f64) -> Task {
+pub fn task(
+    quads: &[(f64, f64)],
+    balls: &[[f64; 4]],
+    goals: &[(f64, f64)],
+    tol: f64,
+    t_max: f64,
+) -> Task {
     Task {
         model: Model {
             world: World::default(),
@@ -42,7 +48,13 @@ pub fn task(quads: &[(f64, f64)], balls: &[[f64; 4]], goals: &[(f64, f64)], tol:
 /// The seed paper's single ball: one quad at (−1.5, 0.4), ball at
 /// (−1.5, 1.0) at rest, goal (1.5, 1.0) ± 0.05, T ≤ 4 s.
 pub fn single_ball() -> Task {
-    task(&[(-1.5, 0.4)], &[[-1.5, 1.0, 0.0, 0.0]], &[(1.5, 1.0)], 0.05, 4.0)
+    task(
+        &[(-1.5, 0.4)],
+        &[[-1.5, 1.0, 0.0, 0.0]],
+        &[(1.5, 1.0)],
+        0.05,
+        4.0,
+    )
 }
 
 /// Two by two: quads at x = −1.5 and 0, balls above them, goals 1.5 m to the right.
@@ -61,7 +73,11 @@ pub fn two_by_two() -> Task {
 pub fn rotation() -> Task {
     task(
         &[(-1.5, 0.4), (0.0, 0.4), (1.5, 0.4)],
-        &[[-1.5, 1.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [1.5, 1.0, 0.0, 0.0]],
+        &[
+            [-1.5, 1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0, 0.0],
+            [1.5, 1.0, 0.0, 0.0],
+        ],
         &[(0.0, 1.0), (1.5, 1.0), (-1.5, 1.0)],
         0.05,
         4.0,
