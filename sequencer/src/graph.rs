@@ -540,7 +540,7 @@ impl GraphSearch {
         for (_, ch) in combos {
             if report.evaluations >= set.graph_evaluations
                 || Instant::now() >= deadline
-                || best.len() >= set.candidates * 2
+                || best.len() >= set.candidates + 3
             {
                 break;
             }

@@ -85,7 +85,7 @@
 //! is inside the impacting quad's rectangle grown by the ball's radius and
 //! `clearance`, and no two quads overlap: these four-sided disjunctions
 //! are added lazily, only where a solution violates them (with binaries
-//! in the MILP, the nearest side in an LP), at most [`eval`]-bounded rounds.
+//! in the MILP, the nearest side in an LP), in at most four rounds.
 //!
 //! **Cost.** What makes a plan fragile, not a constant per impact (which
 //! drives the optimum to one long lob at the cone's edge):
@@ -158,6 +158,20 @@
 //! their durations, then moved so that each segment has at least
 //! `knots_per_segment_min` intervals and a step `duration / intervals` in
 //! `[h_min, h_max]`; an impact's knot is the sum of the intervals before it.
+//!
+//! # Measured limits of the MILP
+//!
+//! Even in hull form the time-indexed relaxation is weak on real grids:
+//! fractional impacts spread small kicks over many slots, so CBC's bound
+//! stays far below the incumbent (gaps above 90 % after 2 s on the 2×2 and
+//! 3×3 tasks; 1×1 with ~120 binaries improves on the graph search's best
+//! within its limit but does not prove it). On the oracle's coarse grids
+//! it proves optimality in well under 3 s. [`propose_all`] therefore runs
+//! the MILP only up to `milp_max_binaries` (300) and always offers it the
+//! graph search's solutions as MIP starts. CBC runs with its cut generators
+//! off (slower here, measured), its primal heuristics off when a MIP start
+//! is given, and its preprocessing off when a MIP start is given (CBC
+//! 2.10's preprocessing segfaults on some starts of the 3×3 rotation).
 //!
 //! # Solver and threads
 //!

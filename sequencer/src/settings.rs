@@ -92,7 +92,7 @@ pub struct SequencerSettings {
     pub graph_paths: usize,
     /// Graph search: bound on the combinations of per-ball paths examined (default 20 000).
     pub graph_expansions: usize,
-    /// Graph search: bound on the exact LP evaluations (default 40).
+    /// Graph search: bound on the exact LP evaluations (default 30).
     pub graph_evaluations: usize,
 }
 
@@ -134,7 +134,7 @@ impl Default for SequencerSettings {
             milp_max_binaries: 300,
             graph_paths: 12,
             graph_expansions: 20_000,
-            graph_evaluations: 40,
+            graph_evaluations: 30,
         }
     }
 }
