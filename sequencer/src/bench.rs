@@ -48,7 +48,7 @@ pub fn transport_task(nq: usize, nb: usize, duration_max: f64) -> Task {
     }
 }
 
-/// Rows `(name, seconds, note)`: the graph search's time and the MILP's
+/// Rows `(name, seconds, note)`: the graph search's time on 1×1×4, 2×2×8 and 3×3×12, and the MILP's on 1×1×4
 /// (time-limited, 2 s) on `q×b×impacts` transport tasks. Light: a few
 /// seconds in all.
 pub fn rows() -> Vec<(String, f64, String)> {
@@ -73,7 +73,7 @@ pub fn rows() -> Vec<(String, f64, String)> {
             Err(e) => format!("error: {e}"),
         };
         out.push((format!("sequencer graph {nq}x{nb}x{imp}"), secs, note));
-        if nq * nb <= 4 {
+        if nq * nb == 1 {
             let warm = g.map(|x| x.0).unwrap_or_default();
             let t = Instant::now();
             let m = Milp.run(&task, &set, &warm);
