@@ -74,7 +74,7 @@ enum Command {
     /// Exit status: 0 when the task was achieved in closed loop, 1 when not
     /// (the document is still written), 2 for bad input (nothing written).
     Plan {
-        /// The scenario (TOML, with a [sequence]).
+        /// The scenario (TOML; without a [sequence] the sequencer proposes them).
         scenario: PathBuf,
         /// Output directory (created if missing).
         #[arg(long, value_name = "DIR")]
@@ -88,6 +88,16 @@ enum Command {
         /// Time steps, as for `optimize`.
         #[arg(long, value_enum, default_value_t = Steps::PerInterval)]
         steps: Steps,
+    },
+    /// Propose impact sequences for the scenario (MILP and graph search,
+    /// and the round-robin baseline) and print them with their abstract
+    /// costs, without solving any NLP.
+    Sequence {
+        /// The scenario (TOML).
+        scenario: PathBuf,
+        /// Print `{"candidates": [{"sequence", "source", "abstract_cost"}]}`.
+        #[arg(long)]
+        json: bool,
     },
     /// Run the chosen plan of a plan.json in the world a scenario describes
     /// (its bodies and starts; the planner keeps the plan's own task and
@@ -183,6 +193,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             realtime,
             steps,
         } => plan(&scenario, &out, &ipopt, realtime, steps.into()),
+        Command::Sequence { scenario, json } => sequence(&scenario, json),
         Command::Evaluate {
             plan,
             scenario,
@@ -309,7 +320,42 @@ fn load_fixed(
     Ok((scenario, ipopt, sequence))
 }
 
-/// `volley plan`: optimize, run the closed loop, judge, write plan.json.
+/// Loads a scenario for `plan`: the scenario, the IPOPT settings (checked
+/// against IPOPT, bounded by the time limit), `--out` checked.
+fn load_for_plan(
+    path: &Path,
+    out: &Path,
+    options: &[String],
+    steps: trajopt::StepMode,
+) -> Result<(scenario::Scenario, trajopt::IpoptSettings)> {
+    let mut scenario = scenario::load(path)?;
+    scenario.plan.steps = steps;
+    let mut ipopt = ipopt_settings(options)?;
+    ipopt.ipopt_max_cpu_time = Some(scenario.plan.time_limit);
+    output_dir(out)?;
+    Ok((scenario, ipopt))
+}
+
+/// A progress bar over the candidates (on standard error, drawn only when
+/// it is a terminal).
+struct Bar(indicatif::ProgressBar);
+
+impl volley::pipeline::Progress for Bar {
+    fn finished(&self, _k: usize, c: &volley::pipeline::Candidate) {
+        let what = if c.achieved() {
+            "achieved"
+        } else {
+            "not achieved"
+        };
+        self.0
+            .set_message(format!("{} candidate {what}", c.proposal.source.as_str()));
+        self.0.inc(1);
+    }
+}
+
+/// `volley plan`: the proposals (the fixed `[sequence]`, or the
+/// sequencer's), each optimized, run in closed loop and tried under
+/// perturbation, ranked; write plan.json and the plots of the best.
 fn plan(
     path: &Path,
     out: &Path,
@@ -318,46 +364,143 @@ fn plan(
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
     let started = std::time::Instant::now();
-    let (scenario, ipopt, sequence) = load_fixed(path, out, options, steps)?;
-    let volley::plan::FixedRun {
-        doc, outcome, run, ..
-    } = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime, started)
-        .map_err(|e| trajopt_error(e, options))?;
-    let replan_count = run.as_ref().map_or(0, |r| r.replans.len());
+    let (scenario, ipopt) = load_for_plan(path, out, options, steps)?;
+    let proposals = volley::plan::proposals(&scenario).context("the sequencer could not run")?;
+    let sequenced = started.elapsed().as_secs_f64();
+    let bar = Bar(indicatif::ProgressBar::new(proposals.len() as u64));
+    bar.0.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} candidates  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let volley::plan::PlanRun { doc, candidates } =
+        volley::plan::run_proposals(&scenario, proposals, &ipopt, realtime, started, &bar);
+    bar.0.finish_and_clear();
     create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
-    volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
-    let s = &outcome.solution;
-    println!(
-        "{}: plan {} ({}) in {} iterations, {:.3} s",
-        scenario.name,
-        s.status.as_str(),
-        s.status_name,
-        s.iterations,
-        s.seconds
-    );
-    if let Some(sim) = &doc.simulation {
-        let impacts = sim
-            .events
-            .iter()
-            .filter(|e| e.kind == sim::hybrid::EventKind::QuadBall)
-            .count();
-        let errors: Vec<String> = sim.ball_errors.iter().map(|e| format!("{e:.4}")).collect();
-        println!(
-            "  impacts {impacts}  ball errors [{}] m  re-plans {replan_count}  total {:.2} s",
-            errors.join(", "),
-            started.elapsed().as_secs_f64()
-        );
+    if doc.trajectory.is_some() || doc.simulation.is_some() {
+        volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
     }
-    println!("  achieved: {}", doc.achieved.unwrap_or(false));
+    say(&format!(
+        "{}: {} candidate(s) in {:.2} s (sequencer {:.2} s)",
+        scenario.name,
+        candidates.len(),
+        started.elapsed().as_secs_f64(),
+        sequenced
+    ));
+    for (rank, c) in candidates.iter().enumerate() {
+        say(&candidate_line(rank, c));
+    }
+    if let Some(sim) = &doc.simulation {
+        let errors: Vec<String> = sim.ball_errors.iter().map(|e| format!("{e:.4}")).collect();
+        say(&format!(
+            "  chosen: candidate 0; ball errors [{}] m; re-plans {}",
+            errors.join(", "),
+            sim.replans.len()
+        ));
+    }
+    say(&format!("  achieved: {}", doc.achieved.unwrap_or(false)));
     if let Some(f) = &doc.failure {
-        println!("  failure: {f}");
+        say(&format!("  failure: {f}"));
     }
     Ok(if doc.achieved == Some(true) {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
+}
+
+/// One line per ranked candidate: source, impacts, NLP, verdict, trials.
+fn candidate_line(rank: usize, c: &volley::pipeline::Candidate) -> String {
+    let nlp = c.outcome().map_or("NLP not run".to_owned(), |o| {
+        format!(
+            "NLP {} ({} it, {:.3} s)",
+            o.solution.status.as_str(),
+            o.solution.iterations,
+            o.solution.seconds
+        )
+    });
+    let trials = c.robustness().map_or(String::new(), |r| {
+        format!(
+            ", trials {}/{} (lower bound {:.2})",
+            r.achieved, r.trials, r.lower_bound
+        )
+    });
+    let cost = c
+        .proposal
+        .abstract_cost
+        .map_or(String::new(), |v| format!(", cost {v:.2}"));
+    format!(
+        "  {rank}. {} ({} impacts{cost}): {nlp}, {}{trials}",
+        c.proposal.source.as_str(),
+        c.proposal.sequence.len(),
+        if c.achieved() {
+            "achieved"
+        } else {
+            "not achieved"
+        },
+    )
+}
+
+/// Prints a line on standard output; a closed pipe (`volley plan … | head`)
+/// ends the output quietly instead of a panic.
+fn say(line: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stdout().lock(), "{line}");
+}
+
+/// `volley sequence`: the sequencer's candidates and their abstract costs,
+/// no NLP.
+fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let scenario = scenario::load(path)?;
+    let settings = volley::plan::sequencer_settings(&scenario);
+    let found =
+        sequencer::propose_all(&scenario.task, &settings).context("the sequencer could not run")?;
+    if json {
+        #[derive(serde::Serialize)]
+        struct Entry<'a> {
+            sequence: &'a [trajopt::Impact],
+            source: &'static str,
+            abstract_cost: f64,
+        }
+        #[derive(serde::Serialize)]
+        struct Doc<'a> {
+            candidates: Vec<Entry<'a>>,
+        }
+        let doc = Doc {
+            candidates: found
+                .iter()
+                .map(|c| Entry {
+                    sequence: &c.sequence,
+                    source: c.source.name(),
+                    abstract_cost: c.abstract_cost,
+                })
+                .collect(),
+        };
+        output::check_finite(&doc)?;
+        say(&serde_json::to_string(&doc).context("serialising the candidates")?);
+    } else {
+        say(&format!(
+            "{}: {} candidate(s) in {:.3} s",
+            scenario.name,
+            found.len(),
+            started.elapsed().as_secs_f64()
+        ));
+        for (k, c) in found.iter().enumerate() {
+            let impacts: Vec<String> = c
+                .sequence
+                .iter()
+                .map(|m| format!("q{}b{}@{}", m.quad, m.ball, m.knot))
+                .collect();
+            say(&format!(
+                "  {k}. {} cost {:.3}: {}",
+                c.source.name(),
+                c.abstract_cost,
+                impacts.join(" ")
+            ));
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `volley optimize`: load, optimize the fixed sequence, write plan.json.

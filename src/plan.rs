@@ -281,6 +281,62 @@ pub fn run_proposals(
     PlanRun { doc, candidates }
 }
 
+/// The sequencer's settings from a scenario's `[plan]`: its impact
+/// budget, K, grid, margins and contact mode; a tenth of the run's time
+/// limit, 0.5 to 2 s, for the MILP (the graph search has its own budgets;
+/// on real-size grids CBC closes little of its gap in more time).
+pub fn sequencer_settings(scenario: &crate::scenario::Scenario) -> sequencer::SequencerSettings {
+    let p = &scenario.plan;
+    sequencer::SequencerSettings {
+        max_impacts: p.max_impacts,
+        candidates: p.candidates,
+        knots: p.knots,
+        h_min: p.h_min,
+        h_max: p.h_max,
+        goal_margin: p.goal_margin,
+        contact: p.contact,
+        contact_margin: p.contact_margin,
+        quad_separation: p.quad_separation,
+        clearance: p.clearance,
+        time_limit: (p.time_limit / 10.0).clamp(0.5, 2.0),
+        ..sequencer::SequencerSettings::default()
+    }
+}
+
+/// The pipeline's proposal of a sequencer candidate.
+pub fn proposal_of(c: sequencer::Candidate) -> Proposal {
+    Proposal {
+        sequence: c.sequence,
+        source: match c.source {
+            sequencer::Source::Milp => Source::Milp,
+            sequencer::Source::Graph => Source::Graph,
+            sequencer::Source::RoundRobin => Source::RoundRobin,
+        },
+        abstract_cost: Some(c.abstract_cost),
+        guess: Some(c.guess),
+    }
+}
+
+/// The proposals for a scenario: its fixed `[sequence]`, or the sequencer's
+/// candidates (MILP and graph search, then the round-robin baseline).
+///
+/// # Errors
+/// The sequencer could not run (its settings out of range, CBC failing).
+pub fn proposals(
+    scenario: &crate::scenario::Scenario,
+) -> Result<Vec<Proposal>, sequencer::SequencerError> {
+    if let Some(sequence) = &scenario.sequence {
+        return Ok(vec![Proposal {
+            sequence: sequence.clone(),
+            source: Source::Fixed,
+            abstract_cost: None,
+            guess: None,
+        }]);
+    }
+    let found = sequencer::propose_all(&scenario.task, &sequencer_settings(scenario))?;
+    Ok(found.into_iter().map(proposal_of).collect())
+}
+
 /// A fixed sequence planned and, when its NLP solved, run in closed loop.
 #[derive(Debug, Clone)]
 pub struct FixedRun {
