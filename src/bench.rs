@@ -213,8 +213,58 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
         });
     }
     rows.extend(batch_rows(&two));
+    rows.extend(sequencer_rows(&two));
     rows.extend(simulator_rows()?);
     Ok(rows)
+}
+
+/// The sequencer alone (`sequencer::bench::rows`: graph search on 1×1×4,
+/// 2×2×8 and 3×3×12 transport tasks, the MILP on 1×1), and the whole plan
+/// of paper-two-by-two without its sequence (sequencer, every candidate's
+/// NLP and closed loop), with and without the 20 perturbed trials.
+fn sequencer_rows(two: &Scenario) -> Vec<Row> {
+    let mut rows: Vec<Row> = sequencer::bench::rows()
+        .into_iter()
+        .map(|(case, seconds, note)| Row {
+            case,
+            seconds,
+            iterations: None,
+            note,
+        })
+        .collect();
+    for trials in [0, 20] {
+        let mut free = two.clone();
+        free.sequence = None;
+        free.robustness.trials = trials;
+        let started = Instant::now();
+        let Ok(proposals) = crate::plan::proposals(&free) else {
+            continue;
+        };
+        let n = proposals.len();
+        let run = crate::plan::run_proposals(
+            &free,
+            proposals,
+            &IpoptSettings::default(),
+            false,
+            started,
+            &(),
+        );
+        let achieved = run.candidates.iter().filter(|c| c.achieved()).count();
+        rows.push(Row {
+            case: format!(
+                "volley plan paper-two-by-two without its sequence, {trials} trials per candidate"
+            ),
+            seconds: started.elapsed().as_secs_f64(),
+            iterations: None,
+            note: format!(
+                "{n} candidates, {achieved} achieved; chosen: {}",
+                run.candidates
+                    .first()
+                    .map_or("none", |c| c.proposal.source.as_str())
+            ),
+        });
+    }
+    rows
 }
 
 /// K = 4 candidates (paper-two-by-two's sequence) solved one by one and on

@@ -336,3 +336,38 @@ fn an_unloadable_kkt_solver_is_reported_and_mumps_still_works() {
     );
     assert!(target.join("plan.json").exists());
 }
+
+/// Without a `[sequence]` the sequencer proposes the sequences: the
+/// paper's single-ball task is achieved with a sequence the MILP or the
+/// graph search found (not the round-robin baseline), every candidate is
+/// listed in rank order with its source and cost, the baseline among them,
+/// and the chosen run passes the same physics checks as a fixed sequence's.
+#[test]
+fn the_sequencer_finds_a_sequence_for_the_single_ball_task() {
+    let dir = tmp("sequencer-single");
+    let text = std::fs::read_to_string("scenarios/paper-single-ball.toml").expect("scenario");
+    let free = text.split("[sequence]").next().expect("text").replace(
+        "contact = \"center\"",
+        "contact = \"center\"\n[robustness]\ntrials = 0",
+    );
+    let path = dir.join("single-free.toml");
+    std::fs::write(&path, free).expect("write");
+    let (code, doc, stdout) = plan(&path, &dir.join("out"));
+    assert_eq!(code, 0, "{stdout}");
+    let candidates = doc["candidates"].as_array().expect("candidates");
+    assert!(candidates.len() >= 2, "{stdout}");
+    let chosen = &candidates[0];
+    let source = chosen["source"].as_str().expect("source");
+    assert!(source == "milp" || source == "graph", "{source}");
+    assert!(chosen["abstract_cost"].as_f64().is_some());
+    assert_eq!(chosen["achieved"], true);
+    assert!(
+        candidates.iter().any(|c| c["source"] == "round-robin"),
+        "the baseline is evaluated too"
+    );
+    // Ranked: achieved candidates first, then by score.
+    let achieved: Vec<bool> = candidates.iter().map(|c| c["achieved"] == true).collect();
+    assert!(achieved.windows(2).all(|w| w[0] || !w[1]), "{achieved:?}");
+    let planned = chosen["sequence"].as_array().expect("sequence").len();
+    check_run(&doc, &[(1.5, 1.0, 0.05)], planned);
+}
