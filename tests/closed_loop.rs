@@ -218,8 +218,11 @@ fn an_unsolvable_plan_is_reported_with_exit_1() {
     assert_ne!(doc["candidates"][0]["nlp"]["status"], "solved");
 }
 
+/// `--realtime` end to end: the re-plans are recorded with their measured
+/// latency (that the delay is applied sample by sample is checked from the
+/// library: trajopt/tests/closed_loop.rs).
 #[test]
-fn realtime_replanning_delays_the_new_plan_and_is_recorded() {
+fn realtime_replanning_is_recorded_with_its_latency() {
     let out = tmp("realtime");
     let o = Command::new(bin())
         .args([
