@@ -210,6 +210,35 @@ pub fn evaluate(
     candidates
 }
 
+/// A candidate that stopped before the end of its evaluation.
+fn stopped(
+    proposal: Proposal,
+    order: usize,
+    stage: Stage,
+    failure: String,
+    score: f64,
+) -> Candidate {
+    Candidate {
+        proposal,
+        stage,
+        failure: Some(failure),
+        score,
+        order,
+    }
+}
+
+/// The stage of an NLP that ran, and nothing after it.
+fn nlp_only(outcome: Outcome) -> Stage {
+    Stage::Evaluated {
+        outcome: Box::new(outcome),
+        run: None,
+        robustness: None,
+    }
+}
+
+/// The score of a candidate that could not run or was cut off.
+const NOT_RUN: f64 = 1e3 + 1.0;
+
 fn evaluate_one(
     task: &Task,
     proposal: Proposal,
@@ -219,16 +248,11 @@ fn evaluate_one(
 ) -> Candidate {
     let left = deadline.saturating_duration_since(Instant::now());
     if left.is_zero() {
-        return Candidate {
-            proposal,
-            stage: Stage::CutOff,
-            failure: Some(format!(
-                "cut off: the time limit ({} s) ran out before its NLP started",
-                settings.time_limit
-            )),
-            score: 1e3 + 1.0,
-            order,
-        };
+        let why = format!(
+            "cut off: the time limit ({} s) ran out before its NLP started",
+            settings.time_limit
+        );
+        return stopped(proposal, order, Stage::CutOff, why, NOT_RUN);
     }
     let mut ipopt = settings.ipopt.clone();
     ipopt.ipopt_max_cpu_time = Some(
@@ -246,34 +270,20 @@ fn evaluate_one(
     ) {
         Ok(o) => o,
         Err(e) => {
-            return Candidate {
-                proposal,
-                stage: Stage::Error(e.to_string()),
-                failure: Some(format!("the trajectory optimization could not run: {e}")),
-                score: 1e3 + 1.0,
-                order,
-            }
+            let why = format!("the trajectory optimization could not run: {e}");
+            return stopped(proposal, order, Stage::Error(e.to_string()), why, NOT_RUN);
         }
     };
     if !outcome.solved() {
-        let failure = crate::plan::nlp_failure(&outcome);
+        let why = crate::plan::nlp_failure(&outcome);
         let violation = outcome.solution.max_violation;
-        return Candidate {
-            proposal,
-            stage: Stage::Evaluated {
-                outcome: Box::new(outcome),
-                run: None,
-                robustness: None,
-            },
-            failure: Some(failure),
-            score: 1e3
-                + if violation.is_finite() {
-                    violation.min(1e6)
-                } else {
-                    1e6
-                },
-            order,
-        };
+        let score = 1e3
+            + if violation.is_finite() {
+                violation.min(1e6)
+            } else {
+                1e6
+            };
+        return stopped(proposal, order, nlp_only(outcome), why, score);
     }
     let problem = LoopProblem {
         task,
@@ -287,17 +297,8 @@ fn evaluate_one(
     let run = match trajopt::closed_loop::run(problem, first.clone()) {
         Ok(r) => r,
         Err(e) => {
-            return Candidate {
-                proposal,
-                stage: Stage::Evaluated {
-                    outcome: Box::new(outcome),
-                    run: None,
-                    robustness: None,
-                },
-                failure: Some(format!("the closed loop could not run: {e}")),
-                score: 1e3 + 1.0,
-                order,
-            }
+            let why = format!("the closed loop could not run: {e}");
+            return stopped(proposal, order, nlp_only(outcome), why, NOT_RUN);
         }
     };
     let achieved = run.verdict.achieved;
