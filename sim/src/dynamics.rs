@@ -135,6 +135,15 @@ pub fn ball_flight(world: &World, x: &BallState, t: f64) -> BallState {
     )
 }
 
+/// When a ball in free flight from `x` has its centre at height `y` on the
+/// way down: the later root of `y(t) = y` (`t ≥ 0` when `x` is above `y`
+/// or rising to it), or `None` when the flight never reaches `y`.
+pub fn ball_time_to_height(world: &World, x: &BallState, y: f64) -> Option<f64> {
+    let g = world.gravity;
+    let disc = x[3] * x[3] + 2.0 * g * (x[1] - y);
+    (disc >= 0.0 && g > 0.0).then(|| (x[3] + disc.sqrt()) / g)
+}
+
 /// One classical Runge–Kutta (RK4) step of a quad with the input held.
 #[inline]
 pub fn quad_rk4_step(
@@ -232,6 +241,16 @@ mod tests {
         let h = p.hover_thrust(&w);
         let f = quad_derivative(&p, &w, &QuadState::zeros(), &QuadInput::new(h, h));
         assert!(f.norm() < 1e-15);
+    }
+
+    #[test]
+    fn ball_time_to_height_lands_on_the_height() {
+        let w = World::default();
+        let x = Vector4::new(0.1, 2.0, 1.5, 3.0);
+        let t = ball_time_to_height(&w, &x, 0.5).expect("reaches it");
+        assert!((ball_flight(&w, &x, t)[1] - 0.5).abs() < 1e-12);
+        assert!(ball_flight(&w, &x, t)[3] < 0.0, "on the way down");
+        assert_eq!(ball_time_to_height(&w, &x, 10.0), None);
     }
 
     #[test]

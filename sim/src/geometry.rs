@@ -9,7 +9,8 @@
 
 use crate::model::{BallParams, Model, QuadParams, World};
 use crate::state::{BallState, QuadState, SceneState};
-use nalgebra::Vector2;
+use nalgebra::{SVector, Vector2};
+use num_dual::DualNum;
 
 /// Result of a signed-distance query.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,6 +54,64 @@ pub fn quad_corners_with_axes(p: &QuadParams, x: &QuadState, axes: &Axes) -> [Ve
     let a = ex * p.half_width;
     let b = n * p.half_height;
     [c - a - b, c + a - b, c + a + b, c - a + b]
+}
+
+/// The four corners of a quad's rectangle at centre `(x, y)` and pitch
+/// `θ`, in the order of [`quad_corners`] (counter-clockwise from the
+/// body-frame `(−w, −h)`), generic over dual numbers: the trajectory
+/// optimizer's clearance rows differentiate it. Each corner is `[x, y]`.
+pub fn quad_corners_generic<T: DualNum<Primitive = f64> + Copy>(
+    p: &QuadParams,
+    x: T,
+    y: T,
+    theta: T,
+) -> [[T; 2]; 4] {
+    let (s, c) = theta.sin_cos();
+    // e_x w and n h.
+    let (ax, ay) = (c * p.half_width, s * p.half_width);
+    let (bx, by) = (-s * p.half_height, c * p.half_height);
+    [
+        [x - ax - bx, y - ay - by],
+        [x + ax - bx, y + ay - by],
+        [x + ax + bx, y + ay + by],
+        [x - ax + bx, y - ay + by],
+    ]
+}
+
+/// A ball against a quad's top face, from [`quad_ball_face_generic`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceContact<T> {
+    /// The ball centre's offset along the face, `s = (p_b − p_q)·e_x`, m
+    /// (the contact point is `p_q + s e_x + h n`).
+    pub offset: T,
+    /// The normal gap `(p_b − p_q)·n − (h + R)`, m (0 when touching).
+    pub gap: T,
+    /// The relative normal velocity at that contact point, physics.md's
+    /// `v_n = (v_b − v_q − θ̇ (ẑ × ρ))·n` with `ρ = s e_x + h n`, which is
+    /// `(v_b − v_q)·n − θ̇ s`, m/s (negative when approaching).
+    pub normal_velocity: T,
+}
+
+/// The top-face contact of ball `xb` on quad `xq`, generic over dual
+/// numbers: the trajectory optimizer's impact guards. For a ball touching
+/// the face inside its ends it is what [`quad_ball`] and
+/// [`quad_ball_normal_velocity`] give (normal `n`, point `p_q + s e_x + h n`),
+/// and the contact point of [`crate::reset::quad_ball_face_reset_generic`].
+pub fn quad_ball_face_generic<T: DualNum<Primitive = f64> + Copy>(
+    q: &QuadParams,
+    b: &BallParams,
+    xq: &SVector<T, 6>,
+    xb: &SVector<T, 4>,
+) -> FaceContact<T> {
+    let (sin, cos) = xq[2].sin_cos();
+    let dx = xb[0] - xq[0];
+    let dy = xb[1] - xq[1];
+    let s = dx * cos + dy * sin;
+    FaceContact {
+        offset: s,
+        gap: dy * cos - dx * sin - (q.half_height + b.radius),
+        normal_velocity: (xb[3] - xq[4]) * cos - (xb[2] - xq[3]) * sin - xq[5] * s,
+    }
 }
 
 /// Height of one of a quad's lower corners and its derivatives, from
@@ -485,6 +544,33 @@ mod tests {
                     low[c].dd_theta
                 );
             }
+        }
+    }
+
+    /// The generic corners are [`quad_corners`]' to rounding, and the
+    /// generic face contact is what [`quad_ball`] and
+    /// [`quad_ball_normal_velocity`] give for a ball on the top face.
+    #[test]
+    fn generic_corners_and_face_contact_match_the_exact_geometry() {
+        let q = QuadParams::default();
+        let b = BallParams::default();
+        for (theta, s, gap) in [(0.0, 0.0, 0.0), (0.4, 0.17, 0.0), (-0.55, -0.2, 0.03)] {
+            let xq = Vector6::new(0.3, 0.8, theta, 0.4, -0.2, 1.3);
+            let corners = quad_corners(&q, &xq);
+            let generic = quad_corners_generic(&q, xq[0], xq[1], xq[2]);
+            for (c, g) in corners.iter().zip(&generic) {
+                assert!((c[0] - g[0]).abs() < 1e-15 && (c[1] - g[1]).abs() < 1e-15);
+            }
+            let (ex, n) = quad_axes(theta);
+            let p = Vector2::new(xq[0], xq[1]) + ex * s + n * (q.half_height + b.radius + gap);
+            let xb = Vector4::new(p[0], p[1], -0.3, -2.0);
+            let face = quad_ball_face_generic(&q, &b, &xq, &xb);
+            let exact = quad_ball(&q, &xq, &b, &xb);
+            assert!((face.offset - s).abs() < 1e-14);
+            assert!((face.gap - exact.distance).abs() < 1e-14);
+            assert!((exact.normal - n).norm() < 1e-15);
+            let vn = quad_ball_normal_velocity(&xq, &xb, &exact);
+            assert!((face.normal_velocity - vn).abs() < 1e-13, "{vn}");
         }
     }
 

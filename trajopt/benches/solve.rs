@@ -19,7 +19,10 @@ fn bench(c: &mut Criterion) {
                 let out = optimize(
                     &task,
                     &impacts,
-                    &CollocationSettings::default(),
+                    &CollocationSettings {
+                        contact: trajopt::ContactMode::Center,
+                        ..CollocationSettings::default()
+                    },
                     &IpoptSettings::default(),
                     None,
                 )

@@ -16,6 +16,7 @@
 use nalgebra::{SMatrix, SVector, Vector6};
 use num_dual::{hessian, jacobian, Dual2SVec64, DualNum, DualSVec64};
 use sim::dynamics::{quad_derivative, quad_derivative_generic, quad_hessian, quad_jacobians};
+use sim::geometry::quad_ball_face_generic;
 use sim::{BallParams, QuadInput, QuadParams, QuadState, World};
 
 /// Local variables of a quad interval: `[h, x_k (6), u_k (2), x_{k+1} (6), u_{k+1} (2)]`.
@@ -282,21 +283,21 @@ pub fn ball_defect(w: &World, h: f64, x0: &[f64], x1: &[f64]) -> ([f64; 4], [[f6
 }
 
 /// Impact guards at the pre-impact state `z = [x_q (6), x_b (4)]`, generic:
-/// `[s, δ, v_n]` with `s = (p_b − p_q)·e_x` (tangential offset, = 0),
+/// `[s, δ, v_n]` of [`sim::geometry::quad_ball_face_generic`], with
+/// `s = (p_b − p_q)·e_x` (tangential offset; the transcription's row is
+/// `s − σ = 0` with the impact's offset variable `σ`),
 /// `δ = (p_b − p_q)·n − (h + R)` (normal gap, = 0) and
-/// `v_n = (v_b − v_q)·n − θ̇ s` (normal approach speed at the contact, < 0).
+/// `v_n = (v_b − v_q)·n − θ̇ s` (normal approach speed at the contact point
+/// `p_q + s e_x + h n`, physics.md's, < 0).
 pub fn guards_generic<T: DualNum<Primitive = f64> + Copy>(
     q: &QuadParams,
     b: &BallParams,
     z: &SVector<T, IMPACT_BLOCK>,
 ) -> SVector<T, GUARDS> {
-    let (sin, cos) = z[2].sin_cos();
-    let dx = z[6] - z[0];
-    let dy = z[7] - z[1];
-    let s = dx * cos + dy * sin;
-    let gap = dy * cos - dx * sin - (q.half_height + b.radius);
-    let vn = (z[9] - z[4]) * cos - (z[8] - z[3]) * sin - z[5] * s;
-    SVector::<T, GUARDS>::from([s, gap, vn])
+    let xq: SVector<T, 6> = z.fixed_rows::<6>(0).into_owned();
+    let xb: SVector<T, 4> = z.fixed_rows::<4>(6).into_owned();
+    let c = quad_ball_face_generic(q, b, &xq, &xb);
+    SVector::<T, GUARDS>::from([c.offset, c.gap, c.normal_velocity])
 }
 
 /// Guards, their Jacobian (3×10).

@@ -1,4 +1,7 @@
-//! A physics-based initial guess.
+//! Initial guesses: physics-based ([`initial_guess`]) or from the
+//! sequencer's abstract solution ([`sequence_guess`]).
+//!
+//! The physics-based guess:
 //!
 //! 1. Knot times: each ball's first planned impact is anchored at the time
 //!    its free flight from the start reaches the impacting quad's top face;
@@ -21,11 +24,28 @@
 //!    pitch jumps at impact knots leave θ̇ defects — inf_pr 20 at the
 //!    guess vs 1.6 before — but the paper tasks solve in fewer iterations
 //!    than with a smoothstep pitch; see issue 3.)
+//!
+//! Every contact offset starts at 0 (a pinned one at its value). The
+//! flights are [`sim::dynamics::ball_flight`], the contact geometry and the
+//! reset [`sim`]'s.
+//!
+//! The guess from a [`SequenceGuess`] (the sequencer's abstract solution)
+//! is built the same way from its data instead of the physics rules: the
+//! knot times put each impact knot at its impact time (equal steps between
+//! consecutive impact knots, clipped to the step bounds and the duration
+//! window); each ball flies exactly ballistically from its start to its
+//! first impact and then from impact position to impact position (the
+//! post-impact velocity that joins them on time; after its last impact,
+//! the abstract post-impact velocity); each quad is placed under its ball
+//! at the abstract pitch and contact offset, arriving with the abstract
+//! velocity; the post-impact states are the reset's.
 
 use crate::layout::Layout;
-use crate::problem::{CollocationSettings, Task};
+use crate::problem::{CollocationSettings, ContactMode, ImpactGuess, Task};
 use nalgebra::Vector2;
-use sim::QuadState;
+use sim::dynamics::{ball_flight, ball_time_to_height};
+use sim::geometry::quad_axes;
+use sim::{BallState, QuadState};
 
 /// Nominal flight time between two impacts of one ball, s.
 pub const BOUNCE_TIME: f64 = 0.8;
@@ -33,7 +53,6 @@ pub const BOUNCE_TIME: f64 = 0.8;
 /// Knot times `t_0 = 0, …, t_N` of the guess.
 pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) -> Vec<f64> {
     let n = layout.knots;
-    let g = task.model.world.gravity;
     let mut anchors: Vec<(usize, f64)> = vec![(0, 0.0)];
     let mut gaps = Vec::new();
     for j in 0..layout.balls {
@@ -41,11 +60,9 @@ pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) 
         if let Some(first) = mine.first() {
             let q = &task.model.quads[first.quad];
             let b = &task.model.balls[j];
-            let x = task.start.balls[j];
             let y_hit = task.start.quads[first.quad][1] + q.half_height + b.radius;
-            let disc = x[3] * x[3] + 2.0 * g * (x[1] - y_hit);
-            if disc >= 0.0 {
-                anchors.push((first.knot, (x[3] + disc.sqrt()) / g));
+            if let Some(t) = ball_time_to_height(&task.model.world, &task.start.balls[j], y_hit) {
+                anchors.push((first.knot, t));
             }
         }
         for w in mine.windows(2) {
@@ -56,6 +73,25 @@ pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) 
     let gap = gaps.get(gaps.len() / 2).copied().unwrap_or((n / 3).max(1));
     let h_rest = (BOUNCE_TIME / gap as f64).clamp(settings.h_min, settings.h_max);
     anchors.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    spread(task, n, settings, &anchors, |k_last, t_last| {
+        t_last + (n - k_last) as f64 * h_rest
+    })
+    .unwrap_or_else(|| (0..=n).map(|k| k as f64 * h_rest).collect())
+}
+
+/// Knot times through `anchors` (knot, time), sorted by knot and starting
+/// at `(0, 0)`: anchors that leave feasible steps from the previous kept one
+/// are kept (clipped), the end is `end(k_last, t_last)` clipped to the
+/// duration window and the steps' bounds, times are linear in the knot
+/// between anchors, and the whole is scaled into `duration_max` if the
+/// anchors pushed it out.
+fn spread(
+    task: &Task,
+    n: usize,
+    settings: &CollocationSettings,
+    anchors: &[(usize, f64)],
+    end: impl Fn(usize, f64) -> f64,
+) -> Option<Vec<f64>> {
     // Keep anchors that leave feasible steps between them.
     let mut kept: Vec<(usize, f64)> = vec![(0, 0.0)];
     for &(k, t) in anchors.iter().skip(1) {
@@ -66,10 +102,8 @@ pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) 
             kept.push((k, t));
         }
     }
-    let Some(&(k_last, t_last)) = kept.last() else {
-        return (0..=n).map(|k| k as f64 * h_rest).collect();
-    };
-    let mut t_end = t_last + (n - k_last) as f64 * h_rest;
+    let &(k_last, t_last) = kept.last()?;
+    let mut t_end = end(k_last, t_last);
     t_end = t_end.clamp(task.duration_min, task.duration_max);
     t_end = t_end.clamp(
         t_last + (n - k_last) as f64 * settings.h_min,
@@ -91,45 +125,37 @@ pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) 
         let s = task.duration_max / total;
         times.iter_mut().for_each(|t| *t *= s);
     }
-    times
+    Some(times)
 }
 
-fn ballistic(g: f64, p: Vector2<f64>, v: Vector2<f64>, t: f64) -> [f64; 4] {
-    [
-        p[0] + v[0] * t,
-        p[1] + v[1] * t - 0.5 * g * t * t,
-        v[0],
-        v[1] - g * t,
-    ]
+/// The state at time `t` of a flight from position `p` with velocity `v`.
+fn ballistic(world: &sim::World, p: Vector2<f64>, v: Vector2<f64>, t: f64) -> [f64; 4] {
+    let s = ball_flight(world, &BallState::new(p[0], p[1], v[0], v[1]), t);
+    [s[0], s[1], s[2], s[3]]
 }
 
-/// The full initial point of the NLP.
+/// The full initial point of the NLP (the physics-based guess).
 pub fn initial_guess(task: &Task, layout: &Layout, settings: &CollocationSettings) -> Vec<f64> {
     let n = layout.knots;
-    let g = task.model.world.gravity;
+    let world = &task.model.world;
     let times = knot_times(task, layout, settings);
     let t_end = times[n];
-    let mut x = vec![0.0; layout.len()];
-    for k in 0..n {
-        x[layout.step(k)] = times[k + 1] - times[k];
-    }
+    let mut x = steps(layout, &times);
     // Impact points, per impact index.
     let mut points = vec![Vector2::zeros(); layout.impacts.len()];
     for j in 0..layout.balls {
         let xb = task.start.balls[j];
-        let goal = task.ball_goals[j].position;
-        let mine: Vec<usize> = (0..layout.impacts.len())
-            .filter(|&m| layout.impacts[m].ball == j)
-            .collect();
+        let mine = of_ball(layout, j);
         // Impact points: the first where the free flight is at its time, the
         // others spread in time between it and the goal.
         let p0 = Vector2::new(xb[0], xb[1]);
         let v0 = Vector2::new(xb[2], xb[3]);
+        let goal = task.ball_goals[j].position;
         for (idx, &m) in mine.iter().enumerate() {
             let imp = layout.impacts[m];
             let tm = times[imp.knot];
             points[m] = if idx == 0 {
-                let s = ballistic(g, p0, v0, tm);
+                let s = ballistic(world, p0, v0, tm);
                 Vector2::new(s[0], s[1])
             } else {
                 let q = &task.model.quads[imp.quad];
@@ -143,41 +169,184 @@ pub fn initial_guess(task: &Task, layout: &Layout, settings: &CollocationSetting
                 )
             };
         }
-        // Arcs: (start knot, start position, start velocity, post-impact slot).
-        let mut arcs: Vec<Arc> = vec![(0, p0, v0, None)];
-        for (idx, &m) in mine.iter().enumerate() {
-            let k = layout.impacts[m].knot;
-            let (k_next, p_next) = match mine.get(idx + 1) {
-                Some(&m2) => (layout.impacts[m2].knot, points[m2]),
-                None => (n, goal),
-            };
-            let v = arc_velocity(g, points[m], p_next, times[k_next] - times[k]);
-            arcs.push((k, points[m], v, Some(m)));
-        }
-        for (a, &(k0, p, v, post)) in arcs.iter().enumerate() {
-            let k1 = arcs.get(a + 1).map_or(n, |next| next.0);
-            if let Some(m) = post {
-                let at = layout.post(m) + 6;
-                x[at..at + 4].copy_from_slice(&[p[0], p[1], v[0], v[1]]);
-            }
-            let first = if k0 == 0 { 0 } else { k0 + 1 };
-            for k in first..=k1 {
-                let s = ballistic(g, p, v, times[k] - times[k0]);
-                let at = layout.ball_x(k, j);
-                x[at..at + 4].copy_from_slice(&s);
-            }
-        }
+        ball_arcs(task, layout, &times, j, &points, Last::ToGoal, &mut x);
     }
     // Quads: waypoints at their impacts, consistent with the reset.
+    let poses: Vec<Pose> = layout
+        .impacts
+        .iter()
+        .map(|imp| Pose {
+            theta: None,
+            offset: imp.offset.unwrap_or(0.0),
+            velocity: None,
+        })
+        .collect();
     for i in 0..layout.quads {
-        quad_guess(task, layout, &times, i, &mut x);
+        quad_guess(task, layout, &times, i, &poses, &mut x);
     }
     x
+}
+
+/// The initial point from the sequencer's abstract solution (see the
+/// module documentation): `guesses[m]` is the abstract impact of the
+/// layout's impact `m` (the layout's knot order), `final_time` the
+/// abstract final time.
+pub fn sequence_guess(
+    task: &Task,
+    layout: &Layout,
+    settings: &CollocationSettings,
+    guesses: &[ImpactGuess],
+    final_time: f64,
+) -> Vec<f64> {
+    let n = layout.knots;
+    // Knot times: the impact knots at their times (the mean where several
+    // impacts share a knot).
+    let mut anchors: Vec<(usize, f64)> = vec![(0, 0.0)];
+    for (imp, guess) in layout.impacts.iter().zip(guesses) {
+        match anchors.last_mut() {
+            Some((k, t)) if *k == imp.knot && *k > 0 => *t = 0.5 * (*t + guess.t),
+            _ => anchors.push((imp.knot, guess.t)),
+        }
+    }
+    let times = spread(task, n, settings, &anchors, |_, _| final_time).unwrap_or_else(|| {
+        let h = (final_time / n as f64).clamp(settings.h_min, settings.h_max);
+        (0..=n).map(|k| k as f64 * h).collect()
+    });
+    let mut x = steps(layout, &times);
+    let world = &task.model.world;
+    for j in 0..layout.balls {
+        let mine = of_ball(layout, j);
+        let xb = task.start.balls[j];
+        let (p0, v0) = (Vector2::new(xb[0], xb[1]), Vector2::new(xb[2], xb[3]));
+        // The first impact where the free flight is; the others where the
+        // abstract solution has them.
+        let mut points: Vec<Vector2<f64>> = guesses.iter().map(|g| g.ball_position).collect();
+        if let Some(&m) = mine.first() {
+            let s = ballistic(world, p0, v0, times[layout.impacts[m].knot]);
+            points[m] = Vector2::new(s[0], s[1]);
+        }
+        let last = mine.last().map_or(Last::ToGoal, |&m| {
+            Last::Velocity(guesses[m].ball_velocity_after)
+        });
+        ball_arcs(task, layout, &times, j, &points, last, &mut x);
+    }
+    let poses: Vec<Pose> = layout
+        .impacts
+        .iter()
+        .zip(guesses)
+        .map(|(imp, guess)| {
+            let q = &task.model.quads[imp.quad];
+            let offset = match (imp.offset, settings.contact) {
+                (Some(s), _) => s,
+                (None, ContactMode::Center) => 0.0,
+                (None, ContactMode::Free) => {
+                    let s = (q.half_width - settings.contact_margin).max(0.0);
+                    guess.offset.clamp(-s, s)
+                }
+            };
+            Pose {
+                theta: Some(guess.pitch.clamp(-q.pitch_max, q.pitch_max)),
+                offset,
+                velocity: Some(guess.quad_velocity),
+            }
+        })
+        .collect();
+    for i in 0..layout.quads {
+        quad_guess(task, layout, &times, i, &poses, &mut x);
+    }
+    x
+}
+
+/// A decision vector of the layout's length with the steps of `times`.
+fn steps(layout: &Layout, times: &[f64]) -> Vec<f64> {
+    let mut x = vec![0.0; layout.len()];
+    for k in 0..layout.knots {
+        x[layout.step(k)] = times[k + 1] - times[k];
+    }
+    x
+}
+
+/// The impacts of ball `j`, in knot order.
+fn of_ball(layout: &Layout, j: usize) -> Vec<usize> {
+    (0..layout.impacts.len())
+        .filter(|&m| layout.impacts[m].ball == j)
+        .collect()
+}
+
+/// How a ball's flight after its last impact is guessed.
+enum Last {
+    /// The velocity that carries it to its goal at the final time.
+    ToGoal,
+    /// This velocity.
+    Velocity(Vector2<f64>),
+}
+
+/// Fills ball `j`'s knot states and post-impact states: exact flights from
+/// its start, then from each impact point (`points`, per impact) with the
+/// velocity that reaches the next impact point on time, and after the last
+/// impact per `last`.
+fn ball_arcs(
+    task: &Task,
+    layout: &Layout,
+    times: &[f64],
+    j: usize,
+    points: &[Vector2<f64>],
+    last: Last,
+    x: &mut [f64],
+) {
+    let n = layout.knots;
+    let world = &task.model.world;
+    let g = world.gravity;
+    let xb = task.start.balls[j];
+    let mine = of_ball(layout, j);
+    let p0 = Vector2::new(xb[0], xb[1]);
+    let v0 = Vector2::new(xb[2], xb[3]);
+    let goal = task.ball_goals[j].position;
+    // Arcs: (start knot, start position, start velocity, post-impact slot).
+    let mut arcs: Vec<Arc> = vec![(0, p0, v0, None)];
+    for (idx, &m) in mine.iter().enumerate() {
+        let k = layout.impacts[m].knot;
+        let v = match (mine.get(idx + 1), &last) {
+            (Some(&m2), _) => {
+                let k_next = layout.impacts[m2].knot;
+                arc_velocity(g, points[m], points[m2], times[k_next] - times[k])
+            }
+            (None, Last::ToGoal) => arc_velocity(g, points[m], goal, times[n] - times[k]),
+            (None, Last::Velocity(v)) => *v,
+        };
+        arcs.push((k, points[m], v, Some(m)));
+    }
+    for (a, &(k0, p, v, post)) in arcs.iter().enumerate() {
+        let k1 = arcs.get(a + 1).map_or(n, |next| next.0);
+        if let Some(m) = post {
+            let at = layout.post(m) + 6;
+            x[at..at + 4].copy_from_slice(&[p[0], p[1], v[0], v[1]]);
+        }
+        let first = if k0 == 0 { 0 } else { k0 + 1 };
+        for k in first..=k1 {
+            let s = ballistic(world, p, v, times[k] - times[k0]);
+            let at = layout.ball_x(k, j);
+            x[at..at + 4].copy_from_slice(&s);
+        }
+    }
 }
 
 /// A ballistic arc of the guess: start knot, start position, start
 /// velocity, and the impact whose post-impact state it starts from.
 type Arc = (usize, Vector2<f64>, Vector2<f64>, Option<usize>);
+
+/// A quad's pose at one of its impacts.
+#[derive(Debug, Clone, Copy)]
+struct Pose {
+    /// Pitch; `None`: the normal along the ball's velocity change.
+    theta: Option<f64>,
+    /// Contact offset along the top face.
+    offset: f64,
+    /// Velocity before the impact; `None`: the secant's tangential part and
+    /// the normal part for which the reset gives the ball's guessed
+    /// post-impact normal velocity.
+    velocity: Option<Vector2<f64>>,
+}
 
 fn quad_height(task: &Task, i: usize, frac: f64) -> f64 {
     let y0 = task.start.quads[i][1];
@@ -204,7 +373,7 @@ struct Waypoint {
 }
 
 /// Cubic Hermite basis values, first and second derivatives (per unit `s`).
-fn hermite(s: f64) -> ([f64; 4], [f64; 4], [f64; 4]) {
+pub(crate) fn hermite(s: f64) -> ([f64; 4], [f64; 4], [f64; 4]) {
     let (s2, s3) = (s * s, s * s * s);
     (
         [
@@ -229,9 +398,17 @@ fn hermite(s: f64) -> ([f64; 4], [f64; 4], [f64; 4]) {
 }
 
 /// Fills quad `i`'s knot states, inputs and post-impact states (and the
-/// post-impact states of the balls it hits) into `x`. The balls' knot and
+/// post-impact states of the balls it hits, and its impacts' offsets) into
+/// `x`, its impacts at `poses` (per impact). The balls' knot and
 /// post-impact states must already be filled.
-fn quad_guess(task: &Task, layout: &Layout, times: &[f64], i: usize, x: &mut [f64]) {
+fn quad_guess(
+    task: &Task,
+    layout: &Layout,
+    times: &[f64],
+    i: usize,
+    poses: &[Pose],
+    x: &mut [f64],
+) {
     let n = layout.knots;
     let q = &task.model.quads[i];
     let g = task.model.world.gravity;
@@ -247,24 +424,28 @@ fn quad_guess(task: &Task, layout: &Layout, times: &[f64], i: usize, x: &mut [f6
         v_in: Vector2::new(start[3], start[4]),
         v_out: Vector2::new(start[3], start[4]),
     }];
-    // Pose at each impact: normal along the ball's velocity change, centred under the ball.
+    // Pose at each impact: the given pitch, or the normal along the ball's
+    // velocity change; touching the ball at the offset.
     for &m in &mine {
         let imp = layout.impacts[m];
         let b = &task.model.balls[imp.ball];
         let pre = layout.ball_x(imp.knot, imp.ball);
         let post = layout.post(m) + 6;
-        let dv = Vector2::new(x[post + 2] - x[pre + 2], x[post + 3] - x[pre + 3]);
-        let theta = if dv.norm() > 1e-9 {
-            (-dv[0]).atan2(dv[1])
-        } else {
-            0.0
-        };
-        let theta = theta.clamp(-q.pitch_max, q.pitch_max);
-        let normal = Vector2::new(-theta.sin(), theta.cos());
+        let theta = poses[m].theta.unwrap_or_else(|| {
+            let dv = Vector2::new(x[post + 2] - x[pre + 2], x[post + 3] - x[pre + 3]);
+            let theta = if dv.norm() > 1e-9 {
+                (-dv[0]).atan2(dv[1])
+            } else {
+                0.0
+            };
+            theta.clamp(-q.pitch_max, q.pitch_max)
+        });
+        let (ex, normal) = quad_axes(theta);
         let pb = Vector2::new(x[pre], x[pre + 1]);
+        x[layout.offset(m)] = poses[m].offset;
         way.push(Waypoint {
             t: times[imp.knot],
-            p: pb - normal * (q.half_height + b.radius),
+            p: pb - normal * (q.half_height + b.radius) - ex * poses[m].offset,
             theta,
             v_in: Vector2::zeros(),
             v_out: Vector2::zeros(),
@@ -304,7 +485,9 @@ fn quad_guess(task: &Task, layout: &Layout, times: &[f64], i: usize, x: &mut [f6
         let vb_post = Vector2::new(x[post + 8], x[post + 9]);
         let (mb, mq) = (b.mass, q.mass);
         let vqn = ((mb + mq) * vb_post.dot(&normal) - (mb - mq) * vb_pre.dot(&normal)) / (2.0 * mq);
-        let vq = ex * secant.dot(&ex) + normal * vqn;
+        let vq = poses[m]
+            .velocity
+            .unwrap_or_else(|| ex * secant.dot(&ex) + normal * vqn);
         let xq = QuadState::from([way[a].p[0], way[a].p[1], way[a].theta, vq[0], vq[1], 0.0]);
         let xb = sim::BallState::from_column_slice(&x[pre..pre + 4]);
         let (q_post, b_post) = sim::reset::quad_ball_face_reset(q, b, &xq, &xb);

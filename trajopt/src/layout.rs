@@ -2,8 +2,16 @@
 //!
 //! Knot-major: at each knot `k = 0..=N`, for each quad `[x (6), u (2)]`,
 //! then for each ball `[x (4)]`; then the `N` time steps `h_k`; then, for
-//! each impact `m`, the post-impact states `[x_q⁺ (6), x_b⁺ (4)]`.
+//! each impact `m`, the post-impact states `[x_q⁺ (6), x_b⁺ (4)]`; then one
+//! contact offset `σ_m` per impact; then the separating lines of the
+//! clearance groups ([`crate::clearance`]), one or two variables per group.
+//!
+//! Rows: the interval defects, the impacts, the ground rows, the duration,
+//! the step ties, then the clearance groups' rows. Clearance groups (their
+//! lines and rows) come last so that adding groups appends variables and
+//! rows: a point of the smaller problem is a prefix of the larger one's.
 
+use crate::clearance::Group;
 use crate::problem::Impact;
 
 /// Index arithmetic of the decision vector.
@@ -24,6 +32,13 @@ pub struct Layout {
     ball_impact: Vec<Option<usize>>,
     /// Intervals `k` whose step is tied to the next one (`h_k = h_{k+1}`).
     ties: Vec<usize>,
+    offsets: usize,
+    lines: usize,
+    groups: Vec<Group>,
+    /// Per group, its first line variable (from `lines`) and first row
+    /// (from the first clearance row); one more entry for the totals.
+    group_line: Vec<usize>,
+    group_row: Vec<usize>,
 }
 
 impl Layout {
@@ -40,6 +55,8 @@ impl Layout {
             quad_impact[imp.knot * quads + imp.quad] = Some(m);
             ball_impact[imp.knot * balls + imp.ball] = Some(m);
         }
+        let offsets = posts + 10 * impacts.len();
+        let lines = offsets + impacts.len();
         Self {
             knots,
             quads,
@@ -51,7 +68,38 @@ impl Layout {
             quad_impact,
             ball_impact,
             ties: Vec::new(),
+            offsets,
+            lines,
+            groups: Vec::new(),
+            group_line: vec![0],
+            group_row: vec![0],
         }
+    }
+
+    /// Adds clearance groups (after any already there): their separating
+    /// lines and rows ([`crate::clearance`]).
+    #[must_use]
+    pub fn with_groups(mut self, groups: &[Group]) -> Self {
+        for g in groups {
+            let (l, r) = (self.n_lines(), self.n_group_rows());
+            self.groups.push(*g);
+            self.group_line.push(l + g.lines());
+            self.group_row.push(r + g.rows());
+        }
+        self
+    }
+
+    /// The clearance groups, in variable and row order.
+    pub fn groups(&self) -> &[Group] {
+        &self.groups
+    }
+
+    fn n_lines(&self) -> usize {
+        self.group_line[self.groups.len()]
+    }
+
+    fn n_group_rows(&self) -> usize {
+        self.group_row[self.groups.len()]
     }
 
     /// Ties the steps inside each segment between consecutive impact knots
@@ -75,7 +123,7 @@ impl Layout {
 
     /// Total number of variables.
     pub fn len(&self) -> usize {
-        self.posts + 10 * self.impacts.len()
+        self.lines + self.n_lines()
     }
 
     /// Always false (there is at least one knot).
@@ -106,6 +154,22 @@ impl Layout {
     /// First index of impact `m`'s post-impact quad state (the ball's follows at +6).
     pub fn post(&self, m: usize) -> usize {
         self.posts + 10 * m
+    }
+
+    /// Index of impact `m`'s contact offset `σ_m` along the quad's top face.
+    pub fn offset(&self, m: usize) -> usize {
+        self.offsets + m
+    }
+
+    /// First index of group `g`'s separating line: its angle `φ`, then
+    /// (quad–quad groups) its offset `β`.
+    pub fn line(&self, g: usize) -> usize {
+        self.lines + self.group_line[g]
+    }
+
+    /// The first row of group `g` (its rows follow).
+    pub fn group_first_row(&self, g: usize) -> usize {
+        self.row_starts()[3] + self.group_row[g]
     }
 
     /// The impact of quad `i` at knot `k`, if any.
@@ -168,15 +232,6 @@ pub enum Row {
         /// Lower corner.
         c: usize,
     },
-    /// Separation of quads `a < b` at knot `k ≥ 1`.
-    Separation {
-        /// Knot.
-        k: usize,
-        /// First quad.
-        a: usize,
-        /// Second quad.
-        b: usize,
-    },
     /// The duration window.
     Duration,
     /// `h_k − h_{k+1} = 0` (steps tied within a segment).
@@ -184,32 +239,36 @@ pub enum Row {
         /// Interval.
         k: usize,
     },
+    /// Row `r` of clearance group `g` ([`crate::clearance::Group::rows`]).
+    Clearance {
+        /// Group index (layout order).
+        g: usize,
+        /// Row within the group.
+        r: usize,
+    },
 }
 
 /// Rows per impact: the reset (10) and the guards (3).
 pub const IMPACT_ROWS: usize = 13;
 
 impl Layout {
-    fn pairs(&self) -> usize {
-        self.quads * self.quads.saturating_sub(1) / 2
-    }
-
-    fn row_starts(&self) -> [usize; 5] {
+    /// First rows of: the impacts, the ground rows, the duration row, the
+    /// clearance rows (after the step ties).
+    fn row_starts(&self) -> [usize; 4] {
         let intervals = self.knots * (6 * self.quads + 4 * self.balls);
         let impacts = intervals + IMPACT_ROWS * self.impacts.len();
         let ground = impacts + 2 * self.knots * self.quads;
-        let separation = ground + self.knots * self.pairs();
-        [intervals, impacts, ground, separation, separation + 1]
+        [intervals, impacts, ground, ground + 1 + self.ties.len()]
     }
 
     /// Number of constraint rows.
     pub fn rows(&self) -> usize {
-        self.row_starts()[4] + self.ties.len()
+        self.row_starts()[3] + self.n_group_rows()
     }
 
     /// What constraint row `row` is.
     pub fn row(&self, row: usize) -> Row {
-        let [r_imp, r_ground, r_sep, r_dur, _] = self.row_starts();
+        let [r_imp, r_ground, r_dur, r_clear] = self.row_starts();
         if row < r_imp {
             let per = 6 * self.quads + 4 * self.balls;
             let (k, r) = (row / per, row % per);
@@ -235,7 +294,7 @@ impl Layout {
                 c: r % IMPACT_ROWS,
             };
         }
-        if row < r_sep {
+        if row < r_dur {
             let r = row - r_ground;
             return Row::Ground {
                 k: 1 + r / (2 * self.quads),
@@ -243,28 +302,23 @@ impl Layout {
                 c: r % 2,
             };
         }
-        if row > r_dur {
-            if let Some(&k) = self.ties.get(row - r_dur - 1) {
-                return Row::StepTie { k };
-            }
+        if row >= r_clear {
+            let r = row - r_clear;
+            let g = self.group_row.partition_point(|&first| first <= r) - 1;
+            return Row::Clearance {
+                g,
+                r: r - self.group_row[g],
+            };
         }
-        if row < r_dur {
-            let r = row - r_sep;
-            let (k, mut p) = (1 + r / self.pairs(), r % self.pairs());
-            for a in 0..self.quads {
-                let n = self.quads - a - 1;
-                if p < n {
-                    return Row::Separation { k, a, b: a + 1 + p };
-                }
-                p -= n;
-            }
+        match self.ties.get(row.wrapping_sub(r_dur + 1)) {
+            Some(&k) => Row::StepTie { k },
+            None => Row::Duration,
         }
-        Row::Duration
     }
 
     /// The index of a row (inverse of [`Layout::row`]), if it exists here.
     pub fn row_index(&self, row: Row) -> Option<usize> {
-        let [r_imp, r_ground, r_sep, r_dur, _] = self.row_starts();
+        let [r_imp, r_ground, r_dur, r_clear] = self.row_starts();
         let (n, nq, nb) = (self.knots, self.quads, self.balls);
         match row {
             Row::QuadDefect { k, i, c } if k < n && i < nq && c < 6 => {
@@ -279,18 +333,22 @@ impl Layout {
             Row::Ground { k, i, c } if (1..=n).contains(&k) && i < nq && c < 2 => {
                 Some(r_ground + 2 * ((k - 1) * nq + i) + c)
             }
-            Row::Separation { k, a, b } if (1..=n).contains(&k) && a < b && b < nq => {
-                let before: usize = (0..a).map(|x| nq - x - 1).sum();
-                Some(r_sep + (k - 1) * self.pairs() + before + (b - a - 1))
-            }
             Row::Duration => Some(r_dur),
             Row::StepTie { k } => self
                 .ties
                 .iter()
                 .position(|&t| t == k)
                 .map(|p| r_dur + 1 + p),
+            Row::Clearance { g, r } if g < self.groups.len() && r < self.groups[g].rows() => {
+                Some(r_clear + self.group_row[g] + r)
+            }
             _ => None,
         }
+    }
+
+    /// The index of the group of `pair` on interval `interval`, if any.
+    pub fn group_index(&self, group: &Group) -> Option<usize> {
+        self.groups.iter().position(|g| g == group)
     }
 
     /// For a problem that starts at knot `shift` of `old` (re-planning),
@@ -330,6 +388,21 @@ impl Layout {
                 for a in 0..10 {
                     vars[self.post(m) + a] = Some(old.post(mo) + a);
                 }
+                vars[self.offset(m)] = Some(old.offset(mo));
+            }
+        }
+        let old_group = |g: usize| {
+            let group = self.groups[g];
+            old.group_index(&Group {
+                interval: group.interval + shift,
+                ..group
+            })
+        };
+        for g in 0..self.groups.len() {
+            if let Some(go) = old_group(g) {
+                for a in 0..self.groups[g].lines() {
+                    vars[self.line(g) + a] = Some(old.line(go) + a);
+                }
             }
         }
         let rows = (0..self.rows())
@@ -342,9 +415,12 @@ impl Layout {
                         c,
                     },
                     Row::Ground { k, i, c } => Row::Ground { k: k + shift, i, c },
-                    Row::Separation { k, a, b } => Row::Separation { k: k + shift, a, b },
                     Row::Duration => Row::Duration,
                     Row::StepTie { k } => Row::StepTie { k: k + shift },
+                    Row::Clearance { g, r } => Row::Clearance {
+                        g: old_group(g)?,
+                        r,
+                    },
                 };
                 old.row_index(shifted)
             })

@@ -37,6 +37,7 @@
 //! implements the [`Nlp`] trait; [`ipopt`] is the only module with `unsafe`.
 #![deny(unsafe_code)]
 
+pub mod clearance;
 pub mod closed_loop;
 pub mod defects;
 pub mod guess;
@@ -53,12 +54,15 @@ pub mod transcription;
 pub mod tvlqr;
 pub mod verdict;
 
+pub use clearance::{Group, Pair};
 pub use closed_loop::{LoopProblem, LoopRun, LoopSettings, ReplanRecord, ReplanRule};
 pub use ipopt::{
     solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution, SolveStatus,
 };
 pub use nlp::Nlp;
-pub use optimize::{optimize, ImpactRecord, Outcome, Trajectory, WarmStart};
+pub use optimize::{
+    optimize, optimize_from, ImpactRecord, Outcome, Round, Start, Trajectory, WarmStart,
+};
 pub use problem::{
     BallGoal, CollocationSettings, ContactMode, Impact, ImpactGuess, SequenceGuess, StepMode, Task,
     TerminalMode, TrajoptError,

@@ -1,9 +1,13 @@
-//! Solving the collocation NLP for a fixed impact sequence.
+//! Solving the collocation NLP for a fixed impact sequence, from a
+//! physics-based guess, the sequencer's abstract solution or a warm start
+//! ([`Start`]), with the outer loop that adds clearance groups
+//! ([`crate::clearance`]) where the plan comes near what it must avoid.
 
-use crate::guess::initial_guess;
-use crate::ipopt::{solve, IpoptSettings, Solution};
+use crate::clearance::{self, Group, ACTIVATION_BAND, MAX_ROUNDS};
+use crate::guess::{initial_guess, sequence_guess};
+use crate::ipopt::{solve, IpoptSettings, Solution, SolveStatus};
 use crate::layout::Layout;
-use crate::problem::{CollocationSettings, Impact, Task, TrajoptError};
+use crate::problem::{CollocationSettings, Impact, SequenceGuess, Task, TrajoptError};
 use crate::transcription::Transcription;
 use serde::{Deserialize, Serialize};
 use sim::{BallState, QuadInput, QuadState};
@@ -20,7 +24,8 @@ pub struct ImpactRecord {
     /// Knot time, s.
     pub t: f64,
     /// Where the contact point lies along the quad's top face, in the
-    /// quad's body x, m (0 = the centre): `(p_b − p_q)·e_x` before the impact.
+    /// quad's body x, m (0 = the centre): the NLP's offset variable `σ`
+    /// (equal to `(p_b − p_q)·e_x` before the impact, by the guard).
     pub offset: f64,
     /// Quad state before the impact.
     pub quad_pre: QuadState,
@@ -50,12 +55,24 @@ pub struct Trajectory {
 /// The result of one optimization.
 #[derive(Debug, Clone)]
 pub struct Outcome {
-    /// IPOPT's result (status, iterations, multipliers, ...).
+    /// IPOPT's result of the last solve (status, multipliers, ...), with
+    /// `iterations` and `seconds` summed over every solve of the outer loop
+    /// (see [`Outcome::rounds`]).
     pub solution: Solution,
     /// The trajectory at IPOPT's final point (meaningful when solved).
     pub trajectory: Trajectory,
     /// A description of the worst violated constraint, if any violation.
     pub worst_constraint: Option<String>,
+    /// The clearance groups of the last solve, in its layout's order.
+    pub groups: Vec<Group>,
+    /// Every solve of the outer loop, in order.
+    pub rounds: Vec<Round>,
+    /// The worst clearance shortfall at the final point, if any: the row
+    /// (by bodies and knot, e.g. "clearance of ball 0 and quad 1 at knot
+    /// 37") and by how much it falls short, m. It covers the groups in the
+    /// problem (their rows) and the pairs outside it (their distance along
+    /// the plan); `None` when the plan is clean.
+    pub worst_clearance: Option<(String, f64)>,
 }
 
 impl Outcome {
@@ -63,6 +80,26 @@ impl Outcome {
     pub fn solved(&self) -> bool {
         self.solution.status.is_solved()
     }
+
+    /// Whether it converged and keeps every clearance.
+    pub fn clean(&self) -> bool {
+        self.solved() && self.worst_clearance.is_none()
+    }
+}
+
+/// One solve of the outer loop.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Round {
+    /// How IPOPT ended.
+    pub status: SolveStatus,
+    /// Its iterations.
+    pub iterations: usize,
+    /// Its wall-clock time, s.
+    pub seconds: f64,
+    /// Clearance groups in the problem it solved.
+    pub groups: usize,
+    /// Clearance rows in the problem it solved.
+    pub rows: usize,
 }
 
 /// A warm start: a previous primal–dual point of the same structure.
@@ -76,6 +113,23 @@ pub struct WarmStart {
     pub z_lower: Vec<f64>,
     /// Upper-bound multipliers.
     pub z_upper: Vec<f64>,
+    /// The clearance groups of that point's problem (its line variables
+    /// and rows are the last of `x` and `lambda`).
+    pub groups: Vec<Group>,
+}
+
+/// Where an optimization starts.
+#[derive(Debug, Clone, Copy)]
+pub enum Start<'a> {
+    /// The physics-based guess ([`crate::guess::initial_guess`]).
+    Physics,
+    /// The sequencer's abstract solution of the sequence
+    /// ([`crate::guess::sequence_guess`]): one [`crate::ImpactGuess`] per
+    /// impact, in the order of the `impacts` given.
+    Sequence(&'a SequenceGuess),
+    /// A previous primal–dual point of the same problem (re-planning);
+    /// the physics-based guess if its length does not fit.
+    Warm(&'a WarmStart),
 }
 
 /// Validates a task and impact sequence against the settings.
@@ -113,6 +167,16 @@ pub fn validate(
                 "indices in range and 1 ≤ knot ≤ N − 1",
             );
         }
+        if let Some(s) = imp.offset {
+            let w = task.model.quads[imp.quad].half_width;
+            if s.is_nan() || s.abs() > w {
+                return bad(
+                    format!("impacts[{m}].offset"),
+                    s.to_string(),
+                    "a point on the quad's top face, |offset| ≤ half_width",
+                );
+            }
+        }
         for (m2, other) in impacts.iter().enumerate().skip(m + 1) {
             if other.knot == imp.knot && (other.quad == imp.quad || other.ball == imp.ball) {
                 return bad(
@@ -136,32 +200,272 @@ pub fn optimize(
     ipopt: &IpoptSettings,
     warm: Option<&WarmStart>,
 ) -> Result<Outcome, TrajoptError> {
+    let start = warm.map_or(Start::Physics, Start::Warm);
+    optimize_from(task, impacts, settings, ipopt, start)
+}
+
+/// Optimizes a trajectory for a fixed impact sequence from `start`.
+///
+/// The outer loop of [`crate::clearance`]: the clearance groups of the
+/// pairs that come near at the starting point (within
+/// [`ACTIVATION_BAND`]) are in the first problem; after each solve, if a
+/// pair outside the problem comes closer than its margin and bound, the
+/// groups within the band are added and the problem is solved again from
+/// the solution (multipliers kept, the new rows' at 0), at most
+/// [`MAX_ROUNDS`] solves. A solve that does not converge ends the loop.
+///
+/// # Errors
+/// When the problem cannot be built (invalid settings, task, sequence or
+/// a sequence guess that does not match the sequence) or IPOPT cannot run.
+pub fn optimize_from(
+    task: &Task,
+    impacts: &[Impact],
+    settings: &CollocationSettings,
+    ipopt: &IpoptSettings,
+    start: Start<'_>,
+) -> Result<Outcome, TrajoptError> {
     validate(task, impacts, settings)?;
-    let layout = Layout::new(
+    let base = Layout::new(
         settings.knots,
         task.model.quads.len(),
         task.model.balls.len(),
         impacts,
     );
-    let guess = match warm {
-        Some(w) if w.x.len() == layout.len() => w.x.clone(),
-        _ => initial_guess(task, &layout, settings),
+    let candidates = clearance::candidates(task, &base.impacts, settings);
+    let (mut x, mut groups, mut duals) = match start {
+        Start::Physics => (initial_guess(task, &base, settings), Vec::new(), None),
+        Start::Sequence(guess) => {
+            validate_guess(impacts, guess)?;
+            // The layout sorts the impacts by knot (stably): the same order.
+            let mut order: Vec<usize> = (0..impacts.len()).collect();
+            order.sort_by_key(|&m| impacts[m].knot);
+            let guesses: Vec<_> = order.iter().map(|&m| guess.impacts[m]).collect();
+            let x = sequence_guess(task, &base, settings, &guesses, guess.final_time);
+            (x, Vec::new(), None)
+        }
+        Start::Warm(w) => match restrict(&base, w, &candidates, settings) {
+            Some((x, groups, duals)) => (x, groups, Some(duals)),
+            None => (initial_guess(task, &base, settings), Vec::new(), None),
+        },
     };
-    let mut nlp = Transcription::new(task, impacts, settings, guess);
-    if let Some(w) = warm {
-        nlp.set_warm_start(w.lambda.clone(), w.z_lower.clone(), w.z_upper.clone());
+    // The groups of the pairs near at the start.
+    let near = outside(task, settings, &base, &groups, &candidates, &x);
+    let seed: Vec<Group> = near
+        .iter()
+        .filter(|(_, slack)| *slack < ACTIVATION_BAND)
+        .map(|(g, _)| *g)
+        .collect();
+    add_groups(
+        task,
+        settings,
+        &base,
+        &mut groups,
+        &seed,
+        &mut x,
+        &mut duals,
+    );
+    let mut rounds = Vec::new();
+    loop {
+        let mut nlp = Transcription::with_groups(task, impacts, settings, &groups, x.clone());
+        if let Some((l, zl, zu)) = duals.take() {
+            nlp.set_warm_start(l, zl, zu);
+        }
+        let mut solution = solve(&mut nlp, ipopt)?;
+        let layout = nlp.layout.clone();
+        rounds.push(Round {
+            status: solution.status,
+            iterations: solution.iterations,
+            seconds: solution.seconds,
+            groups: groups.len(),
+            rows: layout.groups().iter().map(Group::rows).sum(),
+        });
+        let near = outside(task, settings, &base, &groups, &candidates, &solution.x);
+        let violated = near.iter().any(|(_, slack)| *slack < 0.0);
+        if !solution.status.is_solved() || !violated || rounds.len() >= MAX_ROUNDS {
+            solution.iterations = rounds.iter().map(|r| r.iterations).sum();
+            solution.seconds = rounds.iter().map(|r| r.seconds).sum();
+            let worst_clearance = worst_clearance(&nlp, &solution, &near);
+            let trajectory = extract(&layout, &solution.x);
+            let worst_constraint = solution
+                .worst_constraint
+                .filter(|_| solution.max_violation > 0.0)
+                .map(|row| nlp.describe_row(row));
+            return Ok(Outcome {
+                solution,
+                trajectory,
+                worst_constraint,
+                groups,
+                rounds,
+                worst_clearance,
+            });
+        }
+        let new: Vec<Group> = near
+            .iter()
+            .filter(|(_, slack)| *slack < ACTIVATION_BAND)
+            .map(|(g, _)| *g)
+            .collect();
+        x = solution.x;
+        duals = Some((solution.lambda, solution.z_lower, solution.z_upper));
+        add_groups(task, settings, &base, &mut groups, &new, &mut x, &mut duals);
     }
-    let solution = solve(&mut nlp, ipopt)?;
-    let trajectory = extract(&nlp.layout, &solution.x);
-    let worst_constraint = solution
-        .worst_constraint
-        .filter(|_| solution.max_violation > 0.0)
-        .map(|row| nlp.describe_row(row));
-    Ok(Outcome {
-        solution,
-        trajectory,
-        worst_constraint,
-    })
+}
+
+/// Multipliers of the constraints and of the lower and upper bounds.
+type Duals = (Vec<f64>, Vec<f64>, Vec<f64>);
+
+/// A warm start with only its groups that are candidates of this problem
+/// (a re-plan's first interval, say, may have lost its rows): the point and
+/// multipliers without the others' line variables and rows. `None` when
+/// the warm start does not fit the problem.
+fn restrict(
+    base: &Layout,
+    w: &WarmStart,
+    candidates: &[Group],
+    settings: &CollocationSettings,
+) -> Option<(Vec<f64>, Vec<Group>, Duals)> {
+    let tie = settings.steps == crate::problem::StepMode::PerSegment;
+    let old = base.clone().with_step_ties(tie).with_groups(&w.groups);
+    if w.x.len() != old.len()
+        || w.lambda.len() != old.rows()
+        || w.z_lower.len() != old.len()
+        || w.z_upper.len() != old.len()
+    {
+        return None;
+    }
+    let kept: Vec<usize> = (0..w.groups.len())
+        .filter(|&g| candidates.contains(&w.groups[g]))
+        .collect();
+    let groups: Vec<Group> = kept.iter().map(|&g| w.groups[g]).collect();
+    let new = base.clone().with_step_ties(tie).with_groups(&groups);
+    let (vars, rows) = (new.line(0), new.group_first_row(0));
+    let mut x = w.x[..vars].to_vec();
+    let mut z_lower = w.z_lower[..vars].to_vec();
+    let mut z_upper = w.z_upper[..vars].to_vec();
+    let mut lambda = w.lambda[..rows].to_vec();
+    for &g in &kept {
+        let lines = old.line(g)..old.line(g) + w.groups[g].lines();
+        x.extend_from_slice(&w.x[lines.clone()]);
+        z_lower.extend_from_slice(&w.z_lower[lines.clone()]);
+        z_upper.extend_from_slice(&w.z_upper[lines]);
+        let first = old.group_first_row(g);
+        lambda.extend_from_slice(&w.lambda[first..first + w.groups[g].rows()]);
+    }
+    Some((x, groups, (lambda, z_lower, z_upper)))
+}
+
+/// Checks a sequence guess against its sequence.
+fn validate_guess(impacts: &[Impact], guess: &SequenceGuess) -> Result<(), TrajoptError> {
+    let bad = |value: String, expected: &str| {
+        Err(TrajoptError::Invalid {
+            name: "sequence guess".into(),
+            value,
+            expected: expected.into(),
+        })
+    };
+    if guess.impacts.len() != impacts.len() {
+        return bad(
+            format!("{} impacts", guess.impacts.len()),
+            &format!("one per impact of the sequence ({})", impacts.len()),
+        );
+    }
+    let finite = guess.final_time.is_finite()
+        && guess.impacts.iter().all(|g| {
+            [g.t, g.pitch, g.offset].iter().all(|v| v.is_finite())
+                && [
+                    g.quad_position,
+                    g.quad_velocity,
+                    g.ball_position,
+                    g.ball_velocity_after,
+                ]
+                .iter()
+                .all(|v| v.iter().all(|c| c.is_finite()))
+        });
+    if !finite {
+        return bad("a value that is not finite".into(), "finite values");
+    }
+    Ok(())
+}
+
+/// Every candidate group not in `groups`, with its slack at `x` (the
+/// pair's distance along the plan minus its margin and bound).
+fn outside(
+    task: &Task,
+    settings: &CollocationSettings,
+    base: &Layout,
+    groups: &[Group],
+    candidates: &[Group],
+    x: &[f64],
+) -> Vec<(Group, f64)> {
+    candidates
+        .iter()
+        .filter(|g| !groups.contains(g))
+        .map(|g| {
+            let a = clearance::approach(task, &base.impacts, settings, base, x, g);
+            (*g, a.slack)
+        })
+        .collect()
+}
+
+/// Appends `new` to `groups`, their line variables to `x` (initialised from
+/// the pairs' closest approach) and zero multipliers to `duals`.
+fn add_groups(
+    task: &Task,
+    settings: &CollocationSettings,
+    base: &Layout,
+    groups: &mut Vec<Group>,
+    new: &[Group],
+    x: &mut Vec<f64>,
+    duals: &mut Option<Duals>,
+) {
+    if new.is_empty() {
+        return;
+    }
+    let before = groups.len();
+    groups.extend_from_slice(new);
+    let layout = base.clone().with_groups(groups);
+    x.resize(layout.len(), 0.0);
+    for g in before..groups.len() {
+        clearance::init_line(task, &base.impacts, settings, &layout, g, x);
+    }
+    if let Some((lambda, z_lower, z_upper)) = duals {
+        let rows: usize = new.iter().map(Group::rows).sum();
+        lambda.resize(lambda.len() + rows, 0.0);
+        z_lower.resize(layout.len(), 0.0);
+        z_upper.resize(layout.len(), 0.0);
+    }
+}
+
+/// Shortfalls below this (m) count as clean: IPOPT's feasibility is 1e-8
+/// at the default tolerances.
+const CLEAN: f64 = 1e-6;
+
+/// The worst clearance shortfall: the problem's clearance rows at the
+/// solution, and the pairs outside it.
+fn worst_clearance(
+    nlp: &Transcription<'_>,
+    solution: &Solution,
+    outside: &[(Group, f64)],
+) -> Option<(String, f64)> {
+    let l = &nlp.layout;
+    let mut worst: Option<(String, f64)> = None;
+    let mut consider = |what: &dyn Fn() -> String, short: f64| {
+        if short > CLEAN && worst.as_ref().is_none_or(|(_, w)| short > *w) {
+            worst = Some((what(), short));
+        }
+    };
+    for g in 0..l.groups().len() {
+        let first = l.group_first_row(g);
+        for r in 0..l.groups()[g].rows() {
+            if let Some(&v) = solution.constraints.get(first + r) {
+                let short = if v.is_nan() { f64::INFINITY } else { -v };
+                consider(&|| nlp.describe_row(first + r), short);
+            }
+        }
+    }
+    for (g, slack) in outside {
+        consider(&|| g.describe(), -slack);
+    }
+    worst
 }
 
 /// The trajectory stored in a decision vector.
@@ -198,7 +502,7 @@ pub fn extract(l: &Layout, x: &[f64]) -> Trajectory {
                 ball: imp.ball,
                 knot: imp.knot,
                 t: t[imp.knot],
-                offset: sim::geometry::face_offset(&quad_pre, &ball_pre),
+                offset: x[l.offset(m)],
                 quad_pre,
                 quad_post: q6(l.post(m)),
                 ball_pre,

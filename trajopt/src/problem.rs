@@ -151,8 +151,6 @@ pub struct CollocationSettings {
     pub approach_speed_min: f64,
     /// Clearance of every body above the ground at every knot, m (default 0.05).
     pub ground_clearance: f64,
-    /// Extra clearance between two quads' centres beyond their width and height, m (default 0.1).
-    pub quad_separation_margin: f64,
     /// Fraction of each ball's goal (and velocity) tolerance that plans keep
     /// clear of the box edge, in `[0, 1)` (default 0.25): the NLP's boxes
     /// are the task's shrunk by `1 − goal_margin`.
@@ -163,9 +161,11 @@ pub struct CollocationSettings {
     /// contact point stays, m (default 0.05).
     pub contact_margin: f64,
     /// Between its planned impacts, how far a ball stays from every quad and
-    /// every other ball, m (default 0.02; 0 = off, the seed paper's formulation).
+    /// every other ball, m (default 0.02; 0 = off, the seed paper's
+    /// formulation): rows of [`crate::clearance`].
     pub clearance: f64,
-    /// How far apart the planned quad rectangles stay, m (default 0.05; 0 = off).
+    /// How far apart the planned quad rectangles stay, m (default 0.05; 0 =
+    /// off): separating-line rows of [`crate::clearance`].
     pub quad_separation: f64,
     /// How the ball goals enter the problem (default: hard boxes).
     pub terminal: TerminalMode,
@@ -192,7 +192,6 @@ impl Default for CollocationSettings {
             h_max: 0.08,
             approach_speed_min: 0.2,
             ground_clearance: 0.05,
-            quad_separation_margin: 0.1,
             goal_margin: 0.25,
             contact: ContactMode::Free,
             contact_margin: 0.05,
@@ -263,13 +262,6 @@ impl CollocationSettings {
         }
         if !(self.ground_clearance >= 0.0 && self.ground_clearance.is_finite()) {
             return bad("ground_clearance", self.ground_clearance.to_string(), "≥ 0");
-        }
-        if !(self.quad_separation_margin >= 0.0 && self.quad_separation_margin.is_finite()) {
-            return bad(
-                "quad_separation_margin",
-                self.quad_separation_margin.to_string(),
-                "≥ 0",
-            );
         }
         for (name, v) in [
             ("contact_margin", self.contact_margin),

@@ -8,6 +8,7 @@
 //! `k_r + j` ([`Layout::shift_map`]), the first step spans from `t_r` to
 //! old knot `k_r + 1`, and knot 0 is the measured state.
 
+use crate::clearance::Group;
 use crate::layout::Layout;
 use crate::optimize::{Outcome, Trajectory, WarmStart};
 use crate::problem::{CollocationSettings, Impact, StepMode, Task};
@@ -41,6 +42,7 @@ impl ActivePlan {
                 lambda: outcome.solution.lambda.clone(),
                 z_lower: outcome.solution.z_lower.clone(),
                 z_upper: outcome.solution.z_upper.clone(),
+                groups: outcome.groups.clone(),
             },
             done: vec![false; sorted.len()],
             impacts: sorted,
@@ -133,8 +135,23 @@ pub fn shift(
     }
     let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
     let tie = settings.steps == StepMode::PerSegment;
-    let old = Layout::new(n, nq, nb, &plan.impacts).with_step_ties(tie);
-    let new = Layout::new(n_new, nq, nb, &shifted).with_step_ties(tie);
+    let old = Layout::new(n, nq, nb, &plan.impacts)
+        .with_step_ties(tie)
+        .with_groups(&plan.point.groups);
+    // The clearance groups of the intervals that remain, moved down by k_r.
+    let groups: Vec<Group> = plan
+        .point
+        .groups
+        .iter()
+        .filter(|g| g.interval >= k_r)
+        .map(|g| Group {
+            interval: g.interval - k_r,
+            ..*g
+        })
+        .collect();
+    let new = Layout::new(n_new, nq, nb, &shifted)
+        .with_step_ties(tie)
+        .with_groups(&groups);
     let (var_map, row_map) = new.shift_map(&old, k_r);
     let pick = |v: &[f64], map: &[Option<usize>]| -> Vec<f64> {
         map.iter()
@@ -158,6 +175,7 @@ pub fn shift(
         lambda: pick(&plan.point.lambda, &row_map),
         z_lower: pick(&plan.point.z_lower, &var_map),
         z_upper: pick(&plan.point.z_upper, &var_map),
+        groups,
     };
     Some(Shift {
         knot: k_r,

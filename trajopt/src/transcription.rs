@@ -3,23 +3,25 @@
 //! Constraints, in row order:
 //! 1. per interval `k`: each quad's Hermite–Simpson defect (6), each ball's (4);
 //! 2. per impact: the reset `x⁺ − Δ(x⁻) = 0` (10, [`sim::reset`]'s top-face map)
-//!    and the guards `s = 0`, `δ = 0`, `v_n ≤ −approach_speed_min` (3);
+//!    and the guards `s − σ = 0` (the contact at the offset variable `σ`),
+//!    `δ = 0`, `v_n ≤ −approach_speed_min` (3);
 //! 3. per knot `k ≥ 1` and quad: both lower corners above the ground (2);
-//! 4. per knot `k ≥ 1` and pair of quads: the elliptic separation
-//!    `((x_a − x_b)/A)² + ((y_a − y_b)/B)² ≥ 1`;
-//! 5. the duration window `duration_min ≤ Σ h_k ≤ duration_max`.
+//! 4. the duration window `duration_min ≤ Σ h_k ≤ duration_max`;
+//! 5. the step ties (per-segment steps);
+//! 6. per clearance group ([`crate::clearance`]): its separating-line rows `≥ 0`.
 //!
 //! Objective: the trapezoidal effort `Σ_k h_k (|u_k − u_hover|² + |u_{k+1} − u_hover|²) / 2`
 //! over intervals and quads (every knot's input counts), plus
 //! `w |p_N − goal|²` per ball in the quadratic terminal mode.
 
+use crate::clearance::{samples, Group, Sample};
 use crate::defects::{
     ball_defect, guards_hessian, guards_jacobian, quad_defect_hessian, quad_defect_jacobian,
     GUARDS, IMPACT_BLOCK, QUAD_BLOCK,
 };
 use crate::layout::{Layout, Row};
 use crate::nlp::Nlp;
-use crate::problem::{CollocationSettings, Impact, StepMode, Task, TerminalMode};
+use crate::problem::{CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode};
 use nalgebra::SVector;
 use sim::geometry::quad_lower_corners;
 use sim::reset::{quad_ball_face_reset_hessian, quad_ball_face_reset_jacobian};
@@ -47,9 +49,10 @@ impl HessianBuilder {
     }
 
     /// Indices of the lower triangle (local `a ≥ b`) of a dense block over `vars`.
-    fn block<const M: usize>(&mut self, vars: &[usize; M]) -> Vec<usize> {
-        let mut out = Vec::with_capacity(M * (M + 1) / 2);
-        for a in 0..M {
+    fn block(&mut self, vars: &[usize]) -> Vec<usize> {
+        let m = vars.len();
+        let mut out = Vec::with_capacity(m * (m + 1) / 2);
+        for a in 0..m {
             for b in 0..=a {
                 out.push(self.index(vars[a], vars[b]));
             }
@@ -84,28 +87,42 @@ pub struct Transcription<'a> {
     h_objective: Vec<(usize, usize, usize, [usize; 4])>,
     h_ball: Vec<[usize; 4]>,
     h_ground: Vec<usize>,
-    h_separation: Vec<Vec<usize>>,
     h_terminal: Vec<usize>,
-    separation_pairs: Vec<(usize, usize, usize, f64, f64)>,
+    /// The clearance groups' samples, in row order.
+    clearance: Vec<Sample>,
     row_impacts: usize,
     row_ground: usize,
-    row_separation: usize,
     row_duration: usize,
+    row_clearance: usize,
 }
 
 impl<'a> Transcription<'a> {
-    /// Builds the structure of the NLP for a task, an impact sequence and an initial guess.
+    /// Builds the structure of the NLP for a task, an impact sequence and an
+    /// initial guess, without clearance groups.
     pub fn new(
         task: &'a Task,
         impacts: &[Impact],
         settings: &CollocationSettings,
         guess: Vec<f64>,
     ) -> Self {
+        Self::with_groups(task, impacts, settings, &[], guess)
+    }
+
+    /// Builds the structure of the NLP with the rows of the given clearance
+    /// groups (the guess has their line variables, [`Layout::line`]).
+    pub fn with_groups(
+        task: &'a Task,
+        impacts: &[Impact],
+        settings: &CollocationSettings,
+        groups: &[Group],
+        guess: Vec<f64>,
+    ) -> Self {
         let n = settings.knots;
         let nq = task.model.quads.len();
         let nb = task.model.balls.len();
-        let layout =
-            Layout::new(n, nq, nb, impacts).with_step_ties(settings.steps == StepMode::PerSegment);
+        let layout = Layout::new(n, nq, nb, impacts)
+            .with_step_ties(settings.steps == StepMode::PerSegment)
+            .with_groups(groups);
         let nv = layout.len();
         let mut hb = HessianBuilder::default();
         let mut jr = Vec::new();
@@ -190,6 +207,11 @@ impl<'a> Transcription<'a> {
                     jr.push(row + 10 + r);
                     jc.push(v);
                 }
+                if r == 0 {
+                    // s − σ: the offset variable.
+                    jr.push(row + 10);
+                    jc.push(layout.offset(m));
+                }
             }
             h_impact.push(hb.block(&pre));
             impact_pre.push(pre);
@@ -213,47 +235,38 @@ impl<'a> Transcription<'a> {
             }
         }
 
-        // 4. Quad–quad separation.
-        let row_separation = row;
-        let mut separation_pairs = Vec::new();
-        let mut h_separation = Vec::new();
-        for k in 1..=n {
-            for a in 0..nq {
-                for b in a + 1..nq {
-                    let (pa, pb) = (&task.model.quads[a], &task.model.quads[b]);
-                    let ax = pa.half_width + pb.half_width + settings.quad_separation_margin;
-                    let ay = pa.half_height + pb.half_height + settings.quad_separation_margin;
-                    let vars = [
-                        layout.quad_x(k, a),
-                        layout.quad_x(k, a) + 1,
-                        layout.quad_x(k, b),
-                        layout.quad_x(k, b) + 1,
-                    ];
-                    for &v in &vars {
-                        jr.push(row);
-                        jc.push(v);
-                    }
-                    h_separation.push(hb.block(&vars));
-                    separation_pairs.push((k, a, b, ax, ay));
-                    row += 1;
-                }
-            }
-        }
-
-        // 5. Duration.
+        // 4. Duration.
         let row_duration = row;
         for k in 0..n {
             jr.push(row);
             jc.push(layout.step(k));
         }
         row += 1;
-        // 6. Step ties: h_k − h_{k+1} = 0.
+        // 5. Step ties: h_k − h_{k+1} = 0.
         for &k in layout.ties() {
             jr.push(row);
             jc.push(layout.step(k));
             jr.push(row);
             jc.push(layout.step(k + 1));
             row += 1;
+        }
+        // 6. Clearance groups.
+        let row_clearance = row;
+        let mut clearance = Vec::new();
+        for g in 0..layout.groups().len() {
+            for mut sample in samples(task, &layout.impacts, settings, &layout, g) {
+                debug_assert_eq!(sample.row, row, "clearance rows in layout order");
+                sample.jac = jr.len();
+                for r in 0..sample.rows() {
+                    for &v in &sample.vars {
+                        jr.push(row + r);
+                        jc.push(v);
+                    }
+                }
+                sample.hess = hb.block(&sample.vars);
+                row += sample.rows();
+                clearance.push(sample);
+            }
         }
         let n_cons = row;
         debug_assert_eq!(
@@ -316,13 +329,12 @@ impl<'a> Transcription<'a> {
             h_objective,
             h_ball,
             h_ground,
-            h_separation,
             h_terminal,
-            separation_pairs,
+            clearance,
             row_impacts,
             row_ground,
-            row_separation,
             row_duration,
+            row_clearance,
         };
         t.fill_bounds();
         t
@@ -412,6 +424,18 @@ impl<'a> Transcription<'a> {
             let p = l.post(m);
             self.lower[p + 2] = -q.pitch_max;
             self.upper[p + 2] = q.pitch_max;
+            // The contact offset: pinned, central, or anywhere on the face
+            // at least `contact_margin` inside its ends.
+            let (lo, hi) = match (imp.offset, self.settings.contact) {
+                (Some(s), _) => (s, s),
+                (None, ContactMode::Center) => (0.0, 0.0),
+                (None, ContactMode::Free) => {
+                    let s = (q.half_width - self.settings.contact_margin).max(0.0);
+                    (-s, s)
+                }
+            };
+            self.lower[l.offset(m)] = lo;
+            self.upper[l.offset(m)] = hi;
         }
         // Constraint bounds.
         for m in 0..l.impacts.len() {
@@ -419,16 +443,16 @@ impl<'a> Transcription<'a> {
             self.g_lower[r + 12] = -INF;
             self.g_upper[r + 12] = -self.settings.approach_speed_min;
         }
-        for r in self.row_ground..self.row_separation {
+        for r in self.row_ground..self.row_duration {
             self.g_lower[r] = w.ground + self.settings.ground_clearance;
-            self.g_upper[r] = INF;
-        }
-        for r in self.row_separation..self.row_duration {
-            self.g_lower[r] = 1.0;
             self.g_upper[r] = INF;
         }
         self.g_lower[self.row_duration] = task.duration_min;
         self.g_upper[self.row_duration] = task.duration_max;
+        for r in self.row_clearance..self.n_cons {
+            self.g_lower[r] = 0.0;
+            self.g_upper[r] = INF;
+        }
     }
 
     /// A sentence naming constraint row `row` (for failure reports).
@@ -445,7 +469,7 @@ impl<'a> Transcription<'a> {
                 let imp = l.impacts[m];
                 let what = match c {
                     0..=9 => format!("reset map (component {c})"),
-                    10 => "guard: tangential offset s = 0".to_string(),
+                    10 => "guard: contact at the offset, (p_b − p_q)·e_x = σ".to_string(),
                     11 => "guard: contact gap = 0".to_string(),
                     _ => "guard: approach speed".to_string(),
                 };
@@ -455,9 +479,9 @@ impl<'a> Transcription<'a> {
                 )
             }
             Row::Ground { k, i, .. } => format!("ground clearance of quad {i} at knot {k}"),
-            Row::Separation { k, a, b } => format!("separation of quads {a} and {b} at knot {k}"),
             Row::Duration => "duration window".to_string(),
             Row::StepTie { k } => format!("equal steps on intervals {k} and {}", k + 1),
+            Row::Clearance { g, r } => l.groups()[g].describe_row(r),
         }
     }
 
@@ -590,6 +614,7 @@ impl Nlp for Transcription<'_> {
             }
             let gd = crate::defects::guards_generic(q, b, &z);
             g[row + 10..row + 13].copy_from_slice(gd.as_slice());
+            g[row + 10] -= x[self.layout.offset(m)];
             row += 13;
         }
         for k in 1..=self.layout.knots {
@@ -601,14 +626,12 @@ impl Nlp for Transcription<'_> {
                 row += 2;
             }
         }
-        for &(k, a, b, ax, ay) in &self.separation_pairs {
-            let (xa, xb) = (self.layout.quad_x(k, a), self.layout.quad_x(k, b));
-            g[row] = ((x[xa] - x[xb]) / ax).powi(2) + ((x[xa + 1] - x[xb + 1]) / ay).powi(2);
-            row += 1;
-        }
         g[row] = (0..self.layout.knots).map(|k| x[self.layout.step(k)]).sum();
         for (p, &k) in self.layout.ties().iter().enumerate() {
             g[row + 1 + p] = x[self.layout.step(k)] - x[self.layout.step(k + 1)];
+        }
+        for sample in &self.clearance {
+            sample.values(x, g);
         }
     }
 
@@ -676,6 +699,10 @@ impl Nlp for Transcription<'_> {
                     values[e] = jg[(r, c)];
                     e += 1;
                 }
+                if r == 0 {
+                    values[e] = -1.0;
+                    e += 1;
+                }
             }
         }
         for k in 1..=self.layout.knots {
@@ -689,16 +716,6 @@ impl Nlp for Transcription<'_> {
                 e += 4;
             }
         }
-        for &(k, a, b, ax, ay) in &self.separation_pairs {
-            let (xa, xb) = (self.layout.quad_x(k, a), self.layout.quad_x(k, b));
-            let dx = 2.0 * (x[xa] - x[xb]) / (ax * ax);
-            let dy = 2.0 * (x[xa + 1] - x[xb + 1]) / (ay * ay);
-            values[e] = dx;
-            values[e + 1] = dy;
-            values[e + 2] = -dx;
-            values[e + 3] = -dy;
-            e += 4;
-        }
         for _ in 0..self.layout.knots {
             values[e] = 1.0;
             e += 1;
@@ -707,6 +724,11 @@ impl Nlp for Transcription<'_> {
             values[e] = 1.0;
             values[e + 1] = -1.0;
             e += 2;
+        }
+        for sample in &self.clearance {
+            debug_assert_eq!(sample.jac, e, "clearance entries in structure order");
+            sample.jacobian(x, values);
+            e += sample.rows() * sample.vars.len();
         }
     }
 
@@ -797,14 +819,9 @@ impl Nlp for Transcription<'_> {
                 row += 2;
             }
         }
-        for (p, &(_, _, _, ax, ay)) in self.separation_pairs.iter().enumerate() {
-            let (cx, cy) = (2.0 * lambda[row] / (ax * ax), 2.0 * lambda[row] / (ay * ay));
-            // Variables [xa, ya, xb, yb]: lower triangle of [[cx,0,-cx,0],[0,cy,0,-cy],[-cx,0,cx,0],[0,-cy,0,cy]].
-            let local = [cx, 0.0, cy, -cx, 0.0, cx, 0.0, -cy, 0.0, cy];
-            for (idx, v) in self.h_separation[p].iter().zip(local) {
-                values[*idx] += v;
-            }
-            row += 1;
+        debug_assert_eq!(row, self.row_duration);
+        for sample in &self.clearance {
+            sample.hessian(x, lambda, values);
         }
     }
 }

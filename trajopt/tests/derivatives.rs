@@ -9,6 +9,7 @@ mod common;
 use nalgebra::{SMatrix, SVector};
 use proptest::prelude::*;
 use sim::{QuadParams, World};
+use trajopt::clearance::{self, Group};
 use trajopt::defects::{
     quad_defect_generic, quad_defect_hessian, quad_defect_hessian_dual, quad_defect_jacobian,
     quad_defect_jacobian_dual, QUAD_BLOCK,
@@ -220,14 +221,32 @@ fn lagrangian_gradient(
 /// perturbed guess against central differences, entry by entry over the
 /// dense matrices (so entries missing from the sparsity patterns fail too).
 fn check_nlp(task: &Task, impacts: &[Impact], settings: &CollocationSettings, seed: u64) {
-    let layout = Layout::new(
+    check_nlp_with(task, impacts, settings, &[], seed);
+}
+
+/// [`check_nlp`] with the rows of clearance groups (their lines set from
+/// the guess).
+fn check_nlp_with(
+    task: &Task,
+    impacts: &[Impact],
+    settings: &CollocationSettings,
+    groups: &[Group],
+    seed: u64,
+) {
+    let base = Layout::new(
         settings.knots,
         task.model.quads.len(),
         task.model.balls.len(),
         impacts,
     );
-    let guess = initial_guess(task, &layout, settings);
-    let mut nlp = Transcription::new(task, impacts, settings, guess.clone());
+    let mut guess = initial_guess(task, &base, settings);
+    let layout = base.clone().with_groups(groups);
+    guess.resize(layout.len(), 0.0);
+    for g in 0..groups.len() {
+        clearance::init_line(task, &base.impacts, settings, &layout, g, &mut guess);
+    }
+    let mut nlp = Transcription::with_groups(task, impacts, settings, groups, guess.clone());
+    assert_eq!(nlp.num_variables(), layout.len());
     let n = nlp.num_variables();
     let m = nlp.num_constraints();
     let mut rng = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
@@ -378,14 +397,41 @@ fn whole_nlp_two_by_two_matches_central_differences() {
     );
 }
 
+/// Every kind of clearance row (quad–ball, ball–ball, quad–quad, at knots
+/// and midpoints, with margins full and relaxed next to impacts) and the
+/// free contact offsets: Jacobian and Hessian against central differences.
+#[test]
+fn clearance_rows_match_central_differences() {
+    let (task, _) = common::two_by_two(0.05);
+    let impacts = common::impacts(&[(0, 0, 2), (1, 1, 3), (0, 0, 6), (1, 1, 7)]);
+    let settings = small(TerminalMode::Box);
+    let groups = clearance::candidates(&task, &impacts, &settings);
+    for kind in ["quad-ball", "ball-ball", "quad-quad"] {
+        let n = groups
+            .iter()
+            .filter(|g| match g.pair {
+                trajopt::Pair::QuadBall { .. } => kind == "quad-ball",
+                trajopt::Pair::BallBall { .. } => kind == "ball-ball",
+                trajopt::Pair::QuadQuad { .. } => kind == "quad-quad",
+            })
+            .count();
+        assert!(n > 0, "{kind} rows are checked");
+    }
+    for seed in 1..=3 {
+        check_nlp_with(&task, &impacts, &settings, &groups, seed);
+    }
+}
+
 #[test]
 fn callbacks_do_not_allocate() {
     let (task, _) = common::two_by_two(0.05);
     let impacts = common::impacts(&[(0, 0, 2), (1, 1, 3), (0, 0, 5), (1, 1, 6)]);
     let settings = small(TerminalMode::Quadratic { weight: 30.0 });
     let layout = Layout::new(settings.knots, 2, 2, &impacts);
-    let guess = initial_guess(&task, &layout, &settings);
-    let mut nlp = Transcription::new(&task, &impacts, &settings, guess.clone());
+    let groups = clearance::candidates(&task, &layout.impacts, &settings);
+    let mut guess = initial_guess(&task, &layout, &settings);
+    guess.resize(layout.clone().with_groups(&groups).len(), 0.1);
+    let mut nlp = Transcription::with_groups(&task, &impacts, &settings, &groups, guess.clone());
     let (n, m) = (nlp.num_variables(), nlp.num_constraints());
     let mut grad = vec![0.0; n];
     let mut g = vec![0.0; m];
@@ -432,6 +478,13 @@ fn constraint_row_layout_round_trips_and_matches_the_transcription() {
             );
         }
         assert_eq!(layout.row(layout.rows() - 1), Row::Duration);
+        // With clearance groups (rows after the duration), likewise.
+        let groups = trajopt::clearance::candidates(&task, &layout.impacts, &settings);
+        let with = layout.clone().with_groups(&groups);
+        for r in 0..with.rows() {
+            assert_eq!(with.row_index(with.row(r)), Some(r), "row {r}");
+        }
+        assert!(matches!(with.row(with.rows() - 1), Row::Clearance { .. }));
         // Shifting by 0 maps every variable and row onto itself.
         let (vars, rows) = layout.shift_map(&layout, 0);
         assert!(vars.iter().enumerate().all(|(i, v)| *v == Some(i)));

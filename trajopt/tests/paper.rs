@@ -9,6 +9,15 @@ use trajopt::{optimize, CollocationSettings, IpoptSettings, SolveStatus, Task, T
 
 const G: f64 = 9.81;
 
+/// The paper scenarios' settings: the defaults with central impacts
+/// (`contact = "center"`).
+fn paper() -> CollocationSettings {
+    CollocationSettings {
+        contact: trajopt::ContactMode::Center,
+        ..CollocationSettings::default()
+    }
+}
+
 /// Quad dynamics from physics.md, written again on purpose.
 fn f(x: &[f64; 6], u: [f64; 2], m: f64, i: f64, r: f64) -> [f64; 6] {
     let s = u[0] + u[1];
@@ -163,12 +172,12 @@ fn solve_default_steps(
     impacts: &[trajopt::Impact],
     ipopt: &IpoptSettings,
 ) -> trajopt::Outcome {
-    optimize(task, impacts, &CollocationSettings::default(), ipopt, None).expect("runs")
+    optimize(task, impacts, &paper(), ipopt, None).expect("runs")
 }
 
 fn check(name: &str, task: &Task, impacts: &[trajopt::Impact]) {
     let ipopt = IpoptSettings::default();
-    let out = optimize(task, impacts, &CollocationSettings::default(), &ipopt, None).expect("runs");
+    let out = optimize(task, impacts, &paper(), &ipopt, None).expect("runs");
     let s = &out.solution;
     println!(
         "{name}: {:?} ({}) {} iterations, {:.3} s, objective {:.4}, violation {:.2e} at {:?}",
@@ -233,10 +242,7 @@ fn per_segment_steps_study() {
             trajopt::StepMode::PerInterval,
             trajopt::StepMode::PerSegment,
         ] {
-            let settings = CollocationSettings {
-                steps,
-                ..CollocationSettings::default()
-            };
+            let settings = CollocationSettings { steps, ..paper() };
             let out = optimize(&task, &impacts, &settings, &IpoptSettings::default(), None)
                 .expect("runs");
             let s = &out.solution;
@@ -260,7 +266,7 @@ fn staged_solve_study() {
     ] {
         let seg = CollocationSettings {
             steps: trajopt::StepMode::PerSegment,
-            ..CollocationSettings::default()
+            ..paper()
         };
         let a = optimize(&task, &impacts, &seg, &IpoptSettings::default(), None).expect("runs");
         for (label, warm_duals, mu) in [
@@ -273,7 +279,7 @@ fn staged_solve_study() {
             let keep = trajopt::transcription::Transcription::new(
                 &task,
                 &impacts,
-                &CollocationSettings::default(),
+                &paper(),
                 a.solution.x.clone(),
             );
             let rows = trajopt::Nlp::num_constraints(&keep);
@@ -294,6 +300,7 @@ fn staged_solve_study() {
                 } else {
                     vec![]
                 },
+                groups: a.groups.clone(),
             };
             let ipopt = IpoptSettings {
                 ipopt_options: vec![
@@ -301,14 +308,7 @@ fn staged_solve_study() {
                 ],
                 ..IpoptSettings::default()
             };
-            let b = optimize(
-                &task,
-                &impacts,
-                &CollocationSettings::default(),
-                &ipopt,
-                Some(&warm),
-            )
-            .expect("runs");
+            let b = optimize(&task, &impacts, &paper(), &ipopt, Some(&warm)).expect("runs");
             println!(
                 "{name} {label}: seg {} it {:.3} s + full {:?} {} it {:.3} s obj {:.4}",
                 a.solution.iterations,
@@ -327,7 +327,7 @@ fn per_segment_steps_solve_recheck_and_tie_the_steps() {
     let (task, impacts) = common::two_by_two(0.05);
     let settings = CollocationSettings {
         steps: trajopt::StepMode::PerSegment,
-        ..CollocationSettings::default()
+        ..paper()
     };
     let out = optimize(&task, &impacts, &settings, &IpoptSettings::default(), None).expect("runs");
     assert_eq!(out.solution.status, SolveStatus::Solved);
