@@ -118,11 +118,22 @@ pub fn nlp_failure(out: &Outcome) -> String {
         format!("; the objective is not finite ({})", s.objective)
     };
     format!(
-        "the trajectory optimization did not converge: IPOPT status {} ({}) after {} iterations{worst}{objective}",
+        "the trajectory optimization did not converge: IPOPT status {} ({}) after {} iterations{worst}{}{objective}",
         s.status.as_str(),
         s.status_name,
-        s.iterations
+        s.iterations,
+        clearance_failure(out)
     )
+}
+
+/// `"; worst clearance: … short by … m"` when the plan does not keep every
+/// clearance (empty when it does).
+fn clearance_failure(out: &Outcome) -> String {
+    out.worst_clearance
+        .as_ref()
+        .map_or(String::new(), |(row, short)| {
+            format!("; worst clearance: {row}, short by {short:.3} m")
+        })
 }
 
 /// The document of a fixed sequence's optimization (no closed loop:
@@ -196,7 +207,11 @@ pub fn run_fixed(
     };
     let run = trajopt::closed_loop::run(problem, sequence, &outcome)?;
     doc.achieved = Some(run.verdict.achieved);
-    doc.failure = run.verdict.failure.clone();
+    doc.failure = run
+        .verdict
+        .failure
+        .clone()
+        .map(|f| f + &clearance_failure(&outcome));
     doc.candidates[0].achieved = Some(run.verdict.achieved);
     doc.candidates[0].failure = run.verdict.failure.clone();
     doc.simulation = Some(SimulationDoc::of_loop(&run));

@@ -95,7 +95,7 @@ use sim::{BallState, QuadParams, QuadState};
 
 /// How close (m) a pair may come to its margin plus bound before its group
 /// is added (see the module documentation).
-pub const ACTIVATION_BAND: f64 = 0.05;
+pub const ACTIVATION_BAND: f64 = 0.1;
 
 /// Most solves of one optimization (the first and the re-solves after
 /// adding groups).

@@ -248,13 +248,9 @@ pub fn optimize_from(
             None => (initial_guess(task, &base, settings), Vec::new(), None),
         },
     };
-    // The groups of the pairs near at the start.
+    // The pairs in conflict at the start: their groups within the band.
     let near = outside(task, settings, &base, &groups, &candidates, &x);
-    let seed: Vec<Group> = near
-        .iter()
-        .filter(|(_, slack)| *slack < ACTIVATION_BAND)
-        .map(|(g, _)| *g)
-        .collect();
+    let seed = conflicts(&near);
     add_groups(
         task,
         settings,
@@ -264,7 +260,7 @@ pub fn optimize_from(
         &mut x,
         &mut duals,
     );
-    let mut rounds = Vec::new();
+    let mut rounds: Vec<Round> = Vec::new();
     loop {
         let mut nlp = Transcription::with_groups(task, impacts, settings, &groups, x.clone());
         if let Some((l, zl, zu)) = duals.take() {
@@ -308,6 +304,20 @@ pub fn optimize_from(
         duals = Some((solution.lambda, solution.z_lower, solution.z_upper));
         add_groups(task, settings, &base, &mut groups, &new, &mut x, &mut duals);
     }
+}
+
+/// The groups within [`ACTIVATION_BAND`] of the pairs that have a violated
+/// group (negative slack) among `near`.
+fn conflicts(near: &[(Group, f64)]) -> Vec<Group> {
+    let pairs: Vec<_> = near
+        .iter()
+        .filter(|(_, slack)| *slack < 0.0)
+        .map(|(g, _)| g.pair)
+        .collect();
+    near.iter()
+        .filter(|(g, slack)| *slack < ACTIVATION_BAND && pairs.contains(&g.pair))
+        .map(|(g, _)| *g)
+        .collect()
 }
 
 /// Multipliers of the constraints and of the lower and upper bounds.

@@ -1,0 +1,502 @@
+//! Clearance and off-centre impacts, end to end: plans that collide in
+//! closed loop without the clearance rows are clean with them (ball–ball,
+//! quad–ball, quad–quad); the NLP's off-centre impacts are the simulator's
+//! resets; the paper tasks are unchanged when no pair comes near; the
+//! sequencer's guess is a valid start. These run the optimizer: use
+//! `--release`.
+
+mod common;
+
+use nalgebra::{Vector2, Vector4, Vector6};
+use sim::hybrid::{Body, EventKind};
+use sim::{BallParams, Model, QuadParams, SceneState, World};
+use trajopt::closed_loop::run;
+use trajopt::{
+    optimize, BallGoal, CollocationSettings, ContactMode, Impact, IpoptSettings, LoopProblem,
+    LoopRun, LoopSettings, Outcome, Task,
+};
+
+fn hover(x: f64, y: f64) -> Vector6<f64> {
+    Vector6::new(x, y, 0.0, 0.0, 0.0, 0.0)
+}
+
+fn goal(x: f64, y: f64, tol: f64) -> BallGoal {
+    BallGoal {
+        position: Vector2::new(x, y),
+        tolerance: tol,
+        velocity: None,
+        velocity_tolerance: 0.5,
+    }
+}
+
+fn task(
+    quads: Vec<(Vector6<f64>, Option<Vector6<f64>>)>,
+    balls: Vec<(Vector4<f64>, BallGoal)>,
+    t: f64,
+) -> Task {
+    Task {
+        model: Model {
+            world: World::default(),
+            quads: vec![QuadParams::default(); quads.len()],
+            balls: vec![BallParams::default(); balls.len()],
+        },
+        start: SceneState {
+            quads: quads.iter().map(|q| q.0).collect(),
+            balls: balls.iter().map(|b| b.0).collect(),
+        },
+        quad_goals: quads.iter().map(|q| q.1).collect(),
+        ball_goals: balls.iter().map(|b| b.1.clone()).collect(),
+        duration_min: 0.0,
+        duration_max: t,
+    }
+}
+
+/// Two balls swapped between two quads by simultaneous lobs: mirror
+/// images of each other, they cross mid-air at the same time.
+fn ball_swap() -> (Task, Vec<Impact>) {
+    let t = task(
+        vec![
+            (hover(-0.6, 0.4), Some(hover(-0.6, 0.4))),
+            (hover(0.6, 0.4), Some(hover(0.6, 0.4))),
+        ],
+        vec![
+            (Vector4::new(-0.6, 1.0, 0.0, 0.0), goal(0.6, 1.0, 0.05)),
+            (Vector4::new(0.6, 1.0, 0.0, 0.0), goal(-0.6, 1.0, 0.05)),
+        ],
+        2.0,
+    );
+    (t, common::impacts(&[(0, 0, 8), (1, 1, 12)]))
+}
+
+/// One quad lobs its ball across a second quad hovering in the way.
+fn lob_over_a_quad(y1: f64) -> (Task, Vec<Impact>) {
+    let t = task(
+        vec![
+            (hover(-1.0, 0.4), Some(hover(-1.0, 0.4))),
+            (hover(0.0, y1), Some(hover(0.0, y1))),
+        ],
+        vec![(Vector4::new(-1.0, 1.0, 0.0, 0.0), goal(1.0, 1.0, 0.05))],
+        2.0,
+    );
+    (t, common::impacts(&[(0, 0, 8)]))
+}
+
+/// Two quads swap sides at one height while a ball is lobbed far away.
+fn quad_swap() -> (Task, Vec<Impact>) {
+    let t = task(
+        vec![
+            (hover(-0.5, 1.0), Some(hover(0.5, 1.0))),
+            (hover(0.5, 1.0), Some(hover(-0.5, 1.0))),
+            (hover(2.5, 0.4), Some(hover(2.5, 0.4))),
+        ],
+        vec![(Vector4::new(2.5, 1.0, 0.0, 0.0), goal(2.5, 1.0, 0.05))],
+        2.0,
+    );
+    (t, common::impacts(&[(2, 0, 8)]))
+}
+
+fn settings(on: bool) -> CollocationSettings {
+    let base = CollocationSettings {
+        knots: 40,
+        contact: ContactMode::Center,
+        ..CollocationSettings::default()
+    };
+    if on {
+        base
+    } else {
+        CollocationSettings {
+            clearance: 0.0,
+            quad_separation: 0.0,
+            ..base
+        }
+    }
+}
+
+fn solve(task: &Task, impacts: &[Impact], s: &CollocationSettings) -> Outcome {
+    let out = optimize(task, impacts, s, &IpoptSettings::default(), None).expect("runs");
+    println!(
+        "  nlp {:?}: {} iterations in {} solves, {:.3} s, objective {:.4}, {} groups ({} rows), worst clearance {:?}",
+        out.solution.status,
+        out.solution.iterations,
+        out.rounds.len(),
+        out.solution.seconds,
+        out.solution.objective,
+        out.groups.len(),
+        out.rounds.last().map_or(0, |r| r.rows),
+        out.worst_clearance
+    );
+    let mut from = 0;
+    for r in &out.rounds {
+        println!("    round {r:?}");
+        println!(
+            "      + {:?}",
+            out.groups[from..r.groups]
+                .iter()
+                .map(|g| (g.pair.describe(), g.interval))
+                .collect::<Vec<_>>()
+        );
+        from = r.groups;
+    }
+    out
+}
+
+fn closed_loop(
+    task: &Task,
+    impacts: &[Impact],
+    s: &CollocationSettings,
+    first: &Outcome,
+) -> LoopRun {
+    let problem = LoopProblem {
+        task,
+        collocation: s,
+        ipopt: &IpoptSettings::default(),
+        settings: &LoopSettings::default(),
+    };
+    let r = run(problem, impacts, first).expect("runs");
+    for e in &r.log.events {
+        println!("  event {:?} {:?} at {:.3}", e.kind, e.bodies, e.t);
+    }
+    println!("  verdict {:?} {:?}", r.verdict.achieved, r.verdict.failure);
+    r
+}
+
+/// Unplanned events: ball–ball, quad–quad, ground, and quad–ball impacts
+/// beyond the planned ones (by pair).
+fn unplanned(r: &LoopRun, impacts: &[Impact]) -> Vec<String> {
+    let mut left: Vec<(usize, usize)> = impacts.iter().map(|m| (m.quad, m.ball)).collect();
+    let mut out = Vec::new();
+    for e in &r.log.events {
+        match (e.kind, &e.bodies[..]) {
+            (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => {
+                match left.iter().position(|p| *p == (*i, *j)) {
+                    Some(p) => {
+                        left.remove(p);
+                    }
+                    None => out.push(format!("unplanned quad {i} – ball {j} at {:.3}", e.t)),
+                }
+            }
+            (kind, bodies) => out.push(format!("{kind:?} {bodies:?} at {:.3}", e.t)),
+        }
+    }
+    out
+}
+
+/// Solves, runs the closed loop, and returns the unplanned events.
+fn plan_and_fly(t: &Task, imp: &[Impact], on: bool) -> (Outcome, Vec<String>) {
+    let s = settings(on);
+    let out = solve(t, imp, &s);
+    assert!(out.solved(), "{:?}", out.solution.status_name);
+    let r = closed_loop(t, imp, &s, &out);
+    let bad = unplanned(&r, imp);
+    if on {
+        assert!(out.clean(), "{:?}", out.worst_clearance);
+        assert!(bad.is_empty(), "{bad:?}");
+        assert!(r.verdict.achieved, "{:?}", r.verdict.failure);
+    }
+    (out, bad)
+}
+
+/// Two balls swapped between two quads: without clearance their flights
+/// cross at one time and they collide; with it, no contact but the planned.
+#[test]
+fn ball_swap_collides_without_clearance_and_is_clean_with_it() {
+    let (t, imp) = ball_swap();
+    let (_, bad) = plan_and_fly(&t, &imp, false);
+    assert!(bad.iter().any(|e| e.starts_with("BallBall")), "{bad:?}");
+    let (out, _) = plan_and_fly(&t, &imp, true);
+    assert!(out
+        .groups
+        .iter()
+        .any(|g| matches!(g.pair, trajopt::Pair::BallBall { .. })));
+}
+
+/// A lob across a hovering quad: without clearance the quad hits the ball;
+/// with it, only the planned impact happens.
+#[test]
+fn lob_through_a_quad_hits_it_without_clearance_and_is_clean_with_it() {
+    let (t, imp) = lob_over_a_quad(1.3);
+    let (_, bad) = plan_and_fly(&t, &imp, false);
+    assert!(
+        bad.iter().any(|e| e.starts_with("unplanned quad 1")),
+        "{bad:?}"
+    );
+    plan_and_fly(&t, &imp, true);
+}
+
+/// Two quads swapping sides at one height touch without separation; with
+/// it they pass apart.
+#[test]
+fn quad_swap_touches_without_separation_and_is_clean_with_it() {
+    let (t, imp) = quad_swap();
+    let (_, bad) = plan_and_fly(&t, &imp, false);
+    assert!(bad.iter().any(|e| e.starts_with("QuadQuad")), "{bad:?}");
+    let (out, _) = plan_and_fly(&t, &imp, true);
+    assert!(out
+        .groups
+        .iter()
+        .any(|g| matches!(g.pair, trajopt::Pair::QuadQuad { .. })));
+}
+
+/// When a fixed sequence cannot be made clean (both balls lobbed at one
+/// knot to each other's place: their relative motion is one straight line
+/// through the other ball), the outcome says so by bodies and knot.
+#[test]
+fn an_unclean_sequence_reports_its_worst_clearance_row() {
+    let (t, _) = ball_swap();
+    let imp = common::impacts(&[(0, 0, 8), (1, 1, 8)]);
+    let ipopt = IpoptSettings {
+        ipopt_max_iter: 300,
+        ..IpoptSettings::default()
+    };
+    let out = optimize(&t, &imp, &settings(true), &ipopt, None).expect("runs");
+    assert!(!out.clean());
+    let (row, short) = out.worst_clearance.clone().expect("a clearance shortfall");
+    println!("{:?}: {row} short by {short:.4} m", out.solution.status);
+    assert!(
+        row.starts_with("clearance of balls 0 and 1 at knot "),
+        "{row}"
+    );
+    assert!(short > 0.01, "{short}");
+}
+
+/// Off-centre impacts (two pinned, one free) are the simulator's resets:
+/// the post-impact states the NLP returns are `sim::reset::quad_ball_reset`
+/// of its pre-impact states at the contact `sim::geometry::quad_ball`
+/// finds there, to 1e-9; the offsets are the NLP's, the spin changes.
+#[test]
+fn off_centre_impacts_are_the_simulators_resets() {
+    let (task, mut impacts) = common::single_ball(0.05);
+    impacts[0].offset = Some(0.12);
+    impacts[1].offset = Some(-0.1);
+    let s = CollocationSettings {
+        contact: ContactMode::Free,
+        ..CollocationSettings::default()
+    };
+    let out = optimize(&task, &impacts, &s, &IpoptSettings::default(), None).expect("runs");
+    assert!(out.clean(), "{:?}", out.solution.status_name);
+    let (q, b) = (&task.model.quads[0], &task.model.balls[0]);
+    let bound = q.half_width - s.contact_margin;
+    for (m, rec) in out.trajectory.impacts.iter().enumerate() {
+        let c = sim::geometry::quad_ball(q, &rec.quad_pre, b, &rec.ball_pre);
+        assert!(
+            c.distance.abs() < 1e-9,
+            "impact {m}: distance {}",
+            c.distance
+        );
+        let (qp, bp) =
+            sim::reset::quad_ball_reset(q, b, &rec.quad_pre, &rec.ball_pre, &c.normal, &c.point);
+        let (eq, eb) = ((qp - rec.quad_post).amax(), (bp - rec.ball_post).amax());
+        println!(
+            "impact {m}: offset {:.4}, spin {:.3} -> {:.3}, reset error {eq:.1e} {eb:.1e}",
+            rec.offset, rec.quad_pre[5], rec.quad_post[5]
+        );
+        assert!(eq < 1e-9 && eb < 1e-9, "impact {m}: {eq:.2e} {eb:.2e}");
+        let along = sim::geometry::face_offset(&rec.quad_pre, &rec.ball_pre);
+        assert!((rec.offset - along).abs() < 1e-9);
+        assert!(rec.offset.abs() <= bound + 1e-9);
+        if let Some(pinned) = impacts[m].offset {
+            assert!((rec.offset - pinned).abs() < 1e-12);
+            assert!(
+                (rec.quad_post[5] - rec.quad_pre[5]).abs() > 0.1,
+                "an off-centre impact spins the quad"
+            );
+        }
+    }
+    // The closed loop flies it: the impacts happen, the ball reaches its goal.
+    let loop_settings = CollocationSettings { ..s };
+    let r = closed_loop(&task, &impacts, &loop_settings, &out);
+    assert!(unplanned(&r, &impacts).is_empty());
+    assert!(r.verdict.achieved, "{:?}", r.verdict.failure);
+}
+
+/// The paper tasks: with the default clearance and separation their plans
+/// are those without (no pair comes near enough for a row to be active):
+/// the same objective and trajectory.
+#[test]
+fn paper_plans_are_unchanged_by_inactive_clearance() {
+    for (name, (t, imp)) in [
+        ("paper-single-ball", common::single_ball(0.05)),
+        ("paper-two-by-two", common::two_by_two(0.05)),
+    ] {
+        let s = |on: bool| CollocationSettings {
+            knots: 80,
+            ..settings(on)
+        };
+        println!("{name}:");
+        let (off, on) = (solve(&t, &imp, &s(false)), solve(&t, &imp, &s(true)));
+        assert!(off.solved() && on.clean());
+        let rel = (on.solution.objective - off.solution.objective).abs() / off.solution.objective;
+        assert!(rel < 1e-9, "{name}: objectives differ by {rel:.2e}");
+        let (a, b) = (&on.trajectory, &off.trajectory);
+        let worst = a
+            .quads
+            .iter()
+            .flatten()
+            .zip(b.quads.iter().flatten())
+            .map(|(x, y)| (x - y).amax())
+            .chain(
+                a.balls
+                    .iter()
+                    .flatten()
+                    .zip(b.balls.iter().flatten())
+                    .map(|(x, y)| (x - y).amax()),
+            )
+            .chain(a.t.iter().zip(&b.t).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max);
+        println!("  trajectories differ by {worst:.2e}");
+        assert!(worst < 1e-5, "{name}: trajectories differ by {worst}");
+        // No clearance row binds: their multipliers vanish.
+        let l = trajopt::layout::Layout::new(80, t.model.quads.len(), t.model.balls.len(), &imp)
+            .with_groups(&on.groups);
+        let first = l.group_first_row(0);
+        let worst_multiplier = on.solution.lambda[first..]
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        println!(
+            "  {} groups, largest multiplier {worst_multiplier:.1e}",
+            on.groups.len()
+        );
+        assert!(worst_multiplier < 1e-6);
+    }
+}
+
+/// The sequencer's abstract solution as the start: built from a solved
+/// plan, it puts the impact knots at the impact times and the balls on
+/// exact flights, and the NLP converges from it to the same plan in fewer
+/// iterations than from the physics guess.
+#[test]
+fn the_sequence_guess_is_a_good_start() {
+    let (task, impacts) = common::single_ball(0.05);
+    let s = settings(true);
+    let s = CollocationSettings { knots: 80, ..s };
+    let cold = solve(&task, &impacts, &s);
+    let tr = &cold.trajectory;
+    let guess = trajopt::SequenceGuess {
+        final_time: *tr.t.last().expect("knots"),
+        impacts: tr
+            .impacts
+            .iter()
+            .map(|m| trajopt::ImpactGuess {
+                t: m.t,
+                quad_position: Vector2::new(m.quad_pre[0], m.quad_pre[1]),
+                quad_velocity: Vector2::new(m.quad_pre[3], m.quad_pre[4]),
+                pitch: m.quad_pre[2],
+                offset: m.offset,
+                ball_position: Vector2::new(m.ball_pre[0], m.ball_pre[1]),
+                ball_velocity_after: Vector2::new(m.ball_post[2], m.ball_post[3]),
+            })
+            .collect(),
+    };
+    let layout = trajopt::layout::Layout::new(80, 1, 1, &impacts);
+    let order: Vec<_> = guess.impacts.clone();
+    let x = trajopt::guess::sequence_guess(&task, &layout, &s, &order, guess.final_time);
+    let mut t = 0.0;
+    for k in 0..80 {
+        if let Some(m) = tr.impacts.iter().find(|m| m.knot == k) {
+            assert!((t - m.t).abs() < 1e-9, "knot {k} at {t}, impact at {}", m.t);
+            let b = layout.ball_x(k, 0);
+            assert!((x[b] - m.ball_pre[0]).abs() < 1e-6 && (x[b + 1] - m.ball_pre[1]).abs() < 1e-6);
+        }
+        t += x[layout.step(k)];
+    }
+    let warm = trajopt::optimize_from(
+        &task,
+        &impacts,
+        &s,
+        &IpoptSettings::default(),
+        trajopt::Start::Sequence(&guess),
+    )
+    .expect("runs");
+    println!(
+        "from the physics guess {} iterations, from the sequence guess {}",
+        cold.solution.iterations, warm.solution.iterations
+    );
+    assert!(warm.clean());
+    assert!(warm.solution.iterations < cold.solution.iterations);
+    assert!(
+        (warm.solution.objective - cold.solution.objective).abs() < 1e-6 * cold.solution.objective
+    );
+    // A guess that does not match the sequence is refused.
+    let short = trajopt::SequenceGuess {
+        impacts: guess.impacts[..2].to_vec(),
+        ..guess.clone()
+    };
+    assert!(trajopt::optimize_from(
+        &task,
+        &impacts,
+        &s,
+        &IpoptSettings::default(),
+        trajopt::Start::Sequence(&short)
+    )
+    .is_err());
+}
+
+#[test]
+#[ignore = "study"]
+fn study() {
+    for (name, (t, imp)) in [
+        ("ball swap", ball_swap()),
+        ("lob over a quad", lob_over_a_quad(1.3)),
+        ("quad swap", quad_swap()),
+    ] {
+        for on in [false, true] {
+            println!("{name}, clearance {on}:");
+            let s = settings(on);
+            let out = solve(&t, &imp, &s);
+            if out.solved() {
+                let r = closed_loop(&t, &imp, &s, &out);
+                println!("  unplanned: {:?}", unplanned(&r, &imp));
+            }
+        }
+    }
+}
+
+/// Three quads, each carrying its own ball 1.5 m to the right with three
+/// impacts (the paper's 2×2 task with a third pair).
+fn three_by_three() -> (Task, Vec<Impact>) {
+    let t = task(
+        (0..3)
+            .map(|i| {
+                let x = -3.0 + 1.5 * i as f64;
+                (hover(x, 0.4), Some(hover(x + 1.5, 0.4)))
+            })
+            .collect(),
+        (0..3)
+            .map(|i| {
+                let x = -3.0 + 1.5 * i as f64;
+                (Vector4::new(x, 1.0, 0.0, 0.0), goal(x + 1.5, 1.0, 0.05))
+            })
+            .collect(),
+        4.0,
+    );
+    let mut list = Vec::new();
+    for round in 0..3 {
+        for i in 0..3 {
+            list.push((i, i, 18 + 25 * round + 4 * i));
+        }
+    }
+    (t, common::impacts(&list))
+}
+
+#[test]
+#[ignore = "figures: the cost of the clearance rows"]
+fn cost_of_clearance() {
+    let paper = |on: bool| CollocationSettings {
+        knots: 80,
+        ..settings(on)
+    };
+    for (name, (t, imp)) in [
+        ("paper-two-by-two", common::two_by_two(0.05)),
+        ("three-by-three", three_by_three()),
+    ] {
+        for on in [false, true] {
+            println!("{name}, clearance {on}:");
+            let mut times = Vec::new();
+            for _ in 0..3 {
+                times.push(solve(&t, &imp, &paper(on)).solution.seconds);
+            }
+            times.sort_by(f64::total_cmp);
+            println!("  median {:.3} s", times[1]);
+        }
+    }
+}
