@@ -1,8 +1,13 @@
-//! Cold solves of the seed paper's tasks (criterion). `volley bench` prints
-//! the same figures with iterations and the growth with N and balls.
+//! Cold solves of the seed paper's tasks (criterion), and the cost of the
+//! clearance rows: the same tasks and a 3×3 rotation with `clearance` and
+//! `quad_separation` at their defaults against both at 0. `volley bench`
+//! prints the paper figures with iterations and the growth with N and balls;
+//! `cargo test --release -p trajopt --test clearance cost_of_clearance --
+//! --ignored --nocapture` prints the clearance figures with iterations,
+//! solves and rows.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use trajopt::{optimize, CollocationSettings, IpoptSettings};
+use trajopt::{optimize, IpoptSettings};
 
 #[path = "../tests/common.rs"]
 mod common;
@@ -19,10 +24,7 @@ fn bench(c: &mut Criterion) {
                 let out = optimize(
                     &task,
                     &impacts,
-                    &CollocationSettings {
-                        contact: trajopt::ContactMode::Center,
-                        ..CollocationSettings::default()
-                    },
+                    &common::settings(80, true),
                     &IpoptSettings::default(),
                     None,
                 )
@@ -30,6 +32,26 @@ fn bench(c: &mut Criterion) {
                 assert!(out.solved());
             })
         });
+    }
+    group.finish();
+    let mut group = c.benchmark_group("clearance");
+    group.sample_size(10);
+    for (name, knots, (task, impacts)) in [
+        ("paper-two-by-two", 80, common::two_by_two(0.05)),
+        ("three-by-three", 80, common::three_by_three()),
+        ("three-by-three-rotation", 40, common::rotation()),
+    ] {
+        for on in [false, true] {
+            let label = format!("{name}/{}", if on { "on" } else { "off" });
+            let s = common::settings(knots, on);
+            group.bench_function(label, |b| {
+                b.iter(|| {
+                    let out = optimize(&task, &impacts, &s, &IpoptSettings::default(), None)
+                        .expect("runs");
+                    assert!(out.solved());
+                })
+            });
+        }
     }
     group.finish();
 }

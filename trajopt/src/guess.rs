@@ -29,7 +29,7 @@
 //! flights are [`sim::dynamics::ball_flight`], the contact geometry and the
 //! reset [`sim`]'s.
 //!
-//! The guess from a [`SequenceGuess`] (the sequencer's abstract solution)
+//! The guess from a [`crate::SequenceGuess`] (the sequencer's abstract solution)
 //! is built the same way from its data instead of the physics rules: the
 //! knot times put each impact knot at its impact time (equal steps between
 //! consecutive impact knots, clipped to the step bounds and the duration

@@ -7,109 +7,16 @@
 
 mod common;
 
-use nalgebra::{Vector2, Vector4, Vector6};
+use nalgebra::Vector2;
 use sim::hybrid::{Body, EventKind};
-use sim::{BallParams, Model, QuadParams, SceneState, World};
 use trajopt::closed_loop::run;
 use trajopt::{
-    optimize, BallGoal, CollocationSettings, ContactMode, Impact, IpoptSettings, LoopProblem,
-    LoopRun, LoopSettings, Outcome, Task,
+    optimize, CollocationSettings, ContactMode, Impact, IpoptSettings, LoopProblem, LoopRun,
+    LoopSettings, Outcome, Task,
 };
 
-fn hover(x: f64, y: f64) -> Vector6<f64> {
-    Vector6::new(x, y, 0.0, 0.0, 0.0, 0.0)
-}
-
-fn goal(x: f64, y: f64, tol: f64) -> BallGoal {
-    BallGoal {
-        position: Vector2::new(x, y),
-        tolerance: tol,
-        velocity: None,
-        velocity_tolerance: 0.5,
-    }
-}
-
-fn task(
-    quads: Vec<(Vector6<f64>, Option<Vector6<f64>>)>,
-    balls: Vec<(Vector4<f64>, BallGoal)>,
-    t: f64,
-) -> Task {
-    Task {
-        model: Model {
-            world: World::default(),
-            quads: vec![QuadParams::default(); quads.len()],
-            balls: vec![BallParams::default(); balls.len()],
-        },
-        start: SceneState {
-            quads: quads.iter().map(|q| q.0).collect(),
-            balls: balls.iter().map(|b| b.0).collect(),
-        },
-        quad_goals: quads.iter().map(|q| q.1).collect(),
-        ball_goals: balls.iter().map(|b| b.1.clone()).collect(),
-        duration_min: 0.0,
-        duration_max: t,
-    }
-}
-
-/// Two balls swapped between two quads by simultaneous lobs: mirror
-/// images of each other, they cross mid-air at the same time.
-fn ball_swap() -> (Task, Vec<Impact>) {
-    let t = task(
-        vec![
-            (hover(-0.6, 0.4), Some(hover(-0.6, 0.4))),
-            (hover(0.6, 0.4), Some(hover(0.6, 0.4))),
-        ],
-        vec![
-            (Vector4::new(-0.6, 1.0, 0.0, 0.0), goal(0.6, 1.0, 0.05)),
-            (Vector4::new(0.6, 1.0, 0.0, 0.0), goal(-0.6, 1.0, 0.05)),
-        ],
-        2.0,
-    );
-    (t, common::impacts(&[(0, 0, 8), (1, 1, 12)]))
-}
-
-/// One quad lobs its ball across a second quad hovering in the way.
-fn lob_over_a_quad(y1: f64) -> (Task, Vec<Impact>) {
-    let t = task(
-        vec![
-            (hover(-1.0, 0.4), Some(hover(-1.0, 0.4))),
-            (hover(0.0, y1), Some(hover(0.0, y1))),
-        ],
-        vec![(Vector4::new(-1.0, 1.0, 0.0, 0.0), goal(1.0, 1.0, 0.05))],
-        2.0,
-    );
-    (t, common::impacts(&[(0, 0, 8)]))
-}
-
-/// Two quads swap sides at one height while a ball is lobbed far away.
-fn quad_swap() -> (Task, Vec<Impact>) {
-    let t = task(
-        vec![
-            (hover(-0.5, 1.0), Some(hover(0.5, 1.0))),
-            (hover(0.5, 1.0), Some(hover(-0.5, 1.0))),
-            (hover(2.5, 0.4), Some(hover(2.5, 0.4))),
-        ],
-        vec![(Vector4::new(2.5, 1.0, 0.0, 0.0), goal(2.5, 1.0, 0.05))],
-        2.0,
-    );
-    (t, common::impacts(&[(2, 0, 8)]))
-}
-
 fn settings(on: bool) -> CollocationSettings {
-    let base = CollocationSettings {
-        knots: 40,
-        contact: ContactMode::Center,
-        ..CollocationSettings::default()
-    };
-    if on {
-        base
-    } else {
-        CollocationSettings {
-            clearance: 0.0,
-            quad_separation: 0.0,
-            ..base
-        }
-    }
+    common::settings(40, on)
 }
 
 fn solve(task: &Task, impacts: &[Impact], s: &CollocationSettings) -> Outcome {
@@ -200,7 +107,7 @@ fn plan_and_fly(t: &Task, imp: &[Impact], on: bool) -> (Outcome, Vec<String>) {
 /// cross at one time and they collide; with it, no contact but the planned.
 #[test]
 fn ball_swap_collides_without_clearance_and_is_clean_with_it() {
-    let (t, imp) = ball_swap();
+    let (t, imp) = common::ball_swap();
     let (_, bad) = plan_and_fly(&t, &imp, false);
     assert!(bad.iter().any(|e| e.starts_with("BallBall")), "{bad:?}");
     let (out, _) = plan_and_fly(&t, &imp, true);
@@ -214,7 +121,7 @@ fn ball_swap_collides_without_clearance_and_is_clean_with_it() {
 /// with it, only the planned impact happens.
 #[test]
 fn lob_through_a_quad_hits_it_without_clearance_and_is_clean_with_it() {
-    let (t, imp) = lob_over_a_quad(1.3);
+    let (t, imp) = common::lob_over_a_quad(1.3);
     let (_, bad) = plan_and_fly(&t, &imp, false);
     assert!(
         bad.iter().any(|e| e.starts_with("unplanned quad 1")),
@@ -227,7 +134,7 @@ fn lob_through_a_quad_hits_it_without_clearance_and_is_clean_with_it() {
 /// it they pass apart.
 #[test]
 fn quad_swap_touches_without_separation_and_is_clean_with_it() {
-    let (t, imp) = quad_swap();
+    let (t, imp) = common::quad_swap();
     let (_, bad) = plan_and_fly(&t, &imp, false);
     assert!(bad.iter().any(|e| e.starts_with("QuadQuad")), "{bad:?}");
     let (out, _) = plan_and_fly(&t, &imp, true);
@@ -237,12 +144,22 @@ fn quad_swap_touches_without_separation_and_is_clean_with_it() {
         .any(|g| matches!(g.pair, trajopt::Pair::QuadQuad { .. })));
 }
 
+/// Three balls sent round three quads: without clearance ball 2 collides
+/// with ball 1 and lands on quad 0; with it, only the planned impacts.
+#[test]
+fn rotation_collides_without_clearance_and_is_clean_with_it() {
+    let (t, imp) = common::rotation();
+    let (_, bad) = plan_and_fly(&t, &imp, false);
+    assert!(bad.iter().any(|e| e.starts_with("BallBall")), "{bad:?}");
+    plan_and_fly(&t, &imp, true);
+}
+
 /// When a fixed sequence cannot be made clean (both balls lobbed at one
 /// knot to each other's place: their relative motion is one straight line
 /// through the other ball), the outcome says so by bodies and knot.
 #[test]
 fn an_unclean_sequence_reports_its_worst_clearance_row() {
-    let (t, _) = ball_swap();
+    let (t, _) = common::ball_swap();
     let imp = common::impacts(&[(0, 0, 8), (1, 1, 8)]);
     let ipopt = IpoptSettings {
         ipopt_max_iter: 300,
@@ -435,9 +352,9 @@ fn the_sequence_guess_is_a_good_start() {
 #[ignore = "study"]
 fn study() {
     for (name, (t, imp)) in [
-        ("ball swap", ball_swap()),
-        ("lob over a quad", lob_over_a_quad(1.3)),
-        ("quad swap", quad_swap()),
+        ("ball swap", common::ball_swap()),
+        ("lob over a quad", common::lob_over_a_quad(1.3)),
+        ("quad swap", common::quad_swap()),
     ] {
         for on in [false, true] {
             println!("{name}, clearance {on}:");
@@ -451,49 +368,23 @@ fn study() {
     }
 }
 
-/// Three quads, each carrying its own ball 1.5 m to the right with three
-/// impacts (the paper's 2×2 task with a third pair).
-fn three_by_three() -> (Task, Vec<Impact>) {
-    let t = task(
-        (0..3)
-            .map(|i| {
-                let x = -3.0 + 1.5 * i as f64;
-                (hover(x, 0.4), Some(hover(x + 1.5, 0.4)))
-            })
-            .collect(),
-        (0..3)
-            .map(|i| {
-                let x = -3.0 + 1.5 * i as f64;
-                (Vector4::new(x, 1.0, 0.0, 0.0), goal(x + 1.5, 1.0, 0.05))
-            })
-            .collect(),
-        4.0,
-    );
-    let mut list = Vec::new();
-    for round in 0..3 {
-        for i in 0..3 {
-            list.push((i, i, 18 + 25 * round + 4 * i));
-        }
-    }
-    (t, common::impacts(&list))
-}
-
 #[test]
 #[ignore = "figures: the cost of the clearance rows"]
 fn cost_of_clearance() {
-    let paper = |on: bool| CollocationSettings {
-        knots: 80,
+    let paper = |name: &str, on: bool| CollocationSettings {
+        knots: if name.contains("rotation") { 40 } else { 80 },
         ..settings(on)
     };
     for (name, (t, imp)) in [
         ("paper-two-by-two", common::two_by_two(0.05)),
-        ("three-by-three", three_by_three()),
+        ("three-by-three", common::three_by_three()),
+        ("three-by-three rotation", common::rotation()),
     ] {
         for on in [false, true] {
             println!("{name}, clearance {on}:");
             let mut times = Vec::new();
             for _ in 0..3 {
-                times.push(solve(&t, &imp, &paper(on)).solution.seconds);
+                times.push(solve(&t, &imp, &paper(name, on)).solution.seconds);
             }
             times.sort_by(f64::total_cmp);
             println!("  median {:.3} s", times[1]);

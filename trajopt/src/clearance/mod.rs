@@ -1,0 +1,351 @@
+//! Clearance: what the plan keeps apart besides its planned impacts (the
+//! "negative guards" of balls, and quad–quad separation).
+//!
+//! # Rows: one separating line per pair and knot interval
+//!
+//! For two convex bodies `A`, `B` at one instant, `dist(A, B) ≥ c` if and
+//! only if some unit direction `a = (cos φ, sin φ)` has
+//! `min_{y ∈ B} a·y − max_{y ∈ A} a·y ≥ c` (the signed distance of convex
+//! sets is the best such gap). For a disc the minimum is `a·p − R`; for a
+//! rectangle the maximum is over its four corners ([`quad_corners_generic`]
+//! of `sim::geometry`). So the exact distance is replaced by one angle `φ`
+//! per pair and interval and smooth rows (products of `cos φ`, `sin φ` with
+//! positions and the corners' `cos θ`, `sin θ`), instead of the signed
+//! distance itself, which switches between its corner and face formulas and
+//! is a `max` inside the rectangle. The rows are exact: they are feasible
+//! for some `φ` exactly when the distance is at least the margin.
+//!
+//! Using *one* line for a whole interval `[t_k, t_{k+1}]` makes the motion
+//! between the samples a question of curvature only, not of speed: for a
+//! fixed `a`, each row is a scalar function `f(t)` along the motion, and if
+//! `f ≥ m + A τ²/8` at samples `τ` apart and `f'' ≤ A` in between, then
+//! `f ≥ m` throughout (a function lies at most `A τ²/8` below its chord).
+//! A sampled distance would instead need a bound on the relative speed:
+//! balls crossing at 5 m/s move 12 cm between the samples of an 0.05 s step.
+//!
+//! * **Ball–ball** (`balls a < b`, margin `clearance`): in relative
+//!   coordinates `P = p_b − p_a` the motion between knots is a straight line
+//!   (both balls are ballistic: gravity cancels), so two rows at the
+//!   interval's ends, `a·P − (R_a + R_b + clearance) ≥ 0`, are exact for
+//!   the whole interval.
+//! * **Quad–ball** (margin `clearance`): `a·(p_b − corner_c) − R −
+//!   clearance − A h²/32 ≥ 0` for the four corners at the knots and the
+//!   Hermite–Simpson midpoint (samples `τ = h/2` apart, hence `A τ²/8 = A
+//!   h²/32`). Along the motion `f'' = a·(p̈_b − p̈_q − d²/dt² (R(θ) c))`:
+//!   gravity cancels, the quad's thrust acceleration is `(u1 + u2)/m_q`
+//!   along `n`, and the corner turns with `θ̈ = r (u1 − u2)/I_q`, so over
+//!   `0 ≤ u ≤ thrust_max` ([`curvature_bound`])
+//!   `A = max(2 u_max/m_q, u_max/m_q + ρ r u_max/I_q)`, `ρ` the half-diagonal
+//!   (110.7 m/s² for the default quad: 1.2 cm at `h = 0.05 s`, 2.8 cm at
+//!   `h_max = 0.08 s`). The centripetal term `ρ θ̇²` has no bound in the
+//!   task (the plan does not bound `θ̇`) and is left out: below 3 % of `A`
+//!   for `|θ̇| < 3.6 rad/s`; the clearance itself covers it.
+//! * **Quad–quad** (margin `quad_separation`, replacing the seed's elliptic
+//!   surrogate on the centres): a line `a·y = β` with two variables
+//!   `(φ, β)`; every corner of quad `a` has `β − a·corner ≥
+//!   quad_separation/2 + A' h²/32` and every corner of quad `b` has
+//!   `a·corner − β ≥` the same, at the knots and the midpoint; per side
+//!   `A' = A + g` (gravity does not cancel against a fixed line). Pitched
+//!   rectangles, exactly; no knot-only test.
+//!
+//! The samples are the plan's own: the knot values (the post-impact state
+//! where the interval starts at the body's impact) and the Hermite–Simpson
+//! midpoint `q_m = (q_k + q_{k+1})/2 + h (q̇_k − q̇_{k+1})/8` of each
+//! position and pitch, which is the cubic's value there. The bound holds for
+//! the motion under the dynamics and the input bounds; the plan's samples
+//! are the collocation's approximation of that motion.
+//!
+//! # Near a planned impact
+//!
+//! At its planned impact a ball touches its quad, so the rows of that quad
+//! and ball on the two intervals that end or start at the impact knot are
+//! left out; on the next interval either side (`k − 2` and `k + 1`) their
+//! margin is 0 instead of `clearance` (the line and the bound `A h²/32`
+//! remain: the bodies still may not touch there). The impact's own guards
+//! (contact on the face, approach speed) govern the impact itself. Every
+//! other quad keeps its full clearance from the ball, at the impact too.
+//! A pair that starts nearer than its margin and bound (at `h_max`) is
+//! treated alike, as after an impact at knot 0: a re-plan starts right
+//! after the impact that triggered it, with its ball still on the quad.
+//!
+//! # Which pairs get rows
+//!
+//! An outer loop ([`crate::optimize::optimize_from`]), not reachability:
+//! over a task's duration any ball can reach any quad, so reachability from
+//! the task's bounds prunes almost nothing. A pair and interval gets its
+//! group when, at the initial point or at a solution, its exact distance
+//! along the plan (`sim::geometry`'s signed distances at nine points of the
+//! interval on the plan's cubics; the closest approach in closed form for
+//! two balls) is within [`ACTIVATION_BAND`] of its margin plus its bound.
+//! After each solve the pairs outside the problem are checked; if one is
+//! closer than its margin plus bound, the groups within the band are added
+//! and the problem is solved again from the last point (its multipliers
+//! kept, the new rows' set to 0), at most [`MAX_ROUNDS`] solves in all.
+//! Groups are only ever added. When no pair comes near, the problem is the
+//! one without clearance, row for row.
+
+use crate::problem::{CollocationSettings, Impact, Task};
+use serde::{Deserialize, Serialize};
+use sim::geometry::{ball_ball, quad_ball, quad_quad};
+use sim::QuadParams;
+
+mod approach;
+mod rows;
+
+pub use approach::{approach, init_line, Approach};
+pub(crate) use rows::{samples, Sample};
+
+/// How close (m) a pair may come to its margin plus bound before its group
+/// is added (see the module documentation).
+pub const ACTIVATION_BAND: f64 = 0.1;
+
+/// Most solves of one optimization (the first and the re-solves after
+/// adding groups).
+pub const MAX_ROUNDS: usize = 5;
+
+/// Points per interval at which the outer loop checks a pair's distance.
+pub(super) const CHECK_POINTS: usize = 9;
+
+/// Two bodies that the plan keeps apart.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pair {
+    /// A quad and a ball (its own server too, away from their impacts).
+    QuadBall {
+        /// Quad index.
+        quad: usize,
+        /// Ball index.
+        ball: usize,
+    },
+    /// Two balls, `a < b`.
+    BallBall {
+        /// First ball.
+        a: usize,
+        /// Second ball.
+        b: usize,
+    },
+    /// Two quads, `a < b`.
+    QuadQuad {
+        /// First quad.
+        a: usize,
+        /// Second quad.
+        b: usize,
+    },
+}
+
+impl Pair {
+    /// The bodies in words, e.g. "ball 0 and quad 1".
+    pub fn describe(&self) -> String {
+        match *self {
+            Pair::QuadBall { quad, ball } => format!("ball {ball} and quad {quad}"),
+            Pair::BallBall { a, b } => format!("balls {a} and {b}"),
+            Pair::QuadQuad { a, b } => format!("quads {a} and {b}"),
+        }
+    }
+}
+
+/// The clearance rows of one pair on one knot interval, with their
+/// separating line (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Group {
+    /// The bodies.
+    pub pair: Pair,
+    /// The knot interval `k` (from knot `k` to knot `k + 1`).
+    pub interval: usize,
+}
+
+impl Group {
+    /// Line variables: `φ`, and `β` for two quads.
+    pub fn lines(&self) -> usize {
+        match self.pair {
+            Pair::QuadQuad { .. } => 2,
+            _ => 1,
+        }
+    }
+
+    /// Rows: quad–ball 12 (3 samples × 4 corners), ball–ball 2 (the
+    /// interval's ends), quad–quad 24 (2 quads × 3 samples × 4 corners).
+    pub fn rows(&self) -> usize {
+        match self.pair {
+            Pair::QuadBall { .. } => 12,
+            Pair::BallBall { .. } => 2,
+            Pair::QuadQuad { .. } => 24,
+        }
+    }
+
+    /// The group in words, e.g. "clearance of ball 0 and quad 1 between
+    /// knots 37 and 38".
+    pub fn describe(&self) -> String {
+        let k = self.interval;
+        format!("{} between knots {k} and {}", self.what(), k + 1)
+    }
+
+    fn what(&self) -> String {
+        let what = match self.pair {
+            Pair::QuadQuad { .. } => "separation",
+            _ => "clearance",
+        };
+        format!("{what} of {}", self.pair.describe())
+    }
+
+    /// Row `r` in words, e.g. "clearance of ball 0 and quad 1 at knot 37".
+    pub fn describe_row(&self, r: usize) -> String {
+        let k = self.interval;
+        // Sample 0: knot k, 1: the midpoint, 2: knot k + 1.
+        let sample = match self.pair {
+            Pair::QuadBall { .. } => r / 4,
+            Pair::BallBall { .. } => 2 * r,
+            Pair::QuadQuad { .. } => (r % 12) / 4,
+        };
+        let at = match sample {
+            0 => format!("at knot {k}"),
+            1 => format!("between knots {k} and {}", k + 1),
+            _ => format!("at knot {}", k + 1),
+        };
+        format!("{} {at}", self.what())
+    }
+}
+
+/// Upper bound on the second time derivative of a quad corner's
+/// projection, relative to a ball, over the input bounds (see the module
+/// documentation): `max(2 u_max/m, u_max/m + ρ r u_max/I)`, m/s².
+pub fn curvature_bound(q: &QuadParams) -> f64 {
+    let rho = q.half_width.hypot(q.half_height);
+    let u = q.thrust_max;
+    (2.0 * u / q.mass).max(u / q.mass + rho * q.arm * u / q.inertia)
+}
+
+/// The margin of a group's rows (m): `clearance`, `quad_separation`, or 0
+/// next to the pair's planned impacts; `None` when its rows are left out
+/// (at its planned impacts, or the kind is switched off). A pair that
+/// starts nearer than its margin and bound (a re-plan's start just after
+/// an impact, or bodies placed close) is treated as after an impact at
+/// knot 0: its first interval is left out, its second has margin 0.
+pub fn margin(
+    task: &Task,
+    impacts: &[Impact],
+    settings: &CollocationSettings,
+    group: &Group,
+) -> Option<f64> {
+    let k = group.interval;
+    let full = match group.pair {
+        Pair::BallBall { .. } | Pair::QuadBall { .. } => settings.clearance,
+        Pair::QuadQuad { .. } => settings.quad_separation,
+    };
+    if full <= 0.0 {
+        return None;
+    }
+    // Knots at which the pair touches: its planned impacts, and knot 0 if
+    // it starts near.
+    let mut touching: Vec<usize> = Vec::new();
+    if let Pair::QuadBall { quad, ball } = group.pair {
+        touching.extend(
+            impacts
+                .iter()
+                .filter(|i| i.quad == quad && i.ball == ball)
+                .map(|i| i.knot),
+        );
+    }
+    let h = settings.h_max;
+    if start_distance(task, &group.pair) < full + bound(task, &group.pair, h) {
+        touching.push(0);
+    }
+    let mut m = full;
+    for knot in touching {
+        if k + 1 == knot || k == knot {
+            return None;
+        }
+        if k + 2 == knot || k == knot + 1 {
+            m = 0.0;
+        }
+    }
+    Some(m)
+}
+
+/// The pair's exact signed distance at the task's start, m.
+fn start_distance(task: &Task, pair: &Pair) -> f64 {
+    let (model, start) = (&task.model, &task.start);
+    match *pair {
+        Pair::QuadBall { quad, ball } => {
+            quad_ball(
+                &model.quads[quad],
+                &start.quads[quad],
+                &model.balls[ball],
+                &start.balls[ball],
+            )
+            .distance
+        }
+        Pair::BallBall { a, b } => {
+            ball_ball(
+                &model.balls[a],
+                &start.balls[a],
+                &model.balls[b],
+                &start.balls[b],
+            )
+            .distance
+        }
+        Pair::QuadQuad { a, b } => {
+            quad_quad(
+                &model.quads[a],
+                &start.quads[a],
+                &model.quads[b],
+                &start.quads[b],
+            )
+            .distance
+        }
+    }
+}
+
+/// A pair's bound `A h²/32` (summed over both sides for two quads), m.
+pub(super) fn bound(task: &Task, pair: &Pair, h: f64) -> f64 {
+    let coef = match *pair {
+        Pair::BallBall { .. } => 0.0,
+        Pair::QuadBall { quad, .. } => bound_coefficient(task, pair, quad),
+        Pair::QuadQuad { a, b } => {
+            bound_coefficient(task, pair, a) + bound_coefficient(task, pair, b)
+        }
+    };
+    coef * h * h
+}
+
+/// Every group that may get rows, in a fixed order: per interval, the
+/// quad–ball pairs, the ball pairs, the quad pairs.
+pub fn candidates(task: &Task, impacts: &[Impact], settings: &CollocationSettings) -> Vec<Group> {
+    let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
+    let mut out = Vec::new();
+    for interval in 0..settings.knots {
+        let mut push = |pair| {
+            let g = Group { pair, interval };
+            if margin(task, impacts, settings, &g).is_some() {
+                out.push(g);
+            }
+        };
+        for quad in 0..nq {
+            for ball in 0..nb {
+                push(Pair::QuadBall { quad, ball });
+            }
+        }
+        for a in 0..nb {
+            for b in a + 1..nb {
+                push(Pair::BallBall { a, b });
+            }
+        }
+        for a in 0..nq {
+            for b in a + 1..nq {
+                push(Pair::QuadQuad { a, b });
+            }
+        }
+    }
+    out
+}
+
+/// The `A h²/32` coefficient of a group's rows (`A/32`), per sampled side.
+pub(super) fn bound_coefficient(task: &Task, pair: &Pair, quad: usize) -> f64 {
+    match pair {
+        Pair::BallBall { .. } => 0.0,
+        Pair::QuadBall { .. } => curvature_bound(&task.model.quads[quad]) / 32.0,
+        Pair::QuadQuad { .. } => {
+            (curvature_bound(&task.model.quads[quad]) + task.model.world.gravity) / 32.0
+        }
+    }
+}
