@@ -38,8 +38,10 @@
 //!   `A = max(2 u_max/m_q, u_max/m_q + ρ r u_max/I_q)`, `ρ` the half-diagonal
 //!   (110.7 m/s² for the default quad: 1.2 cm at `h = 0.05 s`, 2.8 cm at
 //!   `h_max = 0.08 s`). The centripetal term `ρ θ̇²` has no bound in the
-//!   task (the plan does not bound `θ̇`) and is left out: below 3 % of `A`
-//!   for `|θ̇| < 3.6 rad/s`; the clearance itself covers it.
+//!   task (the plan does not bound `θ̇`) and is left out: the paper and
+//!   clearance scenarios' plans peak at 2.3–5.8 rad/s, where it is at most
+//!   8.5 m/s² (8 % of `A`, under 0.7 mm at `h = 0.05 s`); the clearance
+//!   itself covers it.
 //! * **Quad–quad** (margin `quad_separation`, replacing the seed's elliptic
 //!   surrogate on the centres): a line `a·y = β` with two variables
 //!   `(φ, β)`; every corner of quad `a` has `β − a·corner ≥
@@ -347,5 +349,139 @@ pub(super) fn bound_coefficient(task: &Task, pair: &Pair, quad: usize) -> f64 {
         Pair::QuadQuad { .. } => {
             (curvature_bound(&task.model.quads[quad]) + task.model.world.gravity) / 32.0
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector2, Vector4, Vector6};
+    use sim::dynamics::{ball_derivative, quad_derivative};
+    use sim::geometry::quad_axes;
+    use sim::World;
+
+    /// The second derivative of a quad–ball row along the motion, `a·(p̈_b
+    /// − p̈_q − d²/dt² R(θ) c)`, from the simulator's dynamics, is within
+    /// `A + ρ θ̇²` for every input in the bounds, direction, pitch and
+    /// corner; and `A` is reached (it is not loose) at full one-sided thrust.
+    #[test]
+    fn the_curvature_bound_covers_the_rows_along_the_dynamics() {
+        let q = QuadParams::default();
+        let w = World::default();
+        let a_max = curvature_bound(&q);
+        let rho = q.half_width.hypot(q.half_height);
+        let corners = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+        let mut worst: f64 = 0.0;
+        let steps = 12;
+        for iu1 in 0..=steps {
+            for iu2 in 0..=steps {
+                let u = Vector2::new(
+                    q.thrust_max * iu1 as f64 / steps as f64,
+                    q.thrust_max * iu2 as f64 / steps as f64,
+                );
+                for theta in [-0.6, -0.2, 0.0, 0.35, 0.6] {
+                    for omega in [-2.0, 0.0, 1.5] {
+                        let xq = Vector6::new(0.1, 0.5, theta, 0.3, -0.2, omega);
+                        let f = quad_derivative(&q, &w, &xq, &u);
+                        let fb = ball_derivative(&w, &Vector4::new(0.0, 1.0, 0.5, 0.0));
+                        let (ex, n) = quad_axes(theta);
+                        for k in 0..16 {
+                            let phi = k as f64 * std::f64::consts::TAU / 16.0;
+                            let a = Vector2::new(phi.cos(), phi.sin());
+                            for (sx, sy) in corners {
+                                let c = ex * (sx * q.half_width) + n * (sy * q.half_height);
+                                let turn = Vector2::new(-c[1], c[0]) * f[5] - c * omega * omega;
+                                let rel = Vector2::new(fb[2] - f[3], fb[3] - f[4]) - turn;
+                                let second = a.dot(&rel);
+                                let allowed = a_max + rho * omega * omega;
+                                assert!(
+                                    second.abs() <= allowed + 1e-9,
+                                    "{second} > {allowed} at u = {u:?}, θ = {theta}, θ̇ = {omega}"
+                                );
+                                if omega == 0.0 {
+                                    worst = worst.max(second.abs());
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            worst > 0.95 * a_max,
+            "the bound is reached: {worst} of {a_max}"
+        );
+    }
+
+    /// Left out next to a pair's planned impact, margin 0 one interval
+    /// further, full elsewhere; other pairs keep their margins at the impact.
+    #[test]
+    fn rows_next_to_a_planned_impact_are_left_out_or_relaxed() {
+        let model = sim::Model {
+            world: World::default(),
+            quads: vec![QuadParams::default(); 2],
+            balls: vec![sim::BallParams::default()],
+        };
+        let task = Task {
+            start: sim::SceneState {
+                quads: vec![
+                    Vector6::new(-1.0, 0.4, 0.0, 0.0, 0.0, 0.0),
+                    Vector6::new(1.0, 0.4, 0.0, 0.0, 0.0, 0.0),
+                ],
+                balls: vec![Vector4::new(-1.0, 1.0, 0.0, 0.0)],
+            },
+            quad_goals: vec![None, None],
+            ball_goals: vec![crate::BallGoal {
+                position: Vector2::new(0.0, 1.0),
+                tolerance: 0.05,
+                velocity: None,
+                velocity_tolerance: 0.5,
+            }],
+            duration_min: 0.0,
+            duration_max: 4.0,
+            model,
+        };
+        let settings = CollocationSettings::default();
+        let impacts = [Impact::new(0, 0, 10)];
+        let m = |quad, interval| {
+            margin(
+                &task,
+                &impacts,
+                &settings,
+                &Group {
+                    pair: Pair::QuadBall { quad, ball: 0 },
+                    interval,
+                },
+            )
+        };
+        assert_eq!(m(0, 9), None);
+        assert_eq!(m(0, 10), None);
+        assert_eq!(m(0, 8), Some(0.0));
+        assert_eq!(m(0, 11), Some(0.0));
+        assert_eq!(m(0, 7), Some(settings.clearance));
+        assert_eq!(m(0, 12), Some(settings.clearance));
+        assert_eq!(m(1, 9), Some(settings.clearance));
+        assert_eq!(m(1, 10), Some(settings.clearance));
+        // A ball starting on its quad: as after an impact at knot 0.
+        let mut resting = task.clone();
+        resting.start.balls[0] = Vector4::new(-1.0, 0.4 + 0.025 + 0.05, 0.0, 1.0);
+        let g = |interval| Group {
+            pair: Pair::QuadBall { quad: 0, ball: 0 },
+            interval,
+        };
+        assert_eq!(margin(&resting, &impacts, &settings, &g(0)), None);
+        assert_eq!(margin(&resting, &impacts, &settings, &g(1)), Some(0.0));
+        assert_eq!(
+            margin(&resting, &impacts, &settings, &g(2)),
+            Some(settings.clearance)
+        );
+        // Switched off.
+        let off = CollocationSettings {
+            clearance: 0.0,
+            ..settings
+        };
+        assert!(candidates(&task, &impacts, &off)
+            .iter()
+            .all(|g| matches!(g.pair, Pair::QuadQuad { .. })));
     }
 }
