@@ -206,13 +206,15 @@ pub fn optimize(
 
 /// Optimizes a trajectory for a fixed impact sequence from `start`.
 ///
-/// The outer loop of [`crate::clearance`]: the clearance groups of the
-/// pairs that come near at the starting point (within
-/// [`ACTIVATION_BAND`]) are in the first problem; after each solve, if a
-/// pair outside the problem comes closer than its margin and bound, the
-/// groups within the band are added and the problem is solved again from
-/// the solution (multipliers kept, the new rows' at 0), at most
-/// [`MAX_ROUNDS`] solves. A solve that does not converge ends the loop.
+/// The outer loop of [`crate::clearance`]: the first problem has the
+/// groups of a warm start, and for each pair that is in conflict at the
+/// starting point (a group closer than its margin and bound) that pair's
+/// groups within [`ACTIVATION_BAND`]; after each solve, if a pair outside
+/// the problem comes closer than its margin and bound, every group within
+/// the band is added and the problem is solved again from the solution
+/// (multipliers kept, the new rows' at 0), at most [`MAX_ROUNDS`] solves.
+/// A solve that does not converge ends the loop. `solution.iterations` and
+/// `solution.seconds` of the outcome are the sums over the solves.
 ///
 /// # Errors
 /// When the problem cannot be built (invalid settings, task, sequence or
@@ -244,7 +246,7 @@ pub fn optimize_from(
             (x, Vec::new(), None)
         }
         Start::Warm(w) => match restrict(&base, w, &candidates, settings) {
-            Some((x, groups, duals)) => (x, groups, Some(duals)),
+            Some((x, groups, duals)) => (x, groups, duals),
             None => (initial_guess(task, &base, settings), Vec::new(), None),
         },
     };
@@ -325,42 +327,44 @@ type Duals = (Vec<f64>, Vec<f64>, Vec<f64>);
 
 /// A warm start with only its groups that are candidates of this problem
 /// (a re-plan's first interval, say, may have lost its rows): the point and
-/// multipliers without the others' line variables and rows. `None` when
-/// the warm start does not fit the problem.
+/// (where they fit) multipliers without the others' line variables and
+/// rows. `None` when the point does not fit the problem.
 fn restrict(
     base: &Layout,
     w: &WarmStart,
     candidates: &[Group],
     settings: &CollocationSettings,
-) -> Option<(Vec<f64>, Vec<Group>, Duals)> {
+) -> Option<(Vec<f64>, Vec<Group>, Option<Duals>)> {
     let tie = settings.steps == crate::problem::StepMode::PerSegment;
     let old = base.clone().with_step_ties(tie).with_groups(&w.groups);
-    if w.x.len() != old.len()
-        || w.lambda.len() != old.rows()
-        || w.z_lower.len() != old.len()
-        || w.z_upper.len() != old.len()
-    {
+    if w.x.len() != old.len() {
         return None;
     }
     let kept: Vec<usize> = (0..w.groups.len())
         .filter(|&g| candidates.contains(&w.groups[g]))
         .collect();
     let groups: Vec<Group> = kept.iter().map(|&g| w.groups[g]).collect();
-    let new = base.clone().with_step_ties(tie).with_groups(&groups);
-    let (vars, rows) = (new.line(0), new.group_first_row(0));
-    let mut x = w.x[..vars].to_vec();
-    let mut z_lower = w.z_lower[..vars].to_vec();
-    let mut z_upper = w.z_upper[..vars].to_vec();
-    let mut lambda = w.lambda[..rows].to_vec();
-    for &g in &kept {
-        let lines = old.line(g)..old.line(g) + w.groups[g].lines();
-        x.extend_from_slice(&w.x[lines.clone()]);
-        z_lower.extend_from_slice(&w.z_lower[lines.clone()]);
-        z_upper.extend_from_slice(&w.z_upper[lines]);
-        let first = old.group_first_row(g);
-        lambda.extend_from_slice(&w.lambda[first..first + w.groups[g].rows()]);
-    }
-    Some((x, groups, (lambda, z_lower, z_upper)))
+    // Everything before the first line variable and clearance row stays.
+    let vars = |v: &[f64]| -> Vec<f64> {
+        let mut out = v[..old.line(0)].to_vec();
+        for &g in &kept {
+            out.extend_from_slice(&v[old.line(g)..old.line(g) + w.groups[g].lines()]);
+        }
+        out
+    };
+    let rows = |v: &[f64]| -> Vec<f64> {
+        let mut out = v[..old.group_first_row(0)].to_vec();
+        for &g in &kept {
+            let first = old.group_first_row(g);
+            out.extend_from_slice(&v[first..first + w.groups[g].rows()]);
+        }
+        out
+    };
+    let fits = w.lambda.len() == old.rows()
+        && w.z_lower.len() == old.len()
+        && w.z_upper.len() == old.len();
+    let duals = fits.then(|| (rows(&w.lambda), vars(&w.z_lower), vars(&w.z_upper)));
+    Some((vars(&w.x), groups, duals))
 }
 
 /// Checks a sequence guess against its sequence.

@@ -74,17 +74,26 @@
 //!
 //! An outer loop ([`crate::optimize::optimize_from`]), not reachability:
 //! over a task's duration any ball can reach any quad, so reachability from
-//! the task's bounds prunes almost nothing. A pair and interval gets its
-//! group when, at the initial point or at a solution, its exact distance
-//! along the plan (`sim::geometry`'s signed distances at nine points of the
-//! interval on the plan's cubics; the closest approach in closed form for
-//! two balls) is within [`ACTIVATION_BAND`] of its margin plus its bound.
-//! After each solve the pairs outside the problem are checked; if one is
-//! closer than its margin plus bound, the groups within the band are added
-//! and the problem is solved again from the last point (its multipliers
-//! kept, the new rows' set to 0), at most [`MAX_ROUNDS`] solves in all.
-//! Groups are only ever added. When no pair comes near, the problem is the
-//! one without clearance, row for row.
+//! the task's bounds prunes almost nothing. A pair and interval's group is
+//! judged by its *slack*: the pair's exact distance along the plan
+//! (`sim::geometry`'s signed distances at nine points of the interval, the
+//! ball on its exact flight and the quad on its cubic; the closest approach
+//! in closed form for two balls) minus the group's margin and bound. The
+//! first problem has, for every pair with a negative slack at the starting
+//! point, that pair's groups with a slack below [`ACTIVATION_BAND`]. After
+//! each solve the groups outside the problem are checked; if one has a
+//! negative slack, every group below the band is added and the problem is
+//! solved again from the last point (its multipliers kept, the new rows'
+//! set to 0), at most [`MAX_ROUNDS`] solves in all. Groups are only ever
+//! added. When no pair comes near, the problem is the one without
+//! clearance, row for row (the paper tasks: no group at all).
+//!
+//! Seeding from the starting point only the pairs in conflict there keeps
+//! the groups that are near but satisfied out of the problem (at the
+//! physics guess a falling ball is always near its server before their
+//! impact); adding every near group once a pair is violated saves solves
+//! (the band: 0.05 m took a quad swap 3 solves and 286 iterations, 0.1 m
+//! 2 and 141).
 
 use crate::problem::{CollocationSettings, Impact, Task};
 use serde::{Deserialize, Serialize};
