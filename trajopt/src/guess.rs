@@ -37,8 +37,13 @@
 //! first impact and then from impact position to impact position (the
 //! post-impact velocity that joins them on time; after its last impact,
 //! the abstract post-impact velocity); each quad is placed under its ball
-//! at the abstract pitch and contact offset, arriving with the abstract
-//! velocity; the post-impact states are the reset's.
+//! at the abstract pitch and contact offset (the offset clipped to the
+//! contact mode), arriving with the abstract velocity; the post-impact
+//! states are the reset's. The abstract quad position is not used: the
+//! ball's flight, the pitch and the offset fix where the quad touches it,
+//! so the guards hold at the guess even where the abstract model's contact
+//! was approximate. Between impacts the quads follow the physics guess's
+//! Hermite paths and thrusts.
 
 use crate::layout::Layout;
 use crate::problem::{CollocationSettings, ContactMode, ImpactGuess, Task};

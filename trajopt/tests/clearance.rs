@@ -348,6 +348,77 @@ fn the_sequence_guess_is_a_good_start() {
     .is_err());
 }
 
+/// A re-plan's warm start carries the plan's clearance groups: those of
+/// the intervals that remain, moved down with the knots, their lines and
+/// multipliers with them; from it the re-plan converges in a few
+/// iterations, keeping the groups (14 here; the same re-plan of the plan
+/// without clearance takes 12).
+#[test]
+fn the_warm_start_shift_moves_the_clearance_groups() {
+    let (t, imp) = common::lob_over_a_quad(1.3);
+    let s = settings(true);
+    let first = solve(&t, &imp, &s);
+    assert!(first.clean() && !first.groups.is_empty());
+    let plan = {
+        let mut p = trajopt::ActivePlan::new(&first, &imp, 0.0);
+        p.done[0] = true;
+        p
+    };
+    let tr = &first.trajectory;
+    let k = 10;
+    let t_r = tr.t[k] - 1e-8;
+    let state = sim::SceneState {
+        quads: tr.quads.iter().map(|q| q[k]).collect(),
+        balls: tr.balls.iter().map(|b| b[k]).collect(),
+    };
+    let shifted = trajopt::replan::shift(&plan, t_r, &state, &t, &s).expect("a re-plan");
+    assert_eq!(shifted.knot, k);
+    let kept: Vec<_> = first.groups.iter().filter(|g| g.interval >= k).collect();
+    assert!(!kept.is_empty());
+    assert_eq!(shifted.warm.groups.len(), kept.len());
+    let (nq, nb) = (t.model.quads.len(), t.model.balls.len());
+    let old = trajopt::layout::Layout::new(40, nq, nb, &imp).with_groups(&first.groups);
+    let new = trajopt::layout::Layout::new(40 - k, nq, nb, &shifted.impacts)
+        .with_groups(&shifted.warm.groups);
+    for (g_new, g) in shifted.warm.groups.iter().enumerate() {
+        let g_old = first
+            .groups
+            .iter()
+            .position(|o| o.pair == g.pair && o.interval == g.interval + k)
+            .expect("the plan's group");
+        assert_eq!(
+            shifted.warm.x[new.line(g_new)],
+            first.solution.x[old.line(g_old)]
+        );
+        assert_eq!(
+            shifted.warm.lambda[new.group_first_row(g_new) + 3],
+            first.solution.lambda[old.group_first_row(g_old) + 3]
+        );
+    }
+    let ipopt = trajopt::closed_loop::replan_ipopt(&IpoptSettings::default());
+    let again = optimize(
+        &shifted.task,
+        &shifted.impacts,
+        &shifted.settings,
+        &ipopt,
+        Some(&shifted.warm),
+    )
+    .expect("runs");
+    println!(
+        "re-plan: {} iterations, {} groups, {:?}",
+        again.solution.iterations,
+        again.groups.len(),
+        again.rounds
+    );
+    assert!(again.clean());
+    assert!(
+        again.solution.iterations <= 20,
+        "{}",
+        again.solution.iterations
+    );
+    assert!(again.groups.len() >= kept.len());
+}
+
 #[test]
 #[ignore = "study"]
 fn study() {
