@@ -76,7 +76,7 @@ pub fn quad_ball_face_reset_generic<T: DualNum<Primitive = f64> + Copy>(
     let (sin, cos) = xq[2].sin_cos();
     let (ex, ey) = (cos, sin);
     let (nx, ny) = (-sin, cos);
-    let s = (xb[0] - xq[0]) * ex + (xb[1] - xq[1]) * ey;
+    let s = crate::geometry::quad_ball_face_generic(q, b, xq, xb).offset;
     let px = xq[0] + s * ex + nx * q.half_height;
     let py = xq[1] + s * ey + ny * q.half_height;
     quad_ball_impulse_generic(q, b, xq, xb, [nx, ny], [px, py])
