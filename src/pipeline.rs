@@ -35,8 +35,9 @@ use std::time::{Duration, Instant};
 use rayon::prelude::*;
 use trajopt::robustness::{trials, Plant, Robustness};
 use trajopt::{
-    optimize, ActivePlan, CollocationSettings, Impact, IpoptSettings, LoopProblem, LoopRun,
-    LoopSettings, Outcome, RobustnessSettings, SequenceGuess, Task,
+    optimize::{optimize_from, Start},
+    ActivePlan, CollocationSettings, Impact, IpoptSettings, LoopProblem, LoopRun, LoopSettings,
+    Outcome, RobustnessSettings, SequenceGuess, Task,
 };
 
 /// Where a sequence came from (plan-format.md, a candidate's `source`).
@@ -261,12 +262,16 @@ fn evaluate_one(
             .map_or(left.as_secs_f64(), |t| t.min(left.as_secs_f64()))
             .max(1e-3),
     );
-    let outcome = match optimize(
+    let start = match &proposal.guess {
+        Some(g) => Start::Sequence(g),
+        None => Start::Physics,
+    };
+    let outcome = match optimize_from(
         task,
         &proposal.sequence,
         &settings.collocation,
         &ipopt,
-        None,
+        start,
     ) {
         Ok(o) => o,
         Err(e) => {
@@ -315,7 +320,11 @@ fn evaluate_one(
         (false, _) => 1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3),
     };
     Candidate {
-        failure: run.verdict.failure.clone(),
+        failure: run
+            .verdict
+            .failure
+            .clone()
+            .map(|f| f + &crate::plan::clearance_failure(&outcome)),
         proposal,
         stage: Stage::Evaluated {
             outcome: Box::new(outcome),

@@ -12,6 +12,7 @@
 //! `t_{s+1}`, knot `s + 1` is the one replaced (and the first step reaches
 //! `t_{s+2}`).
 
+use crate::clearance::Group;
 use crate::layout::Layout;
 use crate::optimize::{Outcome, Trajectory, WarmStart};
 use crate::problem::{CollocationSettings, Impact, StepMode, Task};
@@ -156,8 +157,23 @@ pub fn shift(
     }
     let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
     let tie = settings.steps == StepMode::PerSegment;
-    let old = Layout::new(n, nq, nb, &plan.impacts).with_step_ties(tie);
-    let new = Layout::new(n_new, nq, nb, &shifted).with_step_ties(tie);
+    let old = Layout::new(n, nq, nb, &plan.impacts)
+        .with_step_ties(tie)
+        .with_groups(&plan.point.groups);
+    // The clearance groups of the intervals that remain, moved down by s.
+    let groups: Vec<Group> = plan
+        .point
+        .groups
+        .iter()
+        .filter(|g| g.interval >= s)
+        .map(|g| Group {
+            interval: g.interval - s,
+            ..*g
+        })
+        .collect();
+    let new = Layout::new(n_new, nq, nb, &shifted)
+        .with_step_ties(tie)
+        .with_groups(&groups);
     let (var_map, row_map) = new.shift_map(&old, s);
     let pick = |v: &[f64], map: &[Option<usize>]| -> Vec<f64> {
         map.iter()
@@ -181,6 +197,7 @@ pub fn shift(
         lambda: pick(&plan.point.lambda, &row_map),
         z_lower: pick(&plan.point.z_lower, &var_map),
         z_upper: pick(&plan.point.z_upper, &var_map),
+        groups,
     };
     Some(Shift {
         knot: s,
