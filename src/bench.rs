@@ -154,6 +154,48 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             reps.min(3),
         ));
     }
+    // The clearance rows' cost (issue: within 2x of the unconstrained
+    // solve): paper-two-by-two, 3 x 3 side by side, and the 3 x 3 rotation
+    // of scenarios/clearance-rotation.toml, with clearance and quad
+    // separation off (0, the seed paper's formulation) and on (defaults).
+    let rotation = scenario::load(&root.join("scenarios/clearance-rotation.toml"))?;
+    let three = k_by_k(&two, 3);
+    let cases: [(&str, &Task, &[Impact], CollocationSettings); 3] = [
+        (
+            "paper-two-by-two",
+            &two.task,
+            two.sequence.as_deref().unwrap_or(&[]),
+            two.plan.collocation(),
+        ),
+        (
+            "3 x 3 side by side",
+            &three.0,
+            &three.1,
+            two.plan.collocation(),
+        ),
+        (
+            "3 x 3 rotation",
+            &rotation.task,
+            rotation.sequence.as_deref().unwrap_or(&[]),
+            rotation.plan.collocation(),
+        ),
+    ];
+    for (name, task, impacts, on) in cases {
+        let off = CollocationSettings {
+            clearance: 0.0,
+            quad_separation: 0.0,
+            ..on.clone()
+        };
+        for (label, settings) in [("off", off), ("on", on)] {
+            rows.push(solve_row(
+                &format!("{name}, clearance and quad separation {label}"),
+                task,
+                impacts,
+                &settings,
+                reps.min(3),
+            ));
+        }
+    }
     for s in [&single, &two] {
         let mut settings = s.plan.collocation();
         settings.steps = trajopt::StepMode::PerSegment;
