@@ -122,6 +122,10 @@ pub struct PlanSettings {
     pub clearance: f64,
     /// Wall-clock budget of the whole `plan`, s (default 120).
     pub time_limit: f64,
+    /// Weight of the NLP's robustness term (the squared final free flights
+    /// of the balls), 1/s² (default 0.5; 0 = off). Not in
+    /// `shared/spec/scenario-format.md` yet: see the README.
+    pub robustness_weight: f64,
     /// Time-step freedom of the collocation. Not a file key (the format
     /// has none): the command line's `--steps` sets it (default: one step
     /// per interval, the seed paper's).
@@ -144,6 +148,7 @@ impl Default for PlanSettings {
             quad_separation: 0.05,
             clearance: 0.02,
             time_limit: 120.0,
+            robustness_weight: 0.5,
             steps: StepMode::PerInterval,
         }
     }
@@ -161,6 +166,7 @@ impl PlanSettings {
             contact_margin: self.contact_margin,
             clearance: self.clearance,
             quad_separation: self.quad_separation,
+            robustness_weight: self.robustness_weight,
             steps: self.steps,
             ..CollocationSettings::default()
         }

@@ -67,6 +67,7 @@ const PLAN_KEYS: &[&str] = &[
     "quad_separation",
     "clearance",
     "time_limit",
+    "robustness_weight",
 ];
 const ROBUSTNESS_KEYS: &[&str] = &[
     "trials",
@@ -151,6 +152,7 @@ pub(super) struct RawPlan {
     pub(super) quad_separation: Option<f64>,
     pub(super) clearance: Option<f64>,
     pub(super) time_limit: Option<f64>,
+    pub(super) robustness_weight: Option<f64>,
 }
 
 #[derive(Default)]
@@ -256,6 +258,7 @@ pub(super) fn read(src: Source<'_>, doc: &DeTable<'_>) -> Result<RawScenario, Sc
                 quad_separation: t.number("quad_separation")?,
                 clearance: t.number("clearance")?,
                 time_limit: t.number("time_limit")?,
+                robustness_weight: t.number("robustness_weight")?,
             })
         })
         .transpose()?;

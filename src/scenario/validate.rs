@@ -142,6 +142,7 @@ const FRACTION: Rule = Rule::below(0.0, 1.0, "");
 /// Contact margin, clearance, quad separation.
 const MARGIN: Rule = Rule::closed(0.0, 1.0, "m");
 const TIME_LIMIT: Rule = Rule::above(0.0, 86_400.0, "s");
+const ROBUSTNESS_WEIGHT: Rule = Rule::closed(0.0, 100.0, "1/s²");
 const SIGMA_POSITION: Rule = Rule::closed(0.0, 1.0, "m");
 const SIGMA_VELOCITY: Rule = Rule::closed(0.0, 10.0, "m/s");
 const SIGMA_RELATIVE: Rule = Rule::closed(0.0, 1.0, "");
@@ -645,6 +646,12 @@ impl Validator<'_> {
             )?,
             clearance: length("plan.clearance", raw.clearance, d.clearance)?,
             time_limit,
+            robustness_weight: self.optional(
+                "plan.robustness_weight",
+                raw.robustness_weight,
+                d.robustness_weight,
+                ROBUSTNESS_WEIGHT,
+            )?,
             steps: d.steps,
         })
     }

@@ -167,6 +167,10 @@ pub struct CollocationSettings {
     /// How far apart the planned quad rectangles stay, m (default 0.05; 0 =
     /// off): separating-line rows of [`crate::clearance`].
     pub quad_separation: f64,
+    /// Weight of the robustness term `ρ Σ_j τ_j²` (1/s²), `τ_j` ball `j`'s
+    /// final free flight from its last impact to the end (default 0.5; 0 =
+    /// off). See the crate documentation.
+    pub robustness_weight: f64,
     /// How the ball goals enter the problem (default: hard boxes).
     pub terminal: TerminalMode,
     /// Time-step freedom (default: one free step per interval).
@@ -197,6 +201,7 @@ impl Default for CollocationSettings {
             contact_margin: 0.05,
             clearance: 0.02,
             quad_separation: 0.05,
+            robustness_weight: 0.5,
             terminal: TerminalMode::Box,
             steps: StepMode::PerInterval,
         }
@@ -267,6 +272,7 @@ impl CollocationSettings {
             ("contact_margin", self.contact_margin),
             ("clearance", self.clearance),
             ("quad_separation", self.quad_separation),
+            ("robustness_weight", self.robustness_weight),
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(name, v.to_string(), "≥ 0");

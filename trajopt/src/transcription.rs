@@ -21,6 +21,7 @@ use crate::defects::{
 };
 use crate::layout::{Layout, Row};
 use crate::nlp::Nlp;
+use crate::objective::Objective;
 use crate::problem::{CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode};
 use nalgebra::SVector;
 use sim::geometry::quad_lower_corners;
@@ -31,14 +32,15 @@ const INF: f64 = f64::INFINITY;
 
 /// Lower-triangle index map of the Hessian, used while building the structure.
 #[derive(Default)]
-struct HessianBuilder {
+pub(crate) struct HessianBuilder {
     map: HashMap<(usize, usize), usize>,
     rows: Vec<usize>,
     cols: Vec<usize>,
 }
 
 impl HessianBuilder {
-    fn index(&mut self, a: usize, b: usize) -> usize {
+    /// The entry of `(a, b)` (either order), added if new.
+    pub(crate) fn index(&mut self, a: usize, b: usize) -> usize {
         let key = (a.max(b), a.min(b));
         let next = self.rows.len();
         *self.map.entry(key).or_insert_with(|| {
@@ -49,7 +51,7 @@ impl HessianBuilder {
     }
 
     /// Indices of the lower triangle (local `a ≥ b`) of a dense block over `vars`.
-    fn block(&mut self, vars: &[usize]) -> Vec<usize> {
+    pub(crate) fn block(&mut self, vars: &[usize]) -> Vec<usize> {
         let m = vars.len();
         let mut out = Vec::with_capacity(m * (m + 1) / 2);
         for a in 0..m {
@@ -84,10 +86,9 @@ pub struct Transcription<'a> {
     h_quad: Vec<Vec<usize>>,
     h_impact: Vec<Vec<usize>>,
     /// Per effort term: (step variable, input variable, quad, Hessian entries).
-    h_objective: Vec<(usize, usize, usize, [usize; 4])>,
+    objective: Objective,
     h_ball: Vec<[usize; 4]>,
     h_ground: Vec<usize>,
-    h_terminal: Vec<usize>,
     /// The clearance groups' samples, in row order.
     clearance: Vec<Sample>,
     row_impacts: usize,
@@ -275,36 +276,7 @@ impl<'a> Transcription<'a> {
             "row layout of Layout::row matches the transcription"
         );
 
-        // Objective Hessian: per (interval k, end knot kk, quad) the entries
-        // (u1,u1), (u2,u2), (h_k,u1), (h_k,u2) of the trapezoidal effort.
-        let mut h_objective = Vec::new();
-        for k in 0..n {
-            for kk in [k, k + 1] {
-                for i in 0..nq {
-                    let u = layout.quad_u(kk, i);
-                    let h = layout.step(k);
-                    h_objective.push((
-                        layout.step(k),
-                        u,
-                        i,
-                        [
-                            hb.index(u, u),
-                            hb.index(u + 1, u + 1),
-                            hb.index(h, u),
-                            hb.index(h, u + 1),
-                        ],
-                    ));
-                }
-            }
-        }
-        let mut h_terminal = Vec::new();
-        if matches!(settings.terminal, TerminalMode::Quadratic { .. }) {
-            for j in 0..nb {
-                let p = layout.ball_x(n, j);
-                h_terminal.push(hb.index(p, p));
-                h_terminal.push(hb.index(p + 1, p + 1));
-            }
-        }
+        let objective = Objective::new(task, &layout, settings, &mut hb);
 
         let mut t = Self {
             task,
@@ -326,10 +298,9 @@ impl<'a> Transcription<'a> {
             hess_cols: hb.cols,
             h_quad,
             h_impact,
-            h_objective,
+            objective,
             h_ball,
             h_ground,
-            h_terminal,
             clearance,
             row_impacts,
             row_ground,
@@ -488,10 +459,6 @@ impl<'a> Transcription<'a> {
     fn gather<const M: usize>(x: &[f64], vars: &[usize; M]) -> SVector<f64, M> {
         SVector::<f64, M>::from_fn(|a, _| x[vars[a]])
     }
-
-    fn hover(&self, i: usize) -> f64 {
-        self.task.model.quads[i].hover_thrust(&self.task.model.world)
-    }
 }
 
 impl Nlp for Transcription<'_> {
@@ -537,39 +504,11 @@ impl Nlp for Transcription<'_> {
     }
 
     fn objective(&mut self, x: &[f64]) -> f64 {
-        let l = &self.layout;
-        let mut f = 0.0;
-        for &(hk, u, i, _) in &self.h_objective {
-            let uh = self.hover(i);
-            f += 0.5 * x[hk] * ((x[u] - uh).powi(2) + (x[u + 1] - uh).powi(2));
-        }
-        if let TerminalMode::Quadratic { weight } = self.settings.terminal {
-            for (j, goal) in self.task.ball_goals.iter().enumerate() {
-                let p = l.ball_x(l.knots, j);
-                f += weight
-                    * ((x[p] - goal.position[0]).powi(2) + (x[p + 1] - goal.position[1]).powi(2));
-            }
-        }
-        f
+        self.objective.value(x)
     }
 
     fn objective_gradient(&mut self, x: &[f64], grad: &mut [f64]) {
-        grad.fill(0.0);
-        let l = &self.layout;
-        for &(hk, u, i, _) in &self.h_objective {
-            let uh = self.hover(i);
-            let (d1, d2) = (x[u] - uh, x[u + 1] - uh);
-            grad[hk] += 0.5 * (d1 * d1 + d2 * d2);
-            grad[u] += x[hk] * d1;
-            grad[u + 1] += x[hk] * d2;
-        }
-        if let TerminalMode::Quadratic { weight } = self.settings.terminal {
-            for (j, goal) in self.task.ball_goals.iter().enumerate() {
-                let p = l.ball_x(l.knots, j);
-                grad[p] += 2.0 * weight * (x[p] - goal.position[0]);
-                grad[p + 1] += 2.0 * weight * (x[p + 1] - goal.position[1]);
-            }
-        }
+        self.objective.gradient(x, grad);
     }
 
     fn constraints(&mut self, x: &[f64], g: &mut [f64]) {
@@ -745,19 +684,7 @@ impl Nlp for Transcription<'_> {
         values.fill(0.0);
         let model = &self.task.model;
         let l = &self.layout;
-        // Objective.
-        for &(hk, u, i, [uu1, uu2, hu1, hu2]) in &self.h_objective {
-            let uh = self.hover(i);
-            values[uu1] += obj_factor * x[hk];
-            values[uu2] += obj_factor * x[hk];
-            values[hu1] += obj_factor * (x[u] - uh);
-            values[hu2] += obj_factor * (x[u + 1] - uh);
-        }
-        if let TerminalMode::Quadratic { weight } = self.settings.terminal {
-            for idx in &self.h_terminal {
-                values[*idx] += obj_factor * 2.0 * weight;
-            }
-        }
+        self.objective.hessian(x, obj_factor, values);
         // Defects.
         let mut row = 0;
         let (mut qn, mut bn) = (0, 0);
