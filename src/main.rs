@@ -319,14 +319,16 @@ fn plan(
 ) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     let (scenario, ipopt, sequence) = load_fixed(path, out, options, steps)?;
+    let fixed = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime, started)
+        .map_err(|e| trajopt_error(e, options))?;
+    create_out(out)?;
+    output::write_json(&out.join("plan.json"), &fixed.doc)?;
+    let plots = volley::plots::PlotInput::of_fixed(&scenario.task, &fixed);
+    volley::plots::write_plots(&plots, out).context("writing the plots")?;
     let volley::plan::FixedRun {
         doc, outcome, run, ..
-    } = volley::plan::run_fixed(&scenario, &sequence, &ipopt, realtime, started)
-        .map_err(|e| trajopt_error(e, options))?;
+    } = fixed;
     let replan_count = run.as_ref().map_or(0, |r| r.replans.len());
-    create_out(out)?;
-    output::write_json(&out.join("plan.json"), &doc)?;
-    volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
     let s = &outcome.solution;
     println!(
         "{}: plan {} ({}) in {} iterations, {:.3} s",
