@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Installs the system packages Volley builds against, if any is missing:
-# IPOPT and CBC (with their headers), pkg-config, cmake and libclang.
+# IPOPT and CBC (with their headers), pkg-config, cmake and libclang; and
+# chromium with a font, for the replay's headless-browser test (which
+# skips without it).
 # Idempotent: does nothing when every package is installed (per dpkg -s).
 # Runs apt-get as root, or through sudo when not root.
 set -euo pipefail
 
-packages=(coinor-libipopt-dev coinor-libcbc-dev pkg-config cmake libclang-dev)
+packages=(coinor-libipopt-dev coinor-libcbc-dev pkg-config cmake libclang-dev chromium fonts-dejavu-core)
 
 missing=()
 for p in "${packages[@]}"; do
