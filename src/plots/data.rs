@@ -33,6 +33,10 @@ pub(super) struct Segment<'a> {
     pub off: f64,
     /// Each quad's reference (branches), shifted to `t0`.
     pub refs: Vec<QuadReference>,
+    /// Per quad, when its reference switched to its next branch: at the
+    /// simulated impacts that the plan had next (its planned impact times
+    /// without a run).
+    pub switches: Vec<Vec<f64>>,
 }
 
 /// The checked input.
@@ -184,6 +188,7 @@ impl<'a> Data<'a> {
                 on: 0.0,
                 off: 0.0,
                 refs: refs(p, 0.0),
+                switches: Vec::new(),
             });
         }
         let solved: Vec<&ReplanRecord> = self
@@ -209,13 +214,41 @@ impl<'a> Data<'a> {
                 on,
                 off: 0.0,
                 refs: refs(tr, r.t),
+                switches: Vec::new(),
             });
         }
         let end = self.t_end();
         for k in 0..out.len() {
             out[k].off = out.get(k + 1).map_or(end, |n| n.on);
+            out[k].switches = self.switches(&out[k]);
         }
         out
+    }
+
+    /// The branch switch times of each quad's reference in segment `s`, as
+    /// the tracker switches: at a quad–ball event from the plan's start on
+    /// whose ball is the quad's next planned one.
+    fn switches(&self, s: &Segment<'_>) -> Vec<Vec<f64>> {
+        s.refs
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let Some(l) = self.log else {
+                    return r.impacts.iter().map(|m| m.0).collect();
+                };
+                let mut out = Vec::new();
+                for e in l.events.iter().filter(|e| e.t >= s.t0) {
+                    if let (EventKind::QuadBall, [Body::Quad(q), Body::Ball(j)]) =
+                        (e.kind, &e.bodies[..])
+                    {
+                        if *q == i && r.impacts.get(out.len()).is_some_and(|m| m.1 == *j) {
+                            out.push(e.t);
+                        }
+                    }
+                }
+                out
+            })
+            .collect()
     }
 
     fn first_sample_at_or_after(&self, t: f64) -> f64 {
@@ -267,23 +300,11 @@ impl<'a> Data<'a> {
         out
     }
 
-    /// The branch of quad i's reference in segment `s` at time `t`: the
-    /// number of its planned impacts that have happened (simulated ones
-    /// when there is a run, as the tracker counts them).
+    /// The branch of quad i's reference in segment `s` at time `t`: how
+    /// many of its planned impacts have happened.
     fn branch(&self, s: &Segment<'_>, i: usize, t: f64) -> usize {
-        let r = &s.refs[i];
-        let Some(l) = self.log else {
-            return r.planned_branch(t);
-        };
-        let mut b = 0;
-        for e in l.events.iter().filter(|e| e.t >= s.t0 && e.t <= t) {
-            if let (EventKind::QuadBall, [Body::Quad(q), Body::Ball(j)]) = (e.kind, &e.bodies[..]) {
-                if *q == i && r.impacts.get(b).is_some_and(|&(_, ball, _)| ball == *j) {
-                    b += 1;
-                }
-            }
-        }
-        b.min(r.branches.len().saturating_sub(1))
+        let n = s.switches[i].partition_point(|&at| at <= t);
+        n.min(s.refs[i].branches.len().saturating_sub(1))
     }
 
     /// Quad i's reference state in segment `s` at `t`.
@@ -300,11 +321,8 @@ impl<'a> Data<'a> {
 
     /// The segment in effect at `t`.
     pub fn segment_at(&self, t: f64) -> Option<&Segment<'a>> {
-        self.segments
-            .iter()
-            .rev()
-            .find(|s| s.on <= t + 1e-12)
-            .or(self.segments.first())
+        let k = self.segments.partition_point(|s| s.on <= t + 1e-12);
+        self.segments.get(k.saturating_sub(1))
     }
 
     /// Ball j's planned state in trajectory `tr` (planned from `t0`) at `t`:

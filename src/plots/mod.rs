@@ -180,6 +180,7 @@ fn write_file(path: &Path, text: &str) -> Result<(), PlotError> {
 /// A figure's title: the scenario, what it shows, the verdict.
 fn title(d: &Data<'_>, what: &str) -> String {
     let verdict = match (d.log.is_some(), d.achieved) {
+        (false, Some(false)) => "plan only, not achieved",
         (false, _) => "plan only",
         (true, Some(true)) => "achieved",
         (true, _) => "not achieved",

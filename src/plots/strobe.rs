@@ -6,7 +6,6 @@
 use sim::geometry::quad_corners;
 use sim::QuadState;
 
-use super::axes;
 use super::data::Data;
 use super::legend::{Glyph, Legend};
 use super::style::{Rgb, Stroke, INK};
@@ -20,14 +19,19 @@ struct Pose {
     balls: Vec<(f64, f64)>,
 }
 
-/// The interval between regular poses: a round step giving about eight.
+/// The interval between regular poses: the round step (1, 2, 2.5 or 5
+/// times a power of ten) nearest to a sixth of the run.
 fn interval(t_end: f64) -> f64 {
-    let (_, step) = axes::ticks(0.0, t_end, 8);
-    if step > 0.0 {
-        step
-    } else {
-        t_end.max(1e-3)
+    let raw = t_end / 6.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    if !(raw.is_finite() && raw > 0.0 && mag.is_finite() && mag > 0.0) {
+        return t_end.max(1e-3);
     }
+    [1.0, 2.0, 2.5, 5.0, 10.0]
+        .into_iter()
+        .map(|s| s * mag)
+        .min_by(|a, b| (a / raw).ln().abs().total_cmp(&(b / raw).ln().abs()))
+        .unwrap_or(raw)
 }
 
 /// The instants: every impact, and every multiple of the interval not
@@ -112,7 +116,7 @@ pub(super) fn draw(d: &Data<'_>) -> String {
         ],
         format!(
             "pose every {} s, faint early, full late",
-            axes::tick_label(step, step)
+            super::axes::tick_label(step, step)
         ),
     );
     legend.add(
@@ -189,10 +193,10 @@ pub(super) fn draw(d: &Data<'_>) -> String {
     v.svg.close();
     // Impact times, next to the ball hit, where they overlap nothing.
     for ps in poses.iter().filter(|ps| ps.impact) {
-        for b in &ps.balls {
-            let at = f.px(*b);
-            v.placer
-                .take((at.0 - 6.0, at.1 - 6.0, at.0 + 6.0, at.1 + 6.0));
+        for (j, b) in ps.balls.iter().enumerate() {
+            let (x, y) = f.px(*b);
+            let r = (model.balls[j].radius * per_m).max(1.5) + 1.0;
+            v.placer.take((x - r, y - r, x + r, y + r));
         }
     }
     let hits: Vec<(usize, usize, f64)> = match d.log {
@@ -204,8 +208,9 @@ pub(super) fn draw(d: &Data<'_>) -> String {
             continue;
         };
         let at = f.px(ps.balls[j]);
-        let label = format!("{:.2} s", t);
-        if let Some(pos) = v.placer.place(at, &label, 11.0, 8.0) {
+        let r = (model.balls[j].radius * per_m).max(1.5);
+        let label = format!("{t:.2} s");
+        if let Some(pos) = v.placer.place(at, &label, 11.0, r + 2.0) {
             v.svg.label(pos, &label, 11.0, p.ball(j));
         }
     }

@@ -57,7 +57,7 @@ pub(super) const REPLAN: Rgb = Rgb(20, 20, 20);
 const HUES: [f64; 8] = [212.0, 26.0, 135.0, 282.0, 350.0, 185.0, 48.0, 318.0];
 
 /// Lightness of a family's shades: the quad, then its balls in order.
-const QUAD_LIGHTNESS: f64 = 0.30;
+const QUAD_LIGHTNESS: f64 = 0.35;
 const BALL_LIGHTNESS: [f64; 4] = [0.47, 0.62, 0.38, 0.72];
 
 /// Every body's colour.
@@ -110,7 +110,7 @@ impl Palette {
             .collect();
         let hue = |q: usize| HUES[q % HUES.len()];
         let quads = (0..d.n_quads)
-            .map(|q| Rgb::hsl(hue(q), 0.70, QUAD_LIGHTNESS))
+            .map(|q| Rgb::hsl(hue(q), 0.78, QUAD_LIGHTNESS))
             .collect();
         let mut shade = vec![0usize; nq];
         let balls = owners
