@@ -26,7 +26,7 @@
 //!
 //! One colour family per agent everywhere (quad i, its balls and their
 //! goals), and planned against simulated told apart by dash and width
-//! ([`style`]). Coordinates are written at 0.001 px. Without a run the
+//! (`style.rs`). Coordinates are written at 0.001 px. Without a run the
 //! figures show the plan alone; without a plan, the run alone.
 
 use std::path::{Path, PathBuf};

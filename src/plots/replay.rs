@@ -1,4 +1,4 @@
-//! `replay.html`: the page [`replay.html`](./replay.html) (included at
+//! `replay.html`: the page `src/plots/replay.html` (included at
 //! build time) with the run's data embedded as JSON in
 //! `<script type="application/json" id="replay-data">`.
 //!
