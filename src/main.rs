@@ -377,8 +377,12 @@ fn plan(
     bar.0.finish_and_clear();
     create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
-    if doc.trajectory.is_some() || doc.simulation.is_some() {
-        volley::plots::write_plots(&doc, &scenario.task, out).context("writing the plots")?;
+    let best_run = candidates
+        .first()
+        .and_then(volley::pipeline::Candidate::run);
+    let plots = volley::plots::PlotInput::of_plan(&scenario.task, &doc, best_run);
+    if plots.plan.is_some() || plots.run.is_some() {
+        volley::plots::write_plots(&plots, out).context("writing the plots")?;
     }
     say(&format!(
         "{}: {} candidate(s) in {:.2} s (sequencer {:.2} s)",

@@ -40,11 +40,15 @@ struct FinalFlight {
     hess: Vec<usize>,
 }
 
+/// A ball's terminal cost: its final position's index, its goal, the
+/// Hessian entries of its two coordinates.
+type TerminalBall = (usize, [f64; 2], [usize; 2]);
+
 /// The objective's structure and its evaluation.
 pub(crate) struct Objective {
     effort: Vec<Effort>,
-    /// `(weight, per ball (x index, goal, Hessian entries))`.
-    terminal: Option<(f64, Vec<(usize, [f64; 2], [usize; 2])>)>,
+    /// `(weight, per ball)`.
+    terminal: Option<(f64, Vec<TerminalBall>)>,
     robustness_weight: f64,
     flights: Vec<FinalFlight>,
 }
@@ -100,7 +104,12 @@ impl Objective {
         let flights = if robustness_weight > 0.0 {
             (0..layout.balls)
                 .filter_map(|j| {
-                    let last = layout.impacts.iter().filter(|m| m.ball == j).map(|m| m.knot).max()?;
+                    let last = layout
+                        .impacts
+                        .iter()
+                        .filter(|m| m.ball == j)
+                        .map(|m| m.knot)
+                        .max()?;
                     let steps: Vec<usize> = (last..n).map(|k| layout.step(k)).collect();
                     let hess = hb.block(&steps);
                     Some(FinalFlight { steps, hess })
