@@ -123,7 +123,7 @@ pub struct PlanSettings {
     /// Wall-clock budget of the whole `plan`, s (default 120).
     pub time_limit: f64,
     /// Weight of the NLP's robustness term (the squared final free flights
-    /// of the balls), 1/s² (default 0.5; 0 = off). Not in
+    /// of the balls), 1/s² (default 0 = off). Not in
     /// `shared/spec/scenario-format.md` yet: see the README.
     pub robustness_weight: f64,
     /// Time-step freedom of the collocation. Not a file key (the format
@@ -148,7 +148,7 @@ impl Default for PlanSettings {
             quad_separation: 0.05,
             clearance: 0.02,
             time_limit: 120.0,
-            robustness_weight: 0.5,
+            robustness_weight: 0.0,
             steps: StepMode::PerInterval,
         }
     }

@@ -71,7 +71,7 @@ pub mod kkt;
 pub mod layout;
 pub mod linsolve;
 pub mod nlp;
-mod objective;
+pub mod objective;
 pub mod optimize;
 pub mod problem;
 pub mod reference;

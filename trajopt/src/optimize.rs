@@ -274,12 +274,18 @@ pub fn optimize_from(
         &mut duals,
     );
     let mut rounds: Vec<Round> = Vec::new();
+    // The rounds share the CPU-time budget of `ipopt`: each gets what the
+    // earlier ones left, and the loop ends when nothing is left.
+    let mut round_ipopt = ipopt.clone();
     loop {
         let mut nlp = Transcription::with_groups(task, impacts, settings, &groups, x.clone());
         if let Some((l, zl, zu)) = duals.take() {
             nlp.set_warm_start(l, zl, zu);
         }
-        let mut solution = solve(&mut nlp, ipopt)?;
+        let mut solution = solve(&mut nlp, &round_ipopt)?;
+        let spent: f64 = rounds.iter().map(|r| r.seconds).sum::<f64>() + solution.seconds;
+        let budget_left = ipopt.ipopt_max_cpu_time.map(|t| t - spent);
+        round_ipopt.ipopt_max_cpu_time = budget_left.map(|t| t.max(1e-3));
         let layout = nlp.layout.clone();
         rounds.push(Round {
             status: solution.status,
@@ -290,7 +296,8 @@ pub fn optimize_from(
         });
         let near = outside(task, settings, &base, &groups, &candidates, &solution.x);
         let violated = near.iter().any(|(_, slack)| *slack < 0.0);
-        if !solution.status.is_solved() || !violated || rounds.len() >= MAX_ROUNDS {
+        let out_of_time = budget_left.is_some_and(|t| t <= 0.0);
+        if !solution.status.is_solved() || !violated || rounds.len() >= MAX_ROUNDS || out_of_time {
             solution.iterations = rounds.iter().map(|r| r.iterations).sum();
             solution.seconds = rounds.iter().map(|r| r.seconds).sum();
             let worst_clearance = worst_clearance(&nlp, &solution, &near);

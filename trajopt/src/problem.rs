@@ -168,8 +168,8 @@ pub struct CollocationSettings {
     /// off): separating-line rows of [`crate::clearance`].
     pub quad_separation: f64,
     /// Weight of the robustness term `ρ Σ_j τ_j²` (1/s²), `τ_j` ball `j`'s
-    /// final free flight from its last impact to the end (default 0.5; 0 =
-    /// off). See the crate documentation.
+    /// final free flight from its last impact to the end (default 0: off;
+    /// measured: no gain on the paper tasks). See [`crate::objective`].
     pub robustness_weight: f64,
     /// How the ball goals enter the problem (default: hard boxes).
     pub terminal: TerminalMode,
@@ -201,7 +201,7 @@ impl Default for CollocationSettings {
             contact_margin: 0.05,
             clearance: 0.02,
             quad_separation: 0.05,
-            robustness_weight: 0.5,
+            robustness_weight: 0.0,
             terminal: TerminalMode::Box,
             steps: StepMode::PerInterval,
         }

@@ -390,3 +390,39 @@ fn both_linear_solvers_reach_the_same_optimum() {
         assert!(worst < 1e-4, "{name}: decision vectors differ by {worst}");
     }
 }
+
+/// `ipopt_max_cpu_time` is a wall-clock deadline of the solve, kept inside
+/// iterations too (IPOPT checks its own limit only at their ends): a 50 ms
+/// budget on paper-two-by-two (a 0.6 s solve) stops it within the budget
+/// and a factorization or an evaluation, as the time limit.
+#[test]
+fn a_solve_stops_at_its_wall_clock_deadline() {
+    let (task, impacts) = common::two_by_two(0.05);
+    for solver in [
+        trajopt::LinearSolver::Multifrontal,
+        trajopt::LinearSolver::Mumps,
+    ] {
+        let ipopt = IpoptSettings {
+            ipopt_max_cpu_time: Some(0.05),
+            ipopt_linear_solver: solver,
+            ..IpoptSettings::default()
+        };
+        let started = std::time::Instant::now();
+        let out = optimize(
+            &task,
+            &impacts,
+            &CollocationSettings::default(),
+            &ipopt,
+            None,
+        )
+        .expect("runs");
+        let took = started.elapsed().as_secs_f64();
+        assert_eq!(
+            out.solution.status,
+            SolveStatus::IterationLimit,
+            "{solver:?}"
+        );
+        assert_eq!(out.solution.status_name, trajopt::ipopt::status::TIME_LIMIT);
+        assert!(took < 0.5, "{solver:?}: {took} s");
+    }
+}

@@ -67,9 +67,32 @@ pub(super) struct Session<'a> {
     sized: bool,
     /// A panic caught in a callback, resumed after IPOPT returns.
     panic: Option<Box<dyn Any + Send + 'static>>,
+    /// When the solve must stop (wall clock), if ever.
+    deadline: Option<Instant>,
+    /// Whether it was stopped for that.
+    timed_out: bool,
 }
 
 impl Session<'_> {
+    /// Stops the solve at `deadline` (checked at every iteration and every
+    /// function evaluation).
+    pub(super) fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    /// Whether the solve was stopped at its deadline.
+    pub(super) fn timed_out(&self) -> bool {
+        self.timed_out
+    }
+
+    /// Past the deadline: remembers it and says so.
+    fn late(&mut self) -> bool {
+        if self.deadline.is_some_and(|d| Instant::now() >= d) {
+            self.timed_out = true;
+        }
+        self.timed_out
+    }
+
     /// IPOPT's iteration counter at its last report.
     pub(super) fn iterations(&self) -> usize {
         self.iterations
@@ -345,6 +368,8 @@ pub(super) fn prepare(nlp: &mut dyn Nlp) -> Result<Session<'_>, IpoptError> {
         iterations: 0,
         sized: false,
         panic: None,
+        deadline: None,
+        timed_out: false,
     })
 }
 
@@ -606,7 +631,7 @@ unsafe extern "C" fn eval_f_cb(
     // IPOPT runs one callback at a time.
     let session = unsafe { session(user_data) };
     guarded(session, |s| {
-        if !s.sizes_match(n, None) || obj_value.is_null() {
+        if !s.sizes_match(n, None) || obj_value.is_null() || s.late() {
             return false;
         }
         // SAFETY: IPOPT's x has n = s.n entries (checked above).
@@ -633,7 +658,7 @@ unsafe extern "C" fn eval_grad_f_cb(
     // IPOPT runs one callback at a time.
     let session = unsafe { session(user_data) };
     guarded(session, |s| {
-        if !s.sizes_match(n, None) {
+        if !s.sizes_match(n, None) || s.late() {
             return false;
         }
         // SAFETY: IPOPT's x and grad_f have n = s.n entries (checked above).
@@ -659,7 +684,7 @@ unsafe extern "C" fn eval_g_cb(
     // IPOPT runs one callback at a time.
     let session = unsafe { session(user_data) };
     guarded(session, |s| {
-        if !s.sizes_match(n, Some(m)) {
+        if !s.sizes_match(n, Some(m)) || s.late() {
             return false;
         }
         // SAFETY: IPOPT's x has n = s.n and g has m = s.m entries (checked above).
@@ -771,7 +796,8 @@ unsafe extern "C" fn intermediate_cb(
     let session = unsafe { session(user_data) };
     guarded(session, |s| {
         s.iterations = s.iterations.max(usize::try_from(iter_count).unwrap_or(0));
-        true
+        // Returning false stops IPOPT (User_Requested_Stop).
+        !s.late()
     })
 }
 

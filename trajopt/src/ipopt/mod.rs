@@ -125,8 +125,15 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
             .map_err(|reason| IpoptError::LinearSolverUnavailable { reason })?;
     }
     let guard = serialise(solver);
+    // The CPU-time limit is a wall-clock deadline too, checked inside
+    // iterations (evaluations, factorizations), where IPOPT's own check is
+    // only at their ends.
+    let deadline = settings
+        .ipopt_max_cpu_time
+        .map(|t| std::time::Instant::now() + std::time::Duration::from_secs_f64(t));
+    session.set_deadline(deadline);
     // This solve's own KKT factors, dropped when it ends.
-    let factors = ours.then(ffi::hsl::SolveFactors::enter);
+    let factors = ours.then(|| ffi::hsl::SolveFactors::enter(deadline));
 
     let problem = ffi::Problem::create()?;
     problem.set("print_level", &OptionValue::Int(settings.ipopt_print_level))?;
@@ -171,6 +178,7 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
 
     let raw = problem.solve(&mut session);
     drop(problem);
+    let timed_out = session.timed_out() || factors.as_ref().is_some_and(|f| f.timed_out());
     drop(factors);
     if ours && guard.is_some() {
         LOADED.store(true, Ordering::Release);
@@ -187,7 +195,11 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
     let objective = session.objective(&x);
     let (max_violation, worst_constraint) = ffi::violation(&session, &x, &constraints);
 
-    let (status, status_name) = status::classify_status(raw.status);
+    let (status, status_name) = if timed_out {
+        (SolveStatus::IterationLimit, status::TIME_LIMIT)
+    } else {
+        status::classify_status(raw.status)
+    };
     Ok(Solution {
         status,
         raw_status: raw.status,

@@ -160,6 +160,11 @@ pub struct Solution {
 
 /// Maps IPOPT's `ApplicationReturnStatus` code to our status and IPOPT's
 /// name for it. The one place where C status codes are interpreted.
+/// The status name of a solve stopped at its wall-clock deadline
+/// (`ipopt_max_cpu_time` from the solve's start), inside an iteration or at
+/// its end ([`SolveStatus::IterationLimit`]).
+pub const TIME_LIMIT: &str = "Time_Limit_Exceeded";
+
 pub(super) fn classify_status(code: i32) -> (SolveStatus, &'static str) {
     use SolveStatus::{Error, Infeasible, IterationLimit, Solved, SolvedAcceptable};
     match code {

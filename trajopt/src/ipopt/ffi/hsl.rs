@@ -59,6 +59,11 @@ struct Table {
     /// How an analysis makes its solver.
     analyse: Analyse,
     factors: Vec<Box<dyn LdlSolver>>,
+    /// When the solve must stop (wall clock): a factorization asked after
+    /// it fails fatally, so that IPOPT stops inside an iteration too.
+    deadline: Option<std::time::Instant>,
+    /// Whether a factorization was refused for the deadline.
+    timed_out: bool,
 }
 
 thread_local! {
@@ -76,13 +81,16 @@ pub(in crate::ipopt) struct SolveFactors {
 }
 
 impl SolveFactors {
-    /// Installs an empty factor table for the solve about to run on this thread.
-    pub(in crate::ipopt) fn enter() -> Self {
+    /// Installs an empty factor table for the solve about to run on this
+    /// thread, which must stop at `deadline`.
+    pub(in crate::ipopt) fn enter(deadline: Option<std::time::Instant>) -> Self {
         let id = NEXT_TABLE.fetch_add(1, Ordering::Relaxed).max(1);
         let table = Table {
             id,
             analyse: multifrontal,
             factors: Vec::new(),
+            deadline,
+            timed_out: false,
         };
         let previous = CURRENT.with(|c| c.borrow_mut().replace(table));
         Self {
@@ -90,6 +98,27 @@ impl SolveFactors {
             _thread_bound: std::marker::PhantomData,
         }
     }
+}
+
+impl SolveFactors {
+    /// Whether a factorization was refused for the deadline.
+    pub(in crate::ipopt) fn timed_out(&self) -> bool {
+        CURRENT.with(|c| c.borrow().as_ref().is_some_and(|t| t.timed_out))
+    }
+}
+
+/// Whether this solve is past its deadline (remembered in its table).
+fn past_deadline() -> bool {
+    CURRENT.with(|c| {
+        let mut table = c.borrow_mut();
+        let Some(t) = table.as_mut() else {
+            return false;
+        };
+        if t.deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            t.timed_out = true;
+        }
+        t.timed_out
+    })
 }
 
 impl Drop for SolveFactors {
@@ -375,6 +404,10 @@ unsafe extern "C" fn ma27bd(
         // raises when a solve is inaccurate.
         // SAFETY: CNTL holds 5 values.
         let u = unsafe { *cntl };
+        if past_deadline() {
+            info[0] = -1;
+            return;
+        }
         let Some(res) = with_factor(key, |f| f.factor(values, u)) else {
             info[0] = -1;
             return;
