@@ -67,9 +67,12 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Steps::PerInterval)]
         steps: Steps,
     },
-    /// Optimize the fixed impact sequence, track it with TVLQR in the hybrid
-    /// simulator (re-planning per `[plan] replan`), judge the run and write
-    /// DIR/plan.json.
+    /// Plan the scenario: its fixed [sequence], or the sequencer's candidate
+    /// sequences (MILP, graph search and the round-robin baseline), each
+    /// optimized, tracked with TVLQR in the hybrid simulator (re-planning
+    /// per `[plan] replan`) and tried in perturbed worlds (`[robustness]`);
+    /// the candidates are ranked, the best is chosen; write DIR/plan.json
+    /// and the plots.
     ///
     /// Exit status: 0 when the task was achieved in closed loop, 1 when not
     /// (the document is still written), 2 for bad input (nothing written).
@@ -121,7 +124,9 @@ enum Command {
         trials: usize,
     },
     /// Measure the planner: cold solves of the paper tasks, growth with N
-    /// and with the number of balls, re-plan latency; prints a table.
+    /// and with the number of balls, the clearance rows' cost, re-plan
+    /// latency, candidates solved side by side, the sequencer, the whole
+    /// plan without a sequence, and the simulator; prints a table.
     Bench {
         /// Repetitions of each cold solve (the median is reported).
         #[arg(long, default_value_t = 5)]
