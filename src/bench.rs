@@ -256,8 +256,53 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
     }
     rows.extend(batch_rows(&two));
     rows.extend(sequencer_rows(&two));
+    rows.extend(trial_rows(&two)?);
     rows.extend(simulator_rows()?);
     Ok(rows)
+}
+
+/// Perturbed closed-loop trials of paper-two-by-two's plan ([robustness]
+/// defaults: 2 cm, 5 cm/s, 5 %, 2 %), 40 of them on every core, re-plans
+/// included: trials per second.
+fn trial_rows(two: &Scenario) -> anyhow::Result<Vec<Row>> {
+    let impacts = two.sequence.clone().unwrap_or_default();
+    let collocation = two.plan.collocation();
+    let ipopt = IpoptSettings::default();
+    let first = optimize(&two.task, &impacts, &collocation, &ipopt, None)?;
+    let settings = two.plan.closed_loop();
+    let problem = LoopProblem {
+        task: &two.task,
+        collocation: &collocation,
+        ipopt: &ipopt,
+        settings: &settings,
+        deadline: None,
+        plant: None,
+    };
+    let robustness = trajopt::RobustnessSettings {
+        trials: 40,
+        ..two.robustness
+    };
+    let started = Instant::now();
+    let trials = trajopt::robustness::trials(
+        problem,
+        &trajopt::Plant::nominal(&two.task),
+        &trajopt::ActivePlan::new(&first, &impacts, 0.0),
+        &robustness,
+    )?;
+    let wall = started.elapsed().as_secs_f64();
+    let r = trajopt::Robustness::of(&trials);
+    Ok(vec![Row {
+        case: "perturbed closed-loop trials, paper-two-by-two (40 on every core)".into(),
+        seconds: wall,
+        iterations: None,
+        note: format!(
+            "{:.1} trials/s; {} of {} achieved (Wilson lower bound {:.2})",
+            r.trials as f64 / wall.max(1e-12),
+            r.achieved,
+            r.trials,
+            r.lower_bound
+        ),
+    }])
 }
 
 /// The sequencer alone (`sequencer::bench::rows`: graph search on 1×1×4,
