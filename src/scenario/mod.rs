@@ -23,6 +23,7 @@
 //! `[ball_defaults]`, else the defaults of `shared/spec/physics.md`
 //! ([`sim::Model::default`] and friends).
 
+mod ranges;
 mod raw;
 mod reader;
 mod validate;
