@@ -417,7 +417,24 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             }
         }
     }
-    let log = sim.into_log();
+    let state = sim.state().clone();
+    let t_now = sim.time();
+    let mut log = sim.into_log();
+    if log.t.is_empty() {
+        // Stopped before its first step (the deadline had passed): the
+        // start is the run's only sample, so that the verdict has a final
+        // state (and finite ball errors) to judge.
+        log.t.push(t_now);
+        for (xs, x) in log.quads.iter_mut().zip(&state.quads) {
+            xs.push(*x);
+        }
+        for us in &mut log.inputs {
+            us.push(sim::QuadInput::zeros());
+        }
+        for (xs, x) in log.balls.iter_mut().zip(&state.balls) {
+            xs.push(*x);
+        }
+    }
     let mut verdict = judge(task, &log, &status);
     let missed = cur.remaining().map(|m| {
         format!(

@@ -250,3 +250,35 @@ fn the_warm_start_shift_at_a_later_knot_continues_the_plan() {
     assert!((again.trajectory.t[n_new] + t_r - tr.t[80]).abs() < 1e-4);
     assert!((again.trajectory.balls[0][n_new] - tr.balls[0][80]).norm() < 1e-3);
 }
+
+/// A run whose deadline has already passed stops before its first step: it
+/// is not achieved, says the time limit ran out, and still has a final state
+/// (the start), so every ball error is finite.
+#[test]
+fn a_run_past_its_deadline_ends_at_once_with_finite_errors() {
+    let (task, impacts) = common::single_ball(0.05);
+    let collocation = central();
+    let first = solved(&task, &impacts, &collocation);
+    let problem = LoopProblem {
+        task: &task,
+        collocation: &collocation,
+        ipopt: &IpoptSettings::default(),
+        settings: &LoopSettings::default(),
+        deadline: Some(std::time::Instant::now()),
+        plant: None,
+    };
+    let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
+    assert!(!run.verdict.achieved);
+    let failure = run.verdict.failure.as_deref().unwrap_or("");
+    assert!(
+        failure.contains("the time limit ran out at t = 0.000 s"),
+        "{failure}"
+    );
+    assert_eq!(run.log.t, vec![0.0]);
+    assert!(run.verdict.ball_errors.iter().all(|e| e.is_finite()));
+    let start = task.start.balls[0];
+    let goal = task.ball_goals[0].position;
+    assert!(
+        (run.verdict.ball_errors[0] - (start[0] - goal[0]).hypot(start[1] - goal[1])).abs() < 1e-12
+    );
+}
