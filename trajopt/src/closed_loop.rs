@@ -200,7 +200,7 @@ pub struct LoopProblem<'a> {
     /// How to run.
     pub settings: &'a LoopSettings,
     /// When the run must stop (its share of the caller's wall-clock
-    /// budget), if ever: re-plans get IPOPT's `max_cpu_time` from what is
+    /// budget), if ever: re-plans get `ipopt_max_cpu_time` from what is
     /// left, and a run still going at the deadline ends there, not achieved.
     pub deadline: Option<std::time::Instant>,
     /// The world the run happens in, when it is not the task's (its true

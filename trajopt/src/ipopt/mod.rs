@@ -100,7 +100,7 @@ pub fn check_options(settings: &IpoptSettings) -> Result<IpoptSettings, IpoptErr
 /// Options are set from the typed settings first (`print_level`, `sb=yes`
 /// (no banner), the tolerances, `mu_strategy`, `bound_relax_factor`,
 /// `mumps_pivot_order`, and for Volley's KKT solver `linear_solver=ma27`
-/// with `linear_system_scaling=none`, `max_iter`, `max_cpu_time`,
+/// with `linear_system_scaling=none`, `max_iter`,
 /// `warm_start_init_point=yes` if [`Nlp::initial_multipliers`] gives
 /// multipliers), then `settings.ipopt_options`, which override them. Safe
 /// to call from several threads at once (see the module documentation).
@@ -125,9 +125,8 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
             .map_err(|reason| IpoptError::LinearSolverUnavailable { reason })?;
     }
     let guard = serialise(solver);
-    // The CPU-time limit is a wall-clock deadline too, checked inside
-    // iterations (evaluations, factorizations), where IPOPT's own check is
-    // only at their ends.
+    // The time limit is this solve's wall-clock deadline, checked at every
+    // iteration and inside them (evaluations, factorizations).
     let deadline = settings
         .ipopt_max_cpu_time
         .map(|t| std::time::Instant::now() + std::time::Duration::from_secs_f64(t));
@@ -166,9 +165,9 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
     }
     let max_iter = ffi::to_index("ipopt_max_iter", settings.ipopt_max_iter)?;
     problem.set("max_iter", &OptionValue::Int(max_iter))?;
-    if let Some(t) = settings.ipopt_max_cpu_time {
-        problem.set("max_cpu_time", &OptionValue::Num(t))?;
-    }
+    // IPOPT's own `max_cpu_time` is not set: it counts the process's CPU
+    // time, which concurrent solves share, so a solve beside others would
+    // stop early. The deadline above is this solve's own.
     if warm_start {
         problem.set("warm_start_init_point", &OptionValue::Str("yes".into()))?;
     }

@@ -51,8 +51,11 @@ pub struct IpoptSettings {
     pub ipopt_max_iter: usize,
     /// Console verbosity (IPOPT `print_level`, 0–12; 0 prints nothing). Default `0`.
     pub ipopt_print_level: i32,
-    /// CPU-time limit in seconds (IPOPT `max_cpu_time`, > 0), or `None` for
-    /// IPOPT's default (1e6 s). Default `None`.
+    /// Time limit of one solve in seconds (> 0), or `None` for none: a
+    /// wall-clock deadline from the solve's start, checked at every
+    /// iteration and inside them, reported as `Time_Limit_Exceeded`. (Not
+    /// IPOPT's `max_cpu_time`, which counts the whole process's CPU time
+    /// and so would shorten a solve running beside others.) Default `None`.
     pub ipopt_max_cpu_time: Option<f64>,
     /// Extra options passed verbatim to IPOPT after all others (so they
     /// override them). Default empty.
