@@ -1,0 +1,467 @@
+//! The task's constants in the abstract model: bodies, bounds, the slot
+//! grid and the combinatorial rules a choice obeys.
+
+use super::Choice;
+use crate::{SequencerError, SequencerSettings};
+use trajopt::{ContactMode, Task};
+
+#[derive(Debug, Clone)]
+pub(crate) struct QuadC {
+    pub h: f64,
+    pub w: f64,
+    pub y_min: f64,
+    pub y_max: f64,
+    pub v_max: f64,
+    /// Upper bound of `a_y + g` (thrust along the normal at the tilt bound).
+    pub a_n: f64,
+    /// `tan pitch_max`: the acceleration cone.
+    pub tan_acc: f64,
+    /// `tan(cone_fraction · pitch_max)`: the kick cone.
+    pub tan_cone: f64,
+    pub start: [f64; 4],
+    pub goal: Option<[f64; 4]>,
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct BallC {
+    pub r: f64,
+    pub y_min: f64,
+    /// Highest a ball can be (bounds only).
+    pub y_hi: f64,
+    pub u_max: f64,
+    /// Largest downward speed at an impact.
+    pub v_fall: f64,
+    /// Largest launch speed after an impact (the apex bound).
+    pub v_up: f64,
+    pub start: [f64; 4],
+    /// Goal box centre and shrunk half-width.
+    pub goal: [f64; 2],
+    pub tol: f64,
+    /// Velocity box centre and shrunk half-width.
+    pub goal_vel: Option<([f64; 2], f64)>,
+}
+
+/// The task's constants in the abstract model.
+#[derive(Debug, Clone)]
+pub(crate) struct Ctx {
+    pub nq: usize,
+    pub nb: usize,
+    /// Last slot index S (slots `0..=S`).
+    pub slots: usize,
+    /// Slot times `t_0 = 0 < t_1 < … < t_S`.
+    pub times: Vec<f64>,
+    /// `back[s]`: the latest slot at least `impact_gap` before slot `s`.
+    pub back: Vec<Option<usize>>,
+    /// `earliest[k]`: the earliest slot of a ball's k-th impact.
+    pub earliest: Vec<usize>,
+    pub end_min: usize,
+    pub end_max: usize,
+    /// Impacts per ball at most.
+    pub ranks: usize,
+    pub max_impacts: usize,
+    pub g: f64,
+    pub quads: Vec<QuadC>,
+    pub balls: Vec<BallC>,
+    /// `[q][b]`: `(c, recoil)`: `Δv_y + ξ = c (v_qy − v_by)`, `Δv_q = −recoil Δv_b`.
+    pub law: Vec<Vec<(f64, f64)>>,
+    pub x_lo: f64,
+    pub x_hi: f64,
+    pub y_cap: f64,
+    /// Ordered pairs `(left, right, min centre distance)`.
+    pub order: Vec<(usize, usize, f64)>,
+    pub offset_max: f64,
+    pub w_min: f64,
+    pub clearance: f64,
+    pub set: SequencerSettings,
+}
+
+fn invalid(name: &str, value: String, expected: &str) -> SequencerError {
+    SequencerError::Invalid {
+        name: name.into(),
+        value,
+        expected: expected.into(),
+    }
+}
+
+fn finite_pos(name: &str, v: f64) -> Result<(), SequencerError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(name, v.to_string(), "finite, > 0"))
+    }
+}
+
+impl Ctx {
+    /// The constants of `task` under `set`; `Ok(None)` when the time grid
+    /// has no room for a plan (then nothing is feasible).
+    pub fn new(task: &Task, set: &SequencerSettings) -> Result<Option<Ctx>, SequencerError> {
+        set.validate()?;
+        let model = &task.model;
+        let (nq, nb) = (model.quads.len(), model.balls.len());
+        if nq == 0 || nb == 0 {
+            return Err(invalid(
+                "task bodies",
+                format!("{nq} quads, {nb} balls"),
+                "at least one of each",
+            ));
+        }
+        if task.start.quads.len() != nq
+            || task.start.balls.len() != nb
+            || task.ball_goals.len() != nb
+            || task.quad_goals.len() != nq
+        {
+            return Err(invalid(
+                "task",
+                "mismatched lengths".into(),
+                "one start and goal per body",
+            ));
+        }
+        if !task.start.is_finite() {
+            return Err(invalid("start", "non-finite".into(), "finite states"));
+        }
+        let g = model.world.gravity;
+        finite_pos("gravity", g)?;
+        let ground = model.world.ground;
+        if !ground.is_finite() {
+            return Err(invalid("ground", ground.to_string(), "finite"));
+        }
+        if !(task.duration_max.is_finite() && task.duration_max > 0.0 && task.duration_max <= 1e4) {
+            return Err(invalid(
+                "duration_max",
+                task.duration_max.to_string(),
+                "finite, in (0, 1e4]",
+            ));
+        }
+        if !(task.duration_min.is_finite()
+            && task.duration_min >= 0.0
+            && task.duration_min <= task.duration_max)
+        {
+            return Err(invalid(
+                "duration_min",
+                task.duration_min.to_string(),
+                "in [0, duration_max]",
+            ));
+        }
+        for (i, q) in model.quads.iter().enumerate() {
+            for (n, v) in [
+                ("mass", q.mass),
+                ("inertia", q.inertia),
+                ("half_width", q.half_width),
+                ("half_height", q.half_height),
+                ("thrust_max", q.thrust_max),
+                ("pitch_max", q.pitch_max),
+            ] {
+                finite_pos(&format!("quads[{i}].{n}"), v)?;
+            }
+            if q.pitch_max >= 1.5 {
+                return Err(invalid(
+                    &format!("quads[{i}].pitch_max"),
+                    q.pitch_max.to_string(),
+                    "< 1.5 rad",
+                ));
+            }
+        }
+        for (j, b) in model.balls.iter().enumerate() {
+            for (n, v) in [("mass", b.mass), ("radius", b.radius)] {
+                finite_pos(&format!("balls[{j}].{n}"), v)?;
+            }
+            if !(b.restitution > 0.0 && b.restitution <= 1.0) {
+                return Err(invalid(
+                    &format!("balls[{j}].restitution"),
+                    b.restitution.to_string(),
+                    "in (0, 1]",
+                ));
+            }
+        }
+        for (j, bg) in task.ball_goals.iter().enumerate() {
+            let ok = bg.position.iter().all(|v| v.is_finite())
+                && bg.tolerance.is_finite()
+                && bg.tolerance >= 0.0
+                && bg.velocity.is_none_or(|v| v.iter().all(|x| x.is_finite()))
+                && bg.velocity_tolerance.is_finite()
+                && bg.velocity_tolerance >= 0.0;
+            if !ok {
+                return Err(invalid(
+                    &format!("ball_goals[{j}]"),
+                    format!("{bg:?}"),
+                    "finite, tolerances ≥ 0",
+                ));
+            }
+        }
+        for (i, qg) in task.quad_goals.iter().enumerate() {
+            if qg.is_some_and(|q| q.iter().any(|v| !v.is_finite())) {
+                return Err(invalid(
+                    &format!("quad_goals[{i}]"),
+                    "non-finite".into(),
+                    "finite",
+                ));
+            }
+        }
+
+        // Time grid (see the crate docs): uniform, plus each ball's free-fall
+        // time to each quad's starting contact height.
+        let t_max = task.duration_max.min(set.knots as f64 * set.h_max);
+        let delta = set.slot.max(task.duration_max / set.max_slots as f64);
+        let mut pts: Vec<(f64, u8)> = vec![(0.0, 10)];
+        for k in 1..=set.max_slots.max(1) * 2 {
+            let t = k as f64 * delta;
+            if t > t_max + 1e-9 {
+                break;
+            }
+            pts.push((t.min(t_max), 1));
+        }
+        pts.push((t_max, 5));
+        for (b, bs) in task.start.balls.iter().enumerate() {
+            for (q, qs) in task.start.quads.iter().enumerate() {
+                let y = qs[1] + model.quads[q].half_height + model.balls[b].radius;
+                // y0 + v0 t − g t²/2 = y, the later (descending) root.
+                let disc = bs[3] * bs[3] + 2.0 * g * (bs[1] - y);
+                if disc >= 0.0 {
+                    let t = (bs[3] + disc.sqrt()) / g;
+                    if t > 1e-6 && t < t_max {
+                        pts.push((t, 3));
+                    }
+                }
+            }
+        }
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut times_p: Vec<(f64, u8)> = Vec::with_capacity(pts.len());
+        for pt in pts {
+            match times_p.last_mut() {
+                Some(last) if pt.0 - last.0 < 0.25 * delta => {
+                    if pt.1 > last.1 && last.1 != 10 {
+                        *last = pt;
+                    }
+                }
+                _ => times_p.push(pt),
+            }
+        }
+        let times: Vec<f64> = times_p.iter().map(|p| p.0).collect();
+        let slots = times.len() - 1;
+        let end_min = (1..=slots)
+            .find(|&s| times[s] >= task.duration_min - 1e-9)
+            .unwrap_or(slots + 1);
+        let end_max = slots;
+        if slots < 1 || end_min > end_max {
+            return Ok(None);
+        }
+        let back: Vec<Option<usize>> = times
+            .iter()
+            .map(|&t| times.iter().rposition(|&u| u <= t - set.impact_gap + 1e-9))
+            .collect();
+        // Earliest slot of each rank (impacts at slots 1..S−1).
+        let mut earliest = Vec::new();
+        let mut s_k = 1;
+        while s_k < slots && earliest.len() < set.max_impacts_per_ball.min(set.max_impacts) {
+            earliest.push(s_k);
+            let next = (s_k + 1..slots).find(|&s| back[s].is_some_and(|b| b >= s_k));
+            match next {
+                Some(n) => s_k = n,
+                None => break,
+            }
+        }
+        let ranks = earliest.len();
+
+        // Space.
+        let xs = task
+            .start
+            .quads
+            .iter()
+            .map(|q| q[0])
+            .chain(task.start.balls.iter().map(|b| b[0]))
+            .chain(task.ball_goals.iter().map(|b| b.position[0]))
+            .chain(task.quad_goals.iter().flatten().map(|q| q[0]));
+        let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for x in xs {
+            x_lo = x_lo.min(x);
+            x_hi = x_hi.max(x);
+        }
+        x_lo -= set.arena_margin;
+        x_hi += set.arena_margin;
+        let ys = task
+            .start
+            .quads
+            .iter()
+            .map(|q| q[1])
+            .chain(task.start.balls.iter().map(|b| b[1]))
+            .chain(task.ball_goals.iter().map(|b| b.position[1]))
+            .chain(task.quad_goals.iter().flatten().map(|q| q[1]));
+        let y_cap = ys.fold(f64::NEG_INFINITY, f64::max) + set.apex_margin;
+
+        let max_radius = model.balls.iter().map(|b| b.radius).fold(0.0, f64::max);
+        let quads: Vec<QuadC> = model
+            .quads
+            .iter()
+            .zip(&task.start.quads)
+            .zip(&task.quad_goals)
+            .map(|((p, s), goal)| {
+                let tan_acc = p.pitch_max.tan();
+                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass * p.pitch_max.cos())
+                    .max(g * 1.05);
+                let y_min = (ground
+                    + p.half_height * p.pitch_max.cos()
+                    + p.half_width * p.pitch_max.sin()
+                    + set.ground_clearance)
+                    .min(s[1]);
+                QuadC {
+                    h: p.half_height,
+                    w: p.half_width,
+                    y_min,
+                    y_max: (y_cap - p.half_height - max_radius).max(s[1]),
+                    v_max: set.quad_speed_max.max(s[3].abs()).max(s[4].abs()),
+                    a_n,
+                    tan_acc,
+                    tan_cone: (set.cone_fraction * p.pitch_max).tan(),
+                    start: [s[0], s[1], s[3], s[4]],
+                    goal: goal.map(|q| [q[0], q[1], q[3], q[4]]),
+                }
+            })
+            .collect();
+        let shrink = 1.0 - set.goal_margin;
+        let balls: Vec<BallC> = model
+            .balls
+            .iter()
+            .zip(&task.start.balls)
+            .zip(&task.ball_goals)
+            .map(|((p, s), goal)| {
+                let y_min = (ground + p.radius + set.ground_clearance).min(s[1]);
+                // Apexes stay below y_cap: launch and impact speeds are bounded by a
+                // flight from y_cap to the lowest contact height.
+                let y_hi = (s[1] + s[3].max(0.0).powi(2) / (2.0 * g)).max(y_cap);
+                let v_fall = (2.0 * g * (y_hi - y_min).max(0.0)).sqrt();
+                let v_up = (2.0 * g * (y_cap - y_min).max(0.0)).sqrt();
+                BallC {
+                    r: p.radius,
+                    y_min,
+                    y_hi,
+                    u_max: set.ball_speed_max.max(s[2].abs()),
+                    v_fall,
+                    v_up,
+                    start: [s[0], s[1], s[2], s[3]],
+                    goal: [goal.position[0], goal.position[1]],
+                    tol: goal.tolerance * shrink,
+                    goal_vel: goal
+                        .velocity
+                        .map(|v| ([v[0], v[1]], goal.velocity_tolerance * shrink)),
+                }
+            })
+            .collect();
+        let law = model
+            .quads
+            .iter()
+            .map(|q| {
+                model
+                    .balls
+                    .iter()
+                    .map(|b| {
+                        (
+                            (1.0 + b.restitution) * q.mass / (q.mass + b.mass),
+                            b.mass / q.mass,
+                        )
+                    })
+                    .collect()
+            })
+            .collect();
+
+        // Fixed left-to-right order for pairs that start (and, where both
+        // have goals, end) apart in x by their widths and the separation.
+        let mut idx: Vec<usize> = (0..nq).collect();
+        idx.sort_by(|&a, &b| quads[a].start[0].total_cmp(&quads[b].start[0]));
+        let mut order = Vec::new();
+        for (ia, &a) in idx.iter().enumerate() {
+            for &b in &idx[ia + 1..] {
+                let d = quads[a].w + quads[b].w + set.quad_separation;
+                let starts_apart = quads[b].start[0] - quads[a].start[0] >= d - 1e-9;
+                let ends_ok = match (quads[a].goal, quads[b].goal) {
+                    (Some(ga), Some(gb)) => gb[0] - ga[0] >= d - 1e-9,
+                    _ => true,
+                };
+                if starts_apart && ends_ok {
+                    order.push((a, b, d));
+                }
+            }
+        }
+        let offset_max = match set.contact {
+            ContactMode::Center => 0.0,
+            ContactMode::Free => model
+                .quads
+                .iter()
+                .map(|q| q.half_width - set.contact_margin)
+                .fold(set.offset_max, f64::min)
+                .max(0.0),
+        };
+        Ok(Some(Ctx {
+            nq,
+            nb,
+            slots,
+            times,
+            back,
+            earliest,
+            end_min,
+            end_max,
+            ranks,
+            max_impacts: set.max_impacts,
+            g,
+            quads,
+            balls,
+            law,
+            x_lo,
+            x_hi,
+            y_cap,
+            order,
+            offset_max,
+            w_min: set.approach_speed_min,
+            clearance: set.clearance,
+            set: set.clone(),
+        }))
+    }
+
+    /// Time of slot `s`.
+    pub fn t(&self, s: usize) -> f64 {
+        self.times[s.min(self.slots)]
+    }
+
+    /// Length of the interval after slot `s`, s.
+    pub fn dt(&self, s: usize) -> f64 {
+        self.t(s + 1) - self.t(s)
+    }
+
+    /// The slot nearest to time `t`.
+    pub fn slot_of(&self, t: f64) -> usize {
+        let mut best = 0;
+        for (s, &u) in self.times.iter().enumerate() {
+            if (u - t).abs() < (self.times[best] - t).abs() {
+                best = s;
+            }
+        }
+        best
+    }
+
+    /// Whether `c` obeys the model's combinatorial rules (the same rules
+    /// the MILP's rank rows encode): impacts at slots `1 ≤ s < end`, at
+    /// most `ranks` per ball and `max_impacts` in all, and at least `gap`
+    /// slots between two impacts of one quad and between two on one ball.
+    pub fn valid(&self, c: &Choice) -> bool {
+        if c.end < self.end_min || c.end > self.end_max || c.impacts.len() > self.max_impacts {
+            return false;
+        }
+        let mut per_ball = vec![Vec::new(); self.nb];
+        let mut per_quad = vec![Vec::new(); self.nq];
+        for m in &c.impacts {
+            if m.quad >= self.nq || m.ball >= self.nb || m.slot < 1 || m.slot >= c.end {
+                return false;
+            }
+            per_ball[m.ball].push(m.slot);
+            per_quad[m.quad].push(m.slot);
+        }
+        let gap = self.set.impact_gap - 1e-9;
+        let spaced = |v: &mut Vec<usize>| {
+            v.sort_unstable();
+            v.windows(2).all(|w| self.t(w[1]) - self.t(w[0]) >= gap)
+        };
+        per_ball
+            .iter_mut()
+            .all(|v| v.len() <= self.ranks && spaced(v))
+            && per_quad.iter_mut().all(spaced)
+    }
+}
