@@ -180,7 +180,7 @@ impl Search<'_> {
             let hr = qc.h + bc.r;
             if y - hr >= qc.y_min
                 && y - hr <= qc.y_max
-                && (y - hr - qc.start[1]).abs() <= reach(t, qc.a_n - g, qc.v_max)
+                && (y - hr - qc.start[1]).abs() <= reach(t, qc.a_up(g), qc.v_max)
             {
                 graph.add_edge(start, n, ());
             }
@@ -392,7 +392,7 @@ impl PartialOrd for Combo {
 }
 
 /// Whether the paths' impacts are compatible: the impact budget, each
-/// quad's impacts `impact_gap` apart, and each quad able to fly between
+/// quad's impacts `quad_gap` apart, and each quad able to fly between
 /// the estimated ball positions of its consecutive impacts.
 fn compatible(ctx: &Ctx, paths: &[&BallPath]) -> bool {
     let total: usize = paths.iter().map(|p| p.hits.len()).sum();
@@ -414,7 +414,7 @@ fn compatible(ctx: &Ctx, paths: &[&BallPath]) -> bool {
         mine.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut prev = (0.0, qc.start[0]);
         for (i, &(t, x)) in mine.iter().enumerate() {
-            if i > 0 && t - prev.0 < ctx.set.impact_gap - 1e-9 {
+            if i > 0 && t - prev.0 < ctx.set.quad_gap - 1e-9 {
                 return false;
             }
             let slack = 2.0 * ctx.offset_max + 0.1;

@@ -67,17 +67,30 @@
 //! of a slot interval (`a₁`, `a₂`: one per interval cannot dip and rise
 //! before an early impact), `x(s+1) = x + δ ẋ⁺ + (3a₁ + a₂) δ²/8`,
 //! `ẋ(s+1) = ẋ⁺ + (a₁ + a₂) δ/2`. Their
-//! thrust `U ≤ 2 thrust_max · thrust_fraction` along the normal gives the
-//! inner triangle of the reachable set `{(U/m) n − g ŷ}`:
-//! `0 ≤ a_y + g ≤ (U_max/m) cos(pitch_max)`, `|a_x| ≤ tan(pitch_max)(a_y + g)`.
+//! thrust `U ≤ U_max = 2 thrust_max · thrust_fraction` along the normal
+//! makes the reachable `(a_x, a_y + g)` the circular sector
+//! `{(U/m)(sin θ, cos θ) : U ≤ U_max, |θ| ≤ pitch_max}`, convex (its angle is
+//! below π), so the polygon inscribed in it is an inner approximation: the
+//! cone `|a_x| ≤ tan(pitch_max)(a_y + g)` and four chords of the arc,
+//! `a_x sin φ_i + (a_y + g) cos φ_i ≤ (U_max/m) cos(pitch_max/4)` at the
+//! chords' middle angles `φ_i`. It keeps 99 % of the thrust in every
+//! direction and all of it straight up. (The inscribed triangle
+//! `a_y + g ≤ (U_max/m) cos(pitch_max)` kept 83 % of the vertical thrust,
+//! a third of the quad's margin over gravity: with heavy lossy balls, which
+//! push the quad down by `m_b/m_q` of each kick and give back only `e` of
+//! it, every choice was infeasible.)
 //! Velocities `|ẋ|, |ẏ| ≤ quad_speed_max`; lowest corner above
 //! `ground + ground_clearance` at the tilt bound; x within the starts' and
 //! goals' range ± `arena_margin`.
 //!
 //! **Other constraints.** Balls end inside their goal boxes (and velocity
 //! boxes) shrunk by `1 − goal_margin` at the end slot; quads with a goal
-//! end on it. A quad serves at most one ball per slot, its impacts are
-//! `impact_gap` apart, and so are a ball's. Quads keep their left-to-right
+//! end on it. A quad serves at most one ball per slot and its impacts are
+//! `quad_gap` apart (0.15 s: time to swing between its tilt bounds, about
+//! 0.11 s bang-bang at the default bodies, and settle); a ball's impacts
+//! are `impact_gap` apart (0.3 s, its shortest flight). One gap for both
+//! (0.3 s) made one quad keeping two balls up infeasible whenever their
+//! first contacts come less than 0.3 s apart. Quads keep their left-to-right
 //! start order, `x_j − x_i ≥ w_i + w_j + quad_separation` at every slot
 //! (a fixed order needs no binaries; pairs that start too close in x or
 //! whose goals swap them get no order row but a lazy keep-apart
@@ -237,8 +250,8 @@ pub fn grid(task: &Task, settings: &SequencerSettings) -> Result<Option<Grid>, S
 }
 
 /// Whether `choice` obeys the abstract model's combinatorial rules (slots
-/// `1 ≤ s < end`, the impact budgets, `impact_gap` between a quad's and
-/// between a ball's impacts).
+/// `1 ≤ s < end`, the impact budgets, `quad_gap` between a quad's and
+/// `impact_gap` between a ball's impacts).
 pub fn is_valid(
     task: &Task,
     settings: &SequencerSettings,

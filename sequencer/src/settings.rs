@@ -47,9 +47,12 @@ pub struct SequencerSettings {
     /// At most this many uniform slots: long tasks get a coarser grid, the slot
     /// being `max(slot, duration_max / max_slots)` (default 30).
     pub max_slots: usize,
-    /// Minimum time between two impacts of one quad, and between two impacts on one ball, s
-    /// (default 0.3).
+    /// Minimum time between two impacts on one ball, s (default 0.3): its shortest flight.
     pub impact_gap: f64,
+    /// Minimum time between two impacts of one quad, s (default 0.15): time to swing between
+    /// its tilt bounds (a bang-bang swing of `2 pitch_max` takes 0.11 s at the default
+    /// bodies) and to settle; on one ball `impact_gap` holds as well.
+    pub quad_gap: f64,
     /// Fewest NLP knot intervals between consecutive impact times (default 3).
     pub knots_per_segment_min: usize,
     /// Minimum approach speed at an impact, m/s (default 0.5): the ball comes down onto the quad.
@@ -115,6 +118,7 @@ impl Default for SequencerSettings {
             slot: 0.2,
             max_slots: 30,
             impact_gap: 0.3,
+            quad_gap: 0.15,
             knots_per_segment_min: 3,
             approach_speed_min: 0.5,
             quad_speed_max: 3.0,
@@ -198,6 +202,7 @@ impl SequencerSettings {
             ("time_limit", self.time_limit),
             ("slot", self.slot),
             ("impact_gap", self.impact_gap),
+            ("quad_gap", self.quad_gap),
             ("quad_speed_max", self.quad_speed_max),
             ("ball_speed_max", self.ball_speed_max),
             ("apex_margin", self.apex_margin),

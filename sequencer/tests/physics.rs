@@ -1,6 +1,6 @@
 //! Candidates are physically sensible: ball flights exactly ballistic
 //! between impacts (the guess), ending in the shrunk goal box at the final
-//! time; impact times per quad and per ball `impact_gap` apart; the quad
+//! time; impact times per quad `quad_gap` and per ball `impact_gap` apart; the quad
 //! under the ball at each impact and within its reach between impacts;
 //! the kick inside the cone and the vertical law; knots with steps inside
 //! `[h_min, h_max]`.
@@ -51,12 +51,19 @@ fn check(task: &Task, set: &SequencerSettings, c: &Candidate, name: &str) {
         // Ballistic flights from the start through every impact to the goal.
         let mut state = task.start.balls[b];
         let mut t = 0.0;
+        let mut hit = false;
         for (m, gi) in c
             .sequence
             .iter()
             .zip(&c.guess.impacts)
             .filter(|(m, _)| m.ball == b)
         {
+            assert!(
+                !hit || gi.t - t >= set.impact_gap - 1e-9,
+                "{name}: ball {b} impacts {} s apart",
+                gi.t - t
+            );
+            hit = true;
             let pre = ball_flight(&task.model.world, &state, gi.t - t);
             assert!(
                 (pre[0] - gi.ball_position[0]).abs() < 1e-5
@@ -122,7 +129,7 @@ fn check(task: &Task, set: &SequencerSettings, c: &Candidate, name: &str) {
         );
     }
     for (q, qp) in task.model.quads.iter().enumerate() {
-        // Impact times `impact_gap` apart; reach between them.
+        // Impact times `quad_gap` apart; reach between them.
         let mut last = (0.0, task.start.quads[q][0], task.start.quads[q][1], false);
         for gi in c
             .sequence
@@ -134,7 +141,7 @@ fn check(task: &Task, set: &SequencerSettings, c: &Candidate, name: &str) {
             let dt = gi.t - last.0;
             if last.3 {
                 assert!(
-                    dt >= set.impact_gap - 1e-9,
+                    dt >= set.quad_gap - 1e-9,
                     "{name}: quad {q} impacts {dt} s apart"
                 );
             }
@@ -258,5 +265,83 @@ fn milp_candidates_are_physical() {
     for c in &c {
         assert_eq!(c.source, Source::Milp);
         check(&task, &set, c, "single ball milp");
+    }
+}
+
+#[test]
+fn harder_tasks_get_physical_candidates() {
+    // The eight harder tasks of scenarios/ (issue 13 item 9): every one gets
+    // at least one sequencer candidate, and every candidate passes `check`.
+    for (name, task, imp) in common::harder() {
+        let set = SequencerSettings {
+            max_impacts: imp,
+            ..Default::default()
+        };
+        let c = check_all(&task, &set, name);
+        println!(
+            "{name}: {:?}",
+            c.iter()
+                .map(|c| (c.source, c.sequence.len(), c.abstract_cost))
+                .collect::<Vec<_>>()
+        );
+    }
+}
+
+/// The harder task `name` of `common::harder`.
+fn harder(name: &str) -> (Task, SequencerSettings) {
+    let (_, task, imp) = common::harder()
+        .into_iter()
+        .find(|h| h.0 == name)
+        .expect("a harder task");
+    let set = SequencerSettings {
+        max_impacts: imp,
+        ..Default::default()
+    };
+    (task, set)
+}
+
+#[test]
+fn regression_one_quad_serves_two_balls_closer_than_the_ball_gap() {
+    // One quad, two balls whose free falls reach it 0.21 s apart: with one
+    // gap for a quad and for a ball (0.3 s) nothing was feasible. A quad
+    // only needs `quad_gap` between impacts on different balls.
+    let (task, set) = harder("one-quad-two-balls");
+    let cands = GraphSearch.propose(&task, &set).expect("runs");
+    assert!(!cands.is_empty(), "no candidate");
+    let close = cands.iter().any(|c| {
+        let first = |b: usize| {
+            c.sequence
+                .iter()
+                .zip(&c.guess.impacts)
+                .find(|(m, _)| m.ball == b)
+                .map(|(_, g)| g.t)
+        };
+        matches!((first(0), first(1)), (Some(a), Some(b))
+            if (b - a).abs() < set.impact_gap && (b - a).abs() >= set.quad_gap - 1e-9)
+    });
+    assert!(
+        close,
+        "the first contacts are quad_gap, not impact_gap, apart"
+    );
+    for c in &cands {
+        check(&task, &set, c, "one quad two balls");
+    }
+}
+
+#[test]
+fn regression_heavy_lossy_balls_need_the_whole_thrust_sector() {
+    // 150 g balls with e = 0.8 push the quad down by 0.31 of the kick and
+    // take back a fifth of their speed each bounce: with the inscribed
+    // triangle of the thrust sector (cos(pitch_max) = 83 % of the vertical
+    // thrust) every choice's LP was infeasible.
+    let (task, set) = harder("heavy-lossy");
+    let (cands, report) = GraphSearch.run(&task, &set).expect("runs");
+    assert!(report.feasible > 0, "{report:?}");
+    assert!(!cands.is_empty());
+    for c in &cands {
+        check(&task, &set, c, "heavy lossy");
+        // Both balls are served.
+        assert!(c.sequence.iter().any(|m| m.ball == 0));
+        assert!(c.sequence.iter().any(|m| m.ball == 1));
     }
 }

@@ -132,7 +132,7 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
                 ]);
             }
             if s < n {
-                let ax_max = qc.tan_acc * qc.a_n;
+                let ax_max = qc.a_n * qc.tan_acc.atan().sin();
                 let mut half = || [p.col(-ax_max, ax_max), p.col(-g, qc.a_n - g)];
                 a.push([half(), half()]);
             }
@@ -353,11 +353,17 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             let mut r = Aff::var(v1);
             r.add_aff(&vp, -1.0).add(ay1, -0.5 * dt).add(ay2, -0.5 * dt);
             p.eq0(&r);
-            // Thrust cone: |a_x| ≤ tan(pitch_max) (a_y + g).
+            // Thrust sector, inner polygon: the cone |a_x| ≤ tan(pitch_max)
+            // (a_y + g) and the chords of its arc.
             for [ax, ay] in acc[q][s] {
                 for sg in [1.0, -1.0] {
                     let mut r = Aff::default();
                     r.add(ax, sg).add(ay, -qc.tan_acc).add_c(-qc.tan_acc * g);
+                    p.le0(&r);
+                }
+                for &(sin, cos, c) in &qc.chords {
+                    let mut r = Aff::default();
+                    r.add(ax, sin).add(ay, cos).add_c(g * cos - c);
                     p.le0(&r);
                 }
             }
@@ -445,9 +451,9 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
                 all.add_aff(&r, 1.0);
                 r.add_aff(&ended[s], 1.0).add_c(-1.0);
                 p.le0(&r);
-                // A quad's impacts `impact_gap` apart.
+                // A quad's impacts `quad_gap` apart.
                 let mut w = Aff::default();
-                for s2 in (s..n).take_while(|&s2| ctx.back[s2].is_none_or(|b| b < s)) {
+                for s2 in (s..n).take_while(|&s2| ctx.back_quad[s2].is_none_or(|b| b < s)) {
                     for zb in &z[q] {
                         w.add_aff(&zb[s2], 1.0);
                     }

@@ -12,10 +12,13 @@ pub(crate) struct QuadC {
     pub y_min: f64,
     pub y_max: f64,
     pub v_max: f64,
-    /// Upper bound of `a_y + g` (thrust along the normal at the tilt bound).
+    /// `U_max / m`: the largest thrust acceleration (the sector's radius).
     pub a_n: f64,
     /// `tan pitch_max`: the acceleration cone.
     pub tan_acc: f64,
+    /// The chords of the sector's arc as `(sin φ, cos φ, c)`:
+    /// `a_x sin φ + (a_y + g) cos φ ≤ c` (see [`sector_chords`]).
+    pub chords: Vec<(f64, f64, f64)>,
     /// `tan(cone_fraction · pitch_max)`: the kick cone.
     pub tan_cone: f64,
     pub start: [f64; 4],
@@ -50,8 +53,10 @@ pub(crate) struct Ctx {
     pub slots: usize,
     /// Slot times `t_0 = 0 < t_1 < … < t_S`.
     pub times: Vec<f64>,
-    /// `back[s]`: the latest slot at least `impact_gap` before slot `s`.
+    /// `back[s]`: the latest slot at least `impact_gap` before slot `s` (a ball's gap).
     pub back: Vec<Option<usize>>,
+    /// `back_quad[s]`: the latest slot at least `quad_gap` before slot `s` (a quad's gap).
+    pub back_quad: Vec<Option<usize>>,
     /// `earliest[k]`: the earliest slot of a ball's k-th impact.
     pub earliest: Vec<usize>,
     pub end_min: usize,
@@ -74,6 +79,39 @@ pub(crate) struct Ctx {
     pub clearance: f64,
     pub set: SequencerSettings,
 }
+
+impl QuadC {
+    /// The largest upward acceleration at `a_x = 0` inside the polygon, m/s².
+    pub fn a_up(&self, g: f64) -> f64 {
+        let top = self
+            .chords
+            .iter()
+            .map(|&(_, cos, c)| c / cos)
+            .fold(self.a_n, f64::min);
+        top - g
+    }
+}
+
+/// Chords of the arc of the thrust sector `{a (sin θ, cos θ) : 0 ≤ a ≤ a_n,
+/// |θ| ≤ pitch_max}` (the reachable `(a_x, a_y + g)`), [`SECTOR_CHORDS`] of
+/// them over `[−pitch_max, pitch_max]`: with the cone's two sides they
+/// bound the inscribed polygon, an inner approximation that keeps
+/// `cos(pitch_max / SECTOR_CHORDS)` of the thrust in every direction
+/// (0.99 at the default bodies; the inscribed triangle kept only
+/// `cos pitch_max`, 0.83, of the vertical thrust).
+fn sector_chords(a_n: f64, pitch_max: f64) -> Vec<(f64, f64, f64)> {
+    let k = SECTOR_CHORDS as f64;
+    let half = pitch_max / k;
+    (0..SECTOR_CHORDS)
+        .map(|i| {
+            let mid = -pitch_max + (2.0 * i as f64 + 1.0) * half;
+            (mid.sin(), mid.cos(), a_n * half.cos())
+        })
+        .collect()
+}
+
+/// Chords of the thrust sector's arc (see [`sector_chords`]).
+pub(crate) const SECTOR_CHORDS: usize = 4;
 
 fn invalid(name: &str, value: String, expected: &str) -> SequencerError {
     SequencerError::Invalid {
@@ -245,10 +283,14 @@ impl Ctx {
         if slots < 1 || end_min > end_max {
             return Ok(None);
         }
-        let back: Vec<Option<usize>> = times
-            .iter()
-            .map(|&t| times.iter().rposition(|&u| u <= t - set.impact_gap + 1e-9))
-            .collect();
+        let back_by = |gap: f64| -> Vec<Option<usize>> {
+            times
+                .iter()
+                .map(|&t| times.iter().rposition(|&u| u <= t - gap + 1e-9))
+                .collect()
+        };
+        let back = back_by(set.impact_gap);
+        let back_quad = back_by(set.quad_gap);
         // Earliest slot of each rank (impacts at slots 1..S−1).
         let mut earliest = Vec::new();
         let mut s_k = 1;
@@ -296,8 +338,7 @@ impl Ctx {
             .zip(&task.quad_goals)
             .map(|((p, s), goal)| {
                 let tan_acc = p.pitch_max.tan();
-                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass * p.pitch_max.cos())
-                    .max(g * 1.05);
+                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass).max(g * 1.05);
                 let y_min = (ground
                     + p.half_height * p.pitch_max.cos()
                     + p.half_width * p.pitch_max.sin()
@@ -311,6 +352,7 @@ impl Ctx {
                     v_max: set.quad_speed_max.max(s[3].abs()).max(s[4].abs()),
                     a_n,
                     tan_acc,
+                    chords: sector_chords(a_n, p.pitch_max),
                     tan_cone: (set.cone_fraction * p.pitch_max).tan(),
                     start: [s[0], s[1], s[3], s[4]],
                     goal: goal.map(|q| [q[0], q[1], q[3], q[4]]),
@@ -396,6 +438,7 @@ impl Ctx {
             slots,
             times,
             back,
+            back_quad,
             earliest,
             end_min,
             end_max,
@@ -439,8 +482,9 @@ impl Ctx {
 
     /// Whether `c` obeys the model's combinatorial rules (the same rules
     /// the MILP's rank rows encode): impacts at slots `1 ≤ s < end`, at
-    /// most `ranks` per ball and `max_impacts` in all, and at least `gap`
-    /// slots between two impacts of one quad and between two on one ball.
+    /// most `ranks` per ball and `max_impacts` in all, at least `quad_gap`
+    /// between two impacts of one quad and `impact_gap` between two on one
+    /// ball.
     pub fn valid(&self, c: &Choice) -> bool {
         if c.end < self.end_min || c.end > self.end_max || c.impacts.len() > self.max_impacts {
             return false;
@@ -454,14 +498,50 @@ impl Ctx {
             per_ball[m.ball].push(m.slot);
             per_quad[m.quad].push(m.slot);
         }
-        let gap = self.set.impact_gap - 1e-9;
-        let spaced = |v: &mut Vec<usize>| {
+        let spaced = |v: &mut Vec<usize>, gap: f64| {
             v.sort_unstable();
-            v.windows(2).all(|w| self.t(w[1]) - self.t(w[0]) >= gap)
+            v.windows(2)
+                .all(|w| self.t(w[1]) - self.t(w[0]) >= gap - 1e-9)
         };
         per_ball
             .iter_mut()
-            .all(|v| v.len() <= self.ranks && spaced(v))
-            && per_quad.iter_mut().all(spaced)
+            .all(|v| v.len() <= self.ranks && spaced(v, self.set.impact_gap))
+            && per_quad.iter_mut().all(|v| spaced(v, self.set.quad_gap))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_sector_polygon_is_inside_the_thrust_sector_and_keeps_its_chord_factor() {
+        let (a_n, pm) = (17.28, 0.6);
+        let chords = sector_chords(a_n, pm);
+        assert_eq!(chords.len(), SECTOR_CHORDS);
+        let tan = pm.tan();
+        let inside = |ax: f64, an: f64| {
+            ax.abs() <= tan * an + 1e-9
+                && chords.iter().all(|&(s, c, r)| ax * s + an * c <= r + 1e-9)
+        };
+        // Every direction of the cone: the polygon reaches cos(pm / K) of
+        // the sector's radius and never beyond the radius.
+        for i in 0..=100 {
+            let th = -pm + 2.0 * pm * i as f64 / 100.0;
+            let (s, c) = th.sin_cos();
+            let scale = (pm / SECTOR_CHORDS as f64).cos();
+            assert!(inside(a_n * scale * s, a_n * scale * c), "θ = {th}");
+            assert!(!inside(a_n * 1.001 * s, a_n * 1.001 * c), "θ = {th}");
+        }
+        // The arc's vertices (and straight up, an even K's middle vertex) are in.
+        for i in 0..=SECTOR_CHORDS {
+            let th = -pm + 2.0 * pm * i as f64 / SECTOR_CHORDS as f64;
+            assert!(inside(a_n * th.sin(), a_n * th.cos()), "vertex {i}");
+        }
+        // Beyond the tilt bound it is out.
+        assert!(!inside(
+            a_n * 0.5 * (pm + 0.01).sin(),
+            a_n * 0.5 * (pm + 0.01).cos()
+        ));
     }
 }
