@@ -154,6 +154,48 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             reps.min(3),
         ));
     }
+    // The clearance rows' cost (issue: within 2x of the unconstrained
+    // solve): paper-two-by-two, 3 x 3 side by side, and the 3 x 3 rotation
+    // of scenarios/clearance-rotation.toml, with clearance and quad
+    // separation off (0, the seed paper's formulation) and on (defaults).
+    let rotation = scenario::load(&root.join("scenarios/clearance-rotation.toml"))?;
+    let three = k_by_k(&two, 3);
+    let cases: [(&str, &Task, &[Impact], CollocationSettings); 3] = [
+        (
+            "paper-two-by-two",
+            &two.task,
+            two.sequence.as_deref().unwrap_or(&[]),
+            two.plan.collocation(),
+        ),
+        (
+            "3 x 3 side by side",
+            &three.0,
+            &three.1,
+            two.plan.collocation(),
+        ),
+        (
+            "3 x 3 rotation",
+            &rotation.task,
+            rotation.sequence.as_deref().unwrap_or(&[]),
+            rotation.plan.collocation(),
+        ),
+    ];
+    for (name, task, impacts, on) in cases {
+        let off = CollocationSettings {
+            clearance: 0.0,
+            quad_separation: 0.0,
+            ..on.clone()
+        };
+        for (label, settings) in [("off", off), ("on", on)] {
+            rows.push(solve_row(
+                &format!("{name}, clearance and quad separation {label}"),
+                task,
+                impacts,
+                &settings,
+                reps.min(3),
+            ));
+        }
+    }
     for s in [&single, &two] {
         let mut settings = s.plan.collocation();
         settings.steps = trajopt::StepMode::PerSegment;
@@ -213,8 +255,58 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
         });
     }
     rows.extend(batch_rows(&two));
+    rows.extend(sequencer_rows(&two));
     rows.extend(simulator_rows()?);
     Ok(rows)
+}
+
+/// The sequencer alone (`sequencer::bench::rows`: graph search on 1×1×4,
+/// 2×2×8 and 3×3×12 transport tasks, the MILP on 1×1), and the whole plan
+/// of paper-two-by-two without its sequence (sequencer, every candidate's
+/// NLP and closed loop), with and without the 20 perturbed trials.
+fn sequencer_rows(two: &Scenario) -> Vec<Row> {
+    let mut rows: Vec<Row> = sequencer::bench::rows()
+        .into_iter()
+        .map(|(case, seconds, note)| Row {
+            case,
+            seconds,
+            iterations: None,
+            note,
+        })
+        .collect();
+    for trials in [0, 20] {
+        let mut free = two.clone();
+        free.sequence = None;
+        free.robustness.trials = trials;
+        let started = Instant::now();
+        let Ok(proposals) = crate::plan::proposals(&free) else {
+            continue;
+        };
+        let n = proposals.len();
+        let run = crate::plan::run_proposals(
+            &free,
+            proposals,
+            &IpoptSettings::default(),
+            false,
+            started,
+            &(),
+        );
+        let achieved = run.candidates.iter().filter(|c| c.achieved()).count();
+        rows.push(Row {
+            case: format!(
+                "volley plan paper-two-by-two without its sequence, {trials} trials per candidate"
+            ),
+            seconds: started.elapsed().as_secs_f64(),
+            iterations: None,
+            note: format!(
+                "{n} candidates, {achieved} achieved; chosen: {}",
+                run.candidates
+                    .first()
+                    .map_or("none", |c| c.proposal.source.as_str())
+            ),
+        });
+    }
+    rows
 }
 
 /// K = 4 candidates (paper-two-by-two's sequence) solved one by one and on
