@@ -457,9 +457,9 @@ impl GraphSearch {
     ) -> Result<Vec<AbstractSolution>, SequencerError> {
         let set = &ctx.set;
         let search = Search { ctx };
-        // End slots: at most 12, evenly spread, the last always included.
+        // End slots: at most `graph_end_slots`, evenly spread, the last always included.
         let span = ctx.end_max + 1 - ctx.end_min;
-        let count = span.min(12);
+        let count = span.min(set.graph_end_slots);
         let mut ends: Vec<usize> = (0..count)
             .map(|i| ctx.end_max - (i * (span - 1)) / count.max(2).saturating_sub(1).max(1))
             .filter(|&s| s >= ctx.end_min)

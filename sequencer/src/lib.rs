@@ -148,8 +148,9 @@
 //!
 //! # The graph search ([`GraphSearch`])
 //!
-//! For each of up to 12 end slots and each ball, a layered DAG (petgraph)
-//! of feasible `(quad, slot)` impacts: edges are vertical flights, exactly
+//! For each end slot (up to `graph_end_slots`, evenly spread; by default
+//! all) and each ball, a layered DAG (petgraph) of feasible `(quad, slot)`
+//! impacts: edges are vertical flights, exactly
 //! ballistic between the quads' starting contact heights, checked for the
 //! apex bound, the quad's vertical speed and approach speed at each kick,
 //! and the quad's reach of the ball's nominal (straight-line) x. A

@@ -97,6 +97,10 @@ pub struct SequencerSettings {
     pub graph_expansions: usize,
     /// Graph search: bound on the exact LP evaluations (default 30).
     pub graph_evaluations: usize,
+    /// Graph search: at most this many end slots, evenly spread, the last always included
+    /// (default 40: every end slot of the default grid; 12 missed thrown-in's cheapest plan,
+    /// one lob ending at 1.2 s).
+    pub graph_end_slots: usize,
 }
 
 impl Default for SequencerSettings {
@@ -139,6 +143,7 @@ impl Default for SequencerSettings {
             graph_paths: 12,
             graph_expansions: 20_000,
             graph_evaluations: 30,
+            graph_end_slots: 40,
         }
     }
 }
@@ -164,6 +169,7 @@ impl SequencerSettings {
             ("graph_paths", self.graph_paths, 1, 1000),
             ("graph_expansions", self.graph_expansions, 1, 10_000_000),
             ("graph_evaluations", self.graph_evaluations, 1, 10_000),
+            ("graph_end_slots", self.graph_end_slots, 1, 1000),
         ] {
             if !(lo..=hi).contains(&v) {
                 return bad(name, v.to_string(), &format!("{lo} to {hi}"));

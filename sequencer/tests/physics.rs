@@ -345,3 +345,21 @@ fn regression_heavy_lossy_balls_need_the_whole_thrust_sector() {
         assert!(c.sequence.iter().any(|m| m.ball == 1));
     }
 }
+
+#[test]
+fn regression_thrown_in_one_lob_is_found_by_the_graph_search() {
+    // A ball thrown in at 3 m/s: its cheapest plan is one kick at 0.76 s
+    // lobbing it into the box at 1.2 s. With 12 end slots evenly spread
+    // the graph search never tried T = 1.2 s (only the MILP found it); it
+    // now tries every end slot.
+    let (task, set) = harder("thrown-in");
+    let (cands, report) = GraphSearch.run(&task, &set).expect("runs");
+    let grid = sequencer::grid(&task, &set).expect("grid").expect("room");
+    assert_eq!(report.end_slots, grid.end_max + 1 - grid.end_min);
+    let best = cands.first().expect("a candidate");
+    assert_eq!(best.sequence.len(), 1, "one lob: {:?}", best.sequence);
+    assert!(best.guess.final_time < 1.5, "T = {}", best.guess.final_time);
+    for c in &cands {
+        check(&task, &set, c, "thrown in");
+    }
+}
