@@ -93,7 +93,9 @@ pub struct SequencerSettings {
     pub milp_max_binaries: usize,
     /// Graph search: best partial paths kept per node of a ball's layered graph (default 12).
     pub graph_paths: usize,
-    /// Graph search: bound on the combinations of per-ball paths examined (default 20 000).
+    /// Graph search: bound on the combinations of per-ball paths examined, shared out among the
+    /// end slots (default 60 000: a pop costs about a microsecond; with 20 000 over every end slot
+    /// two-quads-three-balls, whose three balls' lists rarely combine, found half its structures).
     pub graph_expansions: usize,
     /// Graph search: bound on the exact LP evaluations (default 30).
     pub graph_evaluations: usize,
@@ -141,7 +143,7 @@ impl Default for SequencerSettings {
             cost_hit: 0.1,
             milp_max_binaries: 300,
             graph_paths: 12,
-            graph_expansions: 20_000,
+            graph_expansions: 60_000,
             graph_evaluations: 30,
             graph_end_slots: 40,
         }
