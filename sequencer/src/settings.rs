@@ -47,9 +47,12 @@ pub struct SequencerSettings {
     /// At most this many uniform slots: long tasks get a coarser grid, the slot
     /// being `max(slot, duration_max / max_slots)` (default 30).
     pub max_slots: usize,
-    /// Minimum time between two impacts of one quad, and between two impacts on one ball, s
-    /// (default 0.3).
+    /// Minimum time between two impacts on one ball, s (default 0.3): its shortest flight.
     pub impact_gap: f64,
+    /// Minimum time between two impacts of one quad, s (default 0.15): time to swing between
+    /// its tilt bounds (a bang-bang swing of `2 pitch_max` takes 0.11 s at the default
+    /// bodies) and to settle; on one ball `impact_gap` holds as well.
+    pub quad_gap: f64,
     /// Fewest NLP knot intervals between consecutive impact times (default 3).
     pub knots_per_segment_min: usize,
     /// Minimum approach speed at an impact, m/s (default 0.5): the ball comes down onto the quad.
@@ -90,10 +93,16 @@ pub struct SequencerSettings {
     pub milp_max_binaries: usize,
     /// Graph search: best partial paths kept per node of a ball's layered graph (default 12).
     pub graph_paths: usize,
-    /// Graph search: bound on the combinations of per-ball paths examined (default 20 000).
+    /// Graph search: bound on the combinations of per-ball paths examined, shared out among the
+    /// end slots (default 60 000: a pop costs about a microsecond; with 20 000 over every end slot
+    /// two-quads-three-balls, whose three balls' lists rarely combine, found half its structures).
     pub graph_expansions: usize,
     /// Graph search: bound on the exact LP evaluations (default 30).
     pub graph_evaluations: usize,
+    /// Graph search: at most this many end slots, evenly spread, the last always included
+    /// (default 40: every end slot of the default grid; 12 missed thrown-in's cheapest plan,
+    /// one lob ending at 1.2 s).
+    pub graph_end_slots: usize,
 }
 
 impl Default for SequencerSettings {
@@ -115,6 +124,7 @@ impl Default for SequencerSettings {
             slot: 0.2,
             max_slots: 30,
             impact_gap: 0.3,
+            quad_gap: 0.15,
             knots_per_segment_min: 3,
             approach_speed_min: 0.5,
             quad_speed_max: 3.0,
@@ -133,8 +143,9 @@ impl Default for SequencerSettings {
             cost_hit: 0.1,
             milp_max_binaries: 300,
             graph_paths: 12,
-            graph_expansions: 20_000,
+            graph_expansions: 60_000,
             graph_evaluations: 30,
+            graph_end_slots: 40,
         }
     }
 }
@@ -160,6 +171,7 @@ impl SequencerSettings {
             ("graph_paths", self.graph_paths, 1, 1000),
             ("graph_expansions", self.graph_expansions, 1, 10_000_000),
             ("graph_evaluations", self.graph_evaluations, 1, 10_000),
+            ("graph_end_slots", self.graph_end_slots, 1, 1000),
         ] {
             if !(lo..=hi).contains(&v) {
                 return bad(name, v.to_string(), &format!("{lo} to {hi}"));
@@ -198,6 +210,7 @@ impl SequencerSettings {
             ("time_limit", self.time_limit),
             ("slot", self.slot),
             ("impact_gap", self.impact_gap),
+            ("quad_gap", self.quad_gap),
             ("quad_speed_max", self.quad_speed_max),
             ("ball_speed_max", self.ball_speed_max),
             ("apex_margin", self.apex_margin),
