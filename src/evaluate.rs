@@ -147,7 +147,11 @@ pub fn load_plan(path: &Path) -> Result<LoadedPlan, EvaluateError> {
         planning.task.model.balls.len(),
     );
     let n = planning.collocation.knots;
-    let layout = trajopt::layout::Layout::new(n, nq, nb, &sequence);
+    // The point's layout: its clearance groups' separating lines and, with
+    // per-segment steps, the step ties are part of it.
+    let layout = trajopt::layout::Layout::new(n, nq, nb, &sequence)
+        .with_step_ties(planning.collocation.steps == trajopt::StepMode::PerSegment)
+        .with_groups(&point.groups);
     let fits = trajectory.t.len() == n + 1
         && trajectory.quads.len() == nq
         && trajectory.balls.len() == nb
@@ -255,7 +259,9 @@ pub struct EvaluationDoc {
 
 /// Runs `plan` in the scenario's world (`trials = 1`) or in `trials` worlds
 /// drawn around it, concurrently; the run ends by the scenario's time limit
-/// after `started`.
+/// after `started`. With `blind`, every re-plan keeps the restitution the
+/// plan was made for, instead of the one each ball's impacts show
+/// ([`trajopt::estimate`]).
 ///
 /// # Errors
 /// A closed loop that cannot run at all.
@@ -264,8 +270,13 @@ pub fn evaluate(
     scenario: &Scenario,
     trials_wanted: usize,
     started: Instant,
+    blind: bool,
 ) -> Result<EvaluationDoc, TrajoptError> {
     let p = &plan.planning;
+    let loop_settings = trajopt::LoopSettings {
+        estimate_restitution: p.closed_loop.estimate_restitution && !blind,
+        ..p.closed_loop.clone()
+    };
     let deadline = started + std::time::Duration::from_secs_f64(scenario.plan.time_limit);
     let world = Plant {
         model: scenario.task.model.clone(),
@@ -276,7 +287,7 @@ pub fn evaluate(
         task: &p.task,
         collocation: &p.collocation,
         ipopt: &p.ipopt,
-        settings: &p.closed_loop,
+        settings: &loop_settings,
         deadline: Some(deadline),
         plant: Some(&world),
     };

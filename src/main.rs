@@ -122,6 +122,10 @@ enum Command {
         /// Perturbed worlds to draw (1: the world as given).
         #[arg(long, default_value_t = 1, value_name = "N")]
         trials: usize,
+        /// Re-plan with the restitution the plan was made for, not the one
+        /// each ball's impacts show.
+        #[arg(long)]
+        blind: bool,
     },
     /// Measure the planner: cold solves of the paper tasks, growth with N
     /// and with the number of balls, the clearance rows' cost, re-plan
@@ -204,7 +208,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
             scenario,
             out,
             trials,
-        } => evaluate(&plan, &scenario, &out, trials),
+            blind,
+        } => evaluate(&plan, &scenario, &out, trials, blind),
         Command::Bench { reps } => {
             let reps = reps.clamp(1, 100);
             let rows = volley::bench::run_all(Path::new(env!("CARGO_MANIFEST_DIR")), reps)?;
@@ -563,7 +568,13 @@ const MAX_TRIALS: usize = 10_000;
 
 /// `volley evaluate`: load the plan and the scenario, check their bodies,
 /// run the trials, write evaluation.json.
-fn evaluate(plan_path: &Path, scenario_path: &Path, out: &Path, trials: usize) -> Result<ExitCode> {
+fn evaluate(
+    plan_path: &Path,
+    scenario_path: &Path,
+    out: &Path,
+    trials: usize,
+    blind: bool,
+) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     if !(1..=MAX_TRIALS).contains(&trials) {
         return Err(UsageError {
@@ -577,7 +588,7 @@ fn evaluate(plan_path: &Path, scenario_path: &Path, out: &Path, trials: usize) -
     let scenario = scenario::load(scenario_path)?;
     volley::evaluate::check_bodies(&plan, plan_path, &scenario)?;
     output_dir(out)?;
-    let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started)
+    let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started, blind)
         .context("the closed loop could not run")?;
     create_out(out)?;
     let target = out.join("evaluation.json");

@@ -47,7 +47,18 @@ fn planned(dir: &Path, scenario: &str) -> (PathBuf, Value) {
 }
 
 fn evaluate(plan: &Path, scenario: &Path, out: &Path, trials: usize) -> (Option<i32>, String) {
-    let o = volley(&[
+    evaluate_with(plan, scenario, out, trials, &[])
+}
+
+fn evaluate_with(
+    plan: &Path,
+    scenario: &Path,
+    out: &Path,
+    trials: usize,
+    extra: &[&str],
+) -> (Option<i32>, String) {
+    let trials = trials.to_string();
+    let mut args = vec![
         "evaluate",
         plan.to_str().expect("utf-8"),
         "--scenario",
@@ -55,8 +66,10 @@ fn evaluate(plan: &Path, scenario: &Path, out: &Path, trials: usize) -> (Option<
         "--out",
         out.to_str().expect("utf-8"),
         "--trials",
-        &trials.to_string(),
-    ]);
+        &trials,
+    ];
+    args.extend_from_slice(extra);
+    let o = volley(&args);
     (
         o.status.code(),
         String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr),
@@ -89,6 +102,10 @@ fn the_nominal_world_reproduces_plans_own_closed_loop_run() {
     }
 }
 
+/// Re-planning blind (with the restitution the plan was made for), a
+/// world with restitution 0.8 fails and names the impact that went most
+/// wrong; with the restitution identified from the ball's first impact
+/// (the default), the same world is achieved.
 #[test]
 fn a_world_with_restitution_0_8_fails_and_says_which_impact_went_wrong() {
     let dir = tmp("e08");
@@ -101,7 +118,7 @@ fn a_world_with_restitution_0_8_fails_and_says_which_impact_went_wrong() {
     )
     .expect("write");
     let out = dir.join("eval");
-    let (code, text) = evaluate(&plan, &world, &out, 1);
+    let (code, text) = evaluate_with(&plan, &world, &out, 1, &["--blind"]);
     assert_eq!(code, Some(1), "{text}");
     let ev = json(&out.join("evaluation.json"));
     let failure = ev["trials"][0]["failure"].as_str().expect("a failure");
@@ -110,6 +127,11 @@ fn a_world_with_restitution_0_8_fails_and_says_which_impact_went_wrong() {
         "{failure}"
     );
     assert!(failure.contains("off its planned velocity"), "{failure}");
+    let identified = dir.join("identified");
+    let (code, text) = evaluate(&plan, &world, &identified, 1);
+    assert_eq!(code, Some(0), "{text}");
+    let ev = json(&identified.join("evaluation.json"));
+    assert_eq!(ev["trials"][0]["achieved"], true);
 }
 
 #[test]
@@ -186,4 +208,40 @@ fn bad_plans_and_mismatched_bodies_are_bad_input() {
         "{text}"
     );
     assert!(!out.exists(), "nothing written");
+}
+
+/// Regression: `evaluate` refused every plan whose solve had added
+/// clearance groups ("its trajectory, point and sequence do not fit its
+/// planning settings"): their separating lines are part of the point.
+#[test]
+fn a_plan_with_clearance_groups_is_evaluated() {
+    let dir = tmp("groups");
+    let text = std::fs::read_to_string("scenarios/clearance-ball-swap.toml").expect("scenario");
+    let scenario = dir.join("swap.toml");
+    std::fs::write(&scenario, format!("{text}\n[robustness]\ntrials = 0\n")).expect("write");
+    let out = dir.join("plan");
+    let o = volley(&[
+        "plan",
+        scenario.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let plan = out.join("plan.json");
+    let doc = json(&plan);
+    let groups = doc["point"]["groups"].as_array().map_or(0, Vec::len);
+    assert!(groups > 0, "the plan has clearance groups");
+    let eval = dir.join("eval");
+    let (code, text) = evaluate(&plan, &scenario, &eval, 1);
+    assert_eq!(code, Some(0), "{text}");
+    let ev = json(&eval.join("evaluation.json"));
+    assert_eq!(
+        ev["trials"][0]["ball_errors"],
+        doc["simulation"]["ball_errors"]
+    );
 }

@@ -18,6 +18,7 @@
 //! that the plan did not have (a quad–ball impact not planned, a ball–ball
 //! collision).
 
+use crate::estimate::RestitutionEstimate;
 use crate::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
 use crate::optimize::optimize;
 use crate::problem::{CollocationSettings, Task, TrajoptError};
@@ -62,6 +63,10 @@ pub struct LoopSettings {
     pub replan: ReplanRule,
     /// Delay each new plan by its measured solve time (default false).
     pub realtime: bool,
+    /// Re-plan (and re-compute the gains) with each ball's restitution as
+    /// identified from its impacts so far ([`crate::estimate`]) instead of
+    /// the task's (default true).
+    pub estimate_restitution: bool,
     /// TVLQR weights.
     pub tvlqr: TvlqrSettings,
     /// Simulator settings.
@@ -74,6 +79,7 @@ impl Default for LoopSettings {
             control_rate: 200.0,
             replan: ReplanRule::Round,
             realtime: false,
+            estimate_restitution: true,
             tvlqr: TvlqrSettings::default(),
             sim: SimSettings::default(),
         }
@@ -235,8 +241,11 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
         });
     }
     settings.tvlqr.validate()?;
-    let model = &task.model;
     let dt = 1.0 / rate;
+    // The planner's model: the task's, with the balls' restitution as
+    // identified so far (when estimated).
+    let mut planning = task.clone();
+    let mut estimate = RestitutionEstimate::new(task.model.balls.len());
     let (world, start) = match plant {
         Some(p) => (&p.model, p.start.clone()),
         None => (&task.model, task.start.clone()),
@@ -248,7 +257,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
     let thrust_max: Vec<f64> = world.quads.iter().map(|q| q.thrust_max).collect();
     let mut outcomes: Vec<ImpactOutcome> = Vec::new();
     let mut cur = first;
-    let mut tracker = Tracker::new(model, &cur.trajectory, 0.0, dt, &settings.tvlqr);
+    let mut tracker = Tracker::new(&task.model, &cur.trajectory, 0.0, dt, &settings.tvlqr);
     let mut pending: Option<(f64, Tracker, ActivePlan)> = None;
     let mut replans = Vec::new();
     let mut unplanned: Vec<String> = Vec::new();
@@ -313,6 +322,9 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                 (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => match cur.claim(*i, *j) {
                     Some(m) => {
                         outcomes.push(impact_outcome(&cur, m, e));
+                        if settings.estimate_restitution {
+                            estimate.observe(&task.model, e);
+                        }
                         match settings.replan {
                             ReplanRule::Impact => replan_due = true,
                             ReplanRule::Round => {
@@ -346,7 +358,9 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             round_balls.clear();
             let t_r = sim.time();
             let clock = std::time::Instant::now();
-            let Some(mut next) = shift(&cur, t_r, sim.state(), task, collocation) else {
+            estimate.apply(&mut planning.model);
+            let model = &planning.model;
+            let Some(mut next) = shift(&cur, t_r, sim.state(), &planning, collocation) else {
                 continue;
             };
             let mut replan_settings = replan_ipopt(ipopt);

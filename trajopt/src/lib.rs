@@ -65,6 +65,7 @@ pub mod bench;
 pub mod clearance;
 pub mod closed_loop;
 pub mod defects;
+pub mod estimate;
 pub mod guess;
 pub mod ipopt;
 pub mod kkt;

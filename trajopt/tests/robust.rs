@@ -1,0 +1,68 @@
+//! Robustness of the closed loop in perturbed worlds (issue 15's target:
+//! at least 90 % of the runs achieved under the default perturbation).
+//! These run the optimizer: use `--release`.
+
+mod common;
+
+use trajopt::robustness::{trials, Plant, Robustness};
+use trajopt::{optimize, ActivePlan, IpoptSettings, LoopProblem, LoopSettings, RobustnessSettings};
+
+/// The success rate of paper-two-by-two's plan in `n` seeded worlds of the
+/// default perturbation (or, with `only_restitution`, of its restitution
+/// alone), run with `settings`.
+fn two_by_two_rate(n: usize, only_restitution: bool, settings: &LoopSettings) -> Robustness {
+    let (task, impacts) = common::two_by_two(0.05);
+    let collocation = common::settings(80, true);
+    let ipopt = IpoptSettings::default();
+    let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
+    assert!(out.solved(), "{:?}", out.solution.status_name);
+    let problem = LoopProblem {
+        task: &task,
+        collocation: &collocation,
+        ipopt: &ipopt,
+        settings,
+        deadline: None,
+        plant: None,
+    };
+    let mut worlds = RobustnessSettings {
+        trials: n,
+        seed: 1,
+        ..RobustnessSettings::default()
+    };
+    if only_restitution {
+        worlds = RobustnessSettings {
+            start_position: 0.0,
+            start_velocity: 0.0,
+            thrust: 0.0,
+            ..worlds
+        };
+    }
+    let first = ActivePlan::new(&out, &impacts, 0.0);
+    let runs = trials(problem, &Plant::nominal(&task), &first, &worlds).expect("runs");
+    Robustness::of(&runs)
+}
+
+/// Regression: paper-two-by-two achieved 8 of 20 default-perturbed worlds.
+/// Its balls end their last flights (0.40–0.44 s) near the corner of their
+/// goal boxes, and a restitution 5 % off at the last impacts moves them
+/// 4–7 cm: with the restitution identified from each ball's earlier
+/// impacts, the last impacts are planned with the true one.
+#[test]
+fn paper_two_by_two_is_robust_to_the_default_perturbation() {
+    let r = two_by_two_rate(12, false, &LoopSettings::default());
+    assert!(r.achieved >= 11, "{r:?}");
+}
+
+/// The cause: restitution alone, with the nominal restitution planned
+/// throughout, fails about half of the worlds; identified, none.
+#[test]
+fn restitution_errors_fail_paper_two_by_two_unless_identified() {
+    let blind = LoopSettings {
+        estimate_restitution: false,
+        ..LoopSettings::default()
+    };
+    let without = two_by_two_rate(12, true, &blind);
+    let with = two_by_two_rate(12, true, &LoopSettings::default());
+    assert!(without.achieved <= 9, "{without:?}");
+    assert_eq!(with.achieved, with.trials, "{with:?}");
+}
