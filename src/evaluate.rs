@@ -219,6 +219,10 @@ pub struct TrialDoc {
     pub ball_errors: Vec<f64>,
     /// Quad–ball impacts that happened.
     pub impacts: usize,
+    /// Whether the time limit stopped it before its end (an extra key,
+    /// absent when false): such a trial is not counted in the rate.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub cut_off: bool,
 }
 
 impl TrialDoc {
@@ -234,6 +238,7 @@ impl TrialDoc {
                 .iter()
                 .filter(|e| e.kind == EventKind::QuadBall)
                 .count(),
+            cut_off: run.out_of_time.is_some(),
         }
     }
 }
@@ -251,10 +256,18 @@ pub struct EvaluationDoc {
     pub trials: Vec<TrialDoc>,
     /// Trials achieved.
     pub achieved: usize,
-    /// `achieved / trials`.
+    /// `achieved` over the trials that ran to their end.
     pub rate: f64,
     /// The Wilson 95 % lower bound of the rate.
     pub lower_bound: f64,
+    /// Trials the time limit stopped before their end (an extra key,
+    /// absent when 0).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub cut_off: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Runs `plan` in the scenario's world (`trials = 1`) or in `trials` worlds
@@ -304,7 +317,8 @@ pub fn evaluate(
             .map(|t| TrialDoc::of(t.seed, &t.run))
             .collect()
     };
-    let n = docs.len();
+    let cut_off = docs.iter().filter(|d| d.cut_off).count();
+    let n = docs.len() - cut_off;
     let k = docs.iter().filter(|d| d.achieved).count();
     Ok(EvaluationDoc {
         format: EVALUATION_FORMAT,
@@ -314,5 +328,6 @@ pub fn evaluate(
         achieved: k,
         rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
         lower_bound: trajopt::robustness::wilson_lower_bound(k, n),
+        cut_off,
     })
 }

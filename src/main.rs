@@ -434,8 +434,13 @@ fn candidate_line(rank: usize, c: &volley::pipeline::Candidate) -> String {
         )
     });
     let trials = c.robustness().map_or(String::new(), |r| {
+        let cut = if r.cut_off > 0 {
+            format!("; {} cut off by the time limit", r.cut_off)
+        } else {
+            String::new()
+        };
         format!(
-            ", trials {}/{} (lower bound {:.2})",
+            ", trials {}/{} (lower bound {:.2}{cut})",
             r.achieved, r.trials, r.lower_bound
         )
     });
@@ -593,12 +598,17 @@ fn evaluate(
     create_out(out)?;
     let target = out.join("evaluation.json");
     output::write_json(&target, &doc)?;
+    let cut = if doc.cut_off > 0 {
+        format!(", {} more cut off by the time limit", doc.cut_off)
+    } else {
+        String::new()
+    };
     println!(
-        "{} in {}: {} of {} trials achieved (rate {:.3}, Wilson 95 % lower bound {:.3}); wrote {}",
+        "{} in {}: {} of {} trials achieved (rate {:.3}, Wilson 95 % lower bound {:.3}{cut}); wrote {}",
         doc.plan,
         doc.scenario,
         doc.achieved,
-        doc.trials.len(),
+        doc.trials.len() - doc.cut_off,
         doc.rate,
         doc.lower_bound,
         target.display()

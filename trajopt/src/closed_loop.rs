@@ -63,6 +63,13 @@ pub struct LoopSettings {
     pub replan: ReplanRule,
     /// Delay each new plan by its measured solve time (default false).
     pub realtime: bool,
+    /// Wall-clock budget of one re-plan, s (default 5): a re-plan that
+    /// runs out of it (IPOPT `Time_Limit_Exceeded`) is recorded and the
+    /// plan being tracked is kept, as an online re-planner must. Perturbed
+    /// worlds can give IPOPT a restoration phase whose KKT matrices delay
+    /// their pivots front after front: seconds per factorization (one
+    /// re-plan of rotation-3x3 took 18 s in 4 iterations).
+    pub replan_time_limit: f64,
     /// Re-plan (and re-compute the gains) with each ball's restitution as
     /// identified from its impacts so far ([`crate::estimate`]) instead of
     /// the task's (default true).
@@ -79,6 +86,7 @@ impl Default for LoopSettings {
             control_rate: 200.0,
             replan: ReplanRule::Round,
             realtime: false,
+            replan_time_limit: 5.0,
             estimate_restitution: true,
             tvlqr: TvlqrSettings::default(),
             sim: SimSettings::default(),
@@ -140,6 +148,9 @@ pub struct LoopRun {
     pub impacts: Vec<ImpactOutcome>,
     /// The verdict: the task's goals, and the planned contacts.
     pub verdict: Verdict,
+    /// When the run was stopped at its deadline ([`LoopProblem::deadline`])
+    /// before its end, the time it had reached, s; `None` if it was not.
+    pub out_of_time: Option<f64>,
 }
 
 /// IPOPT settings of a warm-started re-plan, from those of the run (the
@@ -238,6 +249,14 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             name: "control_rate".into(),
             value: rate.to_string(),
             expected: "a finite rate > 0 Hz".into(),
+        });
+    }
+    let budget = settings.replan_time_limit;
+    if !(budget.is_finite() && budget > 0.0 && budget <= 86_400.0) {
+        return Err(TrajoptError::Invalid {
+            name: "replan_time_limit".into(),
+            value: budget.to_string(),
+            expected: "a finite budget in (0, 86400] s".into(),
         });
     }
     settings.tvlqr.validate()?;
@@ -364,10 +383,14 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                 continue;
             };
             let mut replan_settings = replan_ipopt(ipopt);
-            if let Some(d) = deadline {
-                let left = d.saturating_duration_since(std::time::Instant::now());
-                replan_settings.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
-            }
+            // This re-plan's deadline: its own budget, within the run's.
+            let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
+            let replan_deadline = deadline.map_or(clock + budget, |d| d.min(clock + budget));
+            let left = || {
+                let left = replan_deadline.saturating_duration_since(std::time::Instant::now());
+                Some(left.as_secs_f64().max(1e-3))
+            };
+            replan_settings.ipopt_max_cpu_time = left();
             let mut solved = optimize(
                 &next.task,
                 &next.impacts,
@@ -380,6 +403,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                 // shrunk boxes at every end time the quads can make, and
                 // still pass through the full ones.
                 next.settings.goal_margin = FINAL_GOAL_MARGIN;
+                replan_settings.ipopt_max_cpu_time = left();
                 solved = optimize(
                     &next.task,
                     &next.impacts,
@@ -479,6 +503,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
         replans,
         impacts: outcomes,
         verdict,
+        out_of_time,
     })
 }
 

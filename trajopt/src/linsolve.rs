@@ -45,6 +45,11 @@ pub trait LdlSolver: Send {
     /// precision.
     fn factor(&mut self, values: &[f64], pivot_tolerance: f64) -> Result<Inertia, KktError>;
 
+    /// When factorizations must stop (wall clock), if ever: one running
+    /// past it is abandoned with [`KktError::Interrupted`]. The default
+    /// ignores it (a solver that cannot be interrupted).
+    fn set_deadline(&mut self, _deadline: Option<std::time::Instant>) {}
+
     /// Solves `K x = rhs` in place with the latest factor.
     ///
     /// # Errors

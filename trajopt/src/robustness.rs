@@ -215,10 +215,13 @@ pub struct Trial {
     pub run: LoopRun,
 }
 
-/// The success rate of some trials (plan-format.md, a candidate's `robustness`).
+/// The success rate of some trials (plan-format.md, a candidate's
+/// `robustness`). A trial that the caller's deadline stopped before its
+/// end is neither a success nor a failure of the plan: it is counted in
+/// `cut_off` (an extra key, absent when 0), not in `trials`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Robustness {
-    /// Trials run.
+    /// Trials run to their end.
     pub trials: usize,
     /// Trials achieved.
     pub achieved: usize,
@@ -226,18 +229,28 @@ pub struct Robustness {
     pub rate: f64,
     /// The Wilson 95 % lower bound of the rate.
     pub lower_bound: f64,
+    /// Trials stopped by the deadline before their end (not counted).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cut_off: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 impl Robustness {
-    /// The summary of `trials`.
+    /// The summary of `trials`: those the deadline stopped are set apart.
     pub fn of(trials: &[Trial]) -> Self {
-        let n = trials.len();
-        let k = trials.iter().filter(|t| t.run.verdict.achieved).count();
+        let (ended, cut): (Vec<&Trial>, Vec<&Trial>) =
+            trials.iter().partition(|t| t.run.out_of_time.is_none());
+        let n = ended.len();
+        let k = ended.iter().filter(|t| t.run.verdict.achieved).count();
         Self {
             trials: n,
             achieved: k,
             rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
             lower_bound: wilson_lower_bound(k, n),
+            cut_off: cut.len(),
         }
     }
 }

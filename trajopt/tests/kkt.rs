@@ -227,3 +227,23 @@ fn tiny_pivots_are_delayed_to_the_parent_front() {
     let res = (&a * &sol - &b).amax() / (a.amax() * sol.amax() + b.amax());
     assert!(res < 1e-12, "relative residual {res:e}");
 }
+
+/// A factorization past its deadline is abandoned (no factor to solve
+/// with), and one without a deadline then factors the same values.
+#[test]
+fn a_factorization_past_its_deadline_is_interrupted() {
+    use trajopt::linsolve::LdlSolver;
+    let a = kkt(30, 12, 3, 3.0, 1e-8, 0.3);
+    let (r, c, v) = triplets(&a);
+    let mut f = KktFactor::analyze(42, &r, &c).expect("analysis");
+    f.set_deadline(Some(std::time::Instant::now()));
+    assert!(matches!(
+        LdlSolver::factor(&mut f, &v, 1e-8),
+        Err(KktError::Interrupted)
+    ));
+    let mut b = vec![1.0; 42];
+    assert!(!f.solve(&mut b));
+    f.set_deadline(None);
+    let inertia = LdlSolver::factor(&mut f, &v, 1e-8).expect("factors");
+    assert_eq!(inertia.negative, negative_eigenvalues(&a).0);
+}

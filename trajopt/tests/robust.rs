@@ -66,3 +66,33 @@ fn restitution_errors_fail_paper_two_by_two_unless_identified() {
     assert!(without.achieved <= 9, "{without:?}");
     assert_eq!(with.achieved, with.trials, "{with:?}");
 }
+
+/// Trials that the deadline stops before their end are set apart, not
+/// counted as failures of the plan: with the deadline already passed every
+/// trial is cut off and none is counted.
+#[test]
+fn trials_cut_off_by_the_deadline_are_not_counted() {
+    let (task, impacts) = common::two_by_two(0.05);
+    let collocation = common::settings(80, true);
+    let ipopt = IpoptSettings::default();
+    let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
+    let settings = LoopSettings::default();
+    let problem = LoopProblem {
+        task: &task,
+        collocation: &collocation,
+        ipopt: &ipopt,
+        settings: &settings,
+        deadline: Some(std::time::Instant::now()),
+        plant: None,
+    };
+    let worlds = RobustnessSettings {
+        trials: 4,
+        ..RobustnessSettings::default()
+    };
+    let first = ActivePlan::new(&out, &impacts, 0.0);
+    let runs = trials(problem, &Plant::nominal(&task), &first, &worlds).expect("runs");
+    assert!(runs.iter().all(|t| t.run.out_of_time.is_some()));
+    let r = Robustness::of(&runs);
+    assert_eq!((r.trials, r.achieved, r.cut_off), (0, 0, 4), "{r:?}");
+    assert_eq!(r.lower_bound, 0.0);
+}

@@ -109,6 +109,7 @@ impl KktFactor {
             factored: false,
             delayed: 0,
             inertia: None,
+            deadline: None,
         })
     }
 

@@ -11,7 +11,9 @@ impl KktFactor {
     /// # Errors
     /// [`KktError::ValueCount`] for too few values, [`KktError::NotFinite`]
     /// for a NaN or infinite value, [`KktError::Singular`] when a pivot is
-    /// zero to working precision.
+    /// zero to working precision, [`KktError::Interrupted`] past the
+    /// deadline ([`crate::linsolve::LdlSolver::set_deadline`]; checked
+    /// every few fronts).
     pub fn factorize(&mut self, values: &[f64], u: f64) -> Result<usize, KktError> {
         self.factored = false;
         if values.len() < self.slot.len() {
@@ -45,6 +47,13 @@ impl KktFactor {
         let mut negative = 0;
         let mut rank = 0;
         for s in 0..self.nodes.len() {
+            if s % 8 == 0
+                && self
+                    .deadline
+                    .is_some_and(|d| std::time::Instant::now() >= d)
+            {
+                return Err(KktError::Interrupted);
+            }
             let (neg, piv) = self.factor_node(s, u, zero);
             negative += neg;
             rank += piv;

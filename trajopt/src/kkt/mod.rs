@@ -73,6 +73,9 @@ pub enum KktError {
         /// The dimension.
         n: usize,
     },
+    /// The factorization ran past its deadline and was abandoned.
+    #[error("the factorization was stopped at its deadline")]
+    Interrupted,
     /// The matrix is singular to working precision (`rank` of `n`).
     #[error("singular matrix (numerical rank {rank} of {n})")]
     Singular {
@@ -162,6 +165,10 @@ pub struct KktFactor {
     delayed: usize,
     /// Inertia of the latest factor (through [`crate::linsolve::LdlSolver`]).
     inertia: Option<Inertia>,
+    /// When a factorization must stop, if ever (checked between fronts:
+    /// a matrix whose pivots are delayed front after front can grow its
+    /// fronts towards a dense root, seconds of work).
+    deadline: Option<std::time::Instant>,
 }
 
 impl std::fmt::Debug for KktFactor {
@@ -201,6 +208,10 @@ impl crate::linsolve::LdlSolver for KktFactor {
         };
         self.inertia = Some(inertia);
         Ok(inertia)
+    }
+
+    fn set_deadline(&mut self, deadline: Option<std::time::Instant>) {
+        self.deadline = deadline;
     }
 
     fn solve(&mut self, rhs: &mut [f64]) -> Result<(), KktError> {

@@ -408,7 +408,11 @@ unsafe extern "C" fn ma27bd(
             info[0] = -1;
             return;
         }
-        let Some(res) = with_factor(key, |f| f.factor(values, u)) else {
+        let deadline = CURRENT.with(|c| c.borrow().as_ref().and_then(|t| t.deadline));
+        let Some(res) = with_factor(key, |f| {
+            f.set_deadline(deadline);
+            f.factor(values, u)
+        }) else {
             info[0] = -1;
             return;
         };
@@ -423,6 +427,11 @@ unsafe extern "C" fn ma27bd(
                 }
             }
             Err(KktError::Singular { .. }) => info[0] = 3,
+            Err(KktError::Interrupted) => {
+                // Remembered as the deadline's: IPOPT stops on the error.
+                past_deadline();
+                info[0] = -1;
+            }
             Err(_) => info[0] = -1,
         }
         unsafe { *maxfrt = 1 };
