@@ -269,6 +269,11 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
         Some(p) => (&p.model, p.start.clone()),
         None => (&task.model, task.start.clone()),
     };
+    // A world that starts elsewhere than the plan did (a perturbed or
+    // another start) is measured and re-planned from at the first control
+    // step, as an MPC's first solve starts from the measured state; in the
+    // task's own start nothing changes.
+    let mut initial_replan = settings.replan != ReplanRule::Never && start != task.start;
     let mut sim = Simulator::new(world, start, rate, settings.sim.clone())?;
     let mut noise = plant
         .and_then(|p| p.thrust_noise)
@@ -334,7 +339,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             }
         }
         // New events: match them to planned impacts.
-        let mut replan_due = false;
+        let mut replan_due = std::mem::take(&mut initial_replan);
         let events = &sim.log().events;
         for e in &events[seen_events..] {
             match (e.kind, &e.bodies[..]) {
