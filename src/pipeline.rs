@@ -20,7 +20,10 @@
 //!    success rate over the perturbed trials (larger first; only achieved
 //!    candidates get trials);
 //! 3. the smallest margin of any ball inside its goal box at the final
-//!    time (`trajopt::Verdict::goal_margin`, larger first);
+//!    time (`trajopt::Verdict::goal_margin`, larger first), in whole
+//!    millimetres: every plan ends its balls near the edge of their boxes
+//!    shrunk by `goal_margin`, so nominal margins differ by tenths of a
+//!    millimetre of tracking error, which must not outrank the objective;
 //! 4. the NLP objective (smaller first);
 //!
 //! and then by the order they were proposed. A candidate's `score` is its
@@ -158,11 +161,12 @@ impl Candidate {
         }
     }
 
-    /// The sort key: (not achieved, −lower bound, −goal margin, objective, order).
+    /// The sort key: (not achieved, −lower bound, −goal margin in whole
+    /// millimetres, objective, order).
     fn key(&self) -> (bool, f64, f64, f64, usize) {
         let margin = self
             .run()
-            .map_or(f64::NEG_INFINITY, |r| r.verdict.goal_margin);
+            .map_or(f64::NEG_INFINITY, |r| margin_mm(r.verdict.goal_margin));
         let objective = self
             .outcome()
             .map(|o| o.solution.objective)
@@ -171,6 +175,11 @@ impl Candidate {
         let bound = self.robustness().map_or(0.0, |r| r.lower_bound);
         (!self.achieved(), -bound, -margin, objective, self.order)
     }
+}
+
+/// A goal margin (m) in whole millimetres, rounded down, as ranked.
+pub fn margin_mm(margin: f64) -> f64 {
+    (margin * 1e3).floor()
 }
 
 /// Told of the pipeline's progress (no-op by default), e.g. by a progress bar.

@@ -189,11 +189,11 @@ fn the_robust_carry_outranks_the_cheaper_fragile_lob() {
 
 /// With `trials = 0` no candidate is tried under perturbation and the
 /// ranking is the sequencer issue's (`volley::pipeline`): achieved, then
-/// the nominal goal margin (larger first), then the objective; the score
-/// is `−goal_margin`. Here the two margins are within a millimetre of
-/// each other (both plans aim at the edge of the shrunk box), so which one
-/// comes first is decided by tracking errors of a tenth of a millimetre:
-/// the test checks the rule, not an order.
+/// the nominal goal margin in whole millimetres (larger first), then the
+/// objective; the score is `−goal_margin`. Both plans aim at the edge of
+/// the shrunk box, so their margins differ by a tenth of a millimetre of
+/// tracking error (12.6 and 12.5 mm): they share a millimetre and the
+/// objective decides, so the cheaper lob comes first.
 #[test]
 fn without_trials_the_ranking_is_by_goal_margin_then_objective() {
     let candidates = ranked(0);
@@ -210,8 +210,13 @@ fn without_trials_the_ranking_is_by_goal_margin_then_objective() {
         margin(a),
         margin(b)
     );
+    let (ma, mb) = (
+        volley::pipeline::margin_mm(margin(a)),
+        volley::pipeline::margin_mm(margin(b)),
+    );
+    assert_eq!(ma, mb, "the margins share a millimetre");
     assert!(
-        margin(a) > margin(b) || (margin(a) == margin(b) && objective(a) <= objective(b)),
+        objective(a) <= objective(b),
         "ranked by margin, then objective: {} ({}, {}) before {} ({}, {})",
         a.proposal.sequence.len(),
         margin(a),
