@@ -190,8 +190,16 @@ pub trait Progress: Sync {
 
 impl Progress for () {}
 
-/// Evaluates every proposal concurrently and returns the candidates ranked
-/// best first (module documentation).
+/// Evaluates every proposal and returns the candidates ranked best first
+/// (module documentation), in two phases within the time limit:
+///
+/// 1. every candidate's NLP and nominal closed loop, concurrently; an NLP
+///    gets at most its share of half the budget (`time_limit · threads /
+///    (2 · candidates)`), so that one slow solve cannot starve the others;
+/// 2. the perturbed trials of the achieved candidates, one candidate at a
+///    time (its trials on every core), best nominal first, each with an
+///    equal share of what is left (time a candidate does not use passes to
+///    the next).
 pub fn evaluate(
     task: &Task,
     proposals: Vec<Proposal>,
@@ -200,24 +208,74 @@ pub fn evaluate(
     progress: &dyn Progress,
 ) -> Vec<Candidate> {
     let deadline = started + Duration::from_secs_f64(settings.time_limit);
-    let mut candidates: Vec<Candidate> = proposals
+    let n = proposals.len().max(1);
+    let threads = rayon::current_num_threads().max(1);
+    let nlp_share = settings.time_limit * threads.min(n) as f64 / (2.0 * n as f64);
+    let mut candidates: Vec<(Candidate, Option<ActivePlan>)> = proposals
         .into_par_iter()
         .enumerate()
-        .map(|(k, proposal)| {
-            let c = evaluate_one(task, proposal, k, settings, deadline);
-            progress.finished(k, &c);
-            c
-        })
+        .map(|(k, proposal)| nominal(task, proposal, k, settings, deadline, nlp_share))
         .collect();
-    candidates.sort_by(|a, b| {
-        let (ka, kb) = (a.key(), b.key());
+    sort(&mut candidates, |c| &c.0);
+    let mut waiting = candidates
+        .iter()
+        .filter(|(c, first)| first.is_some() && c.achieved())
+        .count();
+    for (k, (c, first)) in candidates.iter_mut().enumerate() {
+        if let (Some(first), true) = (first.take(), c.achieved()) {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let share = Instant::now() + left / waiting.max(1) as u32;
+            waiting -= 1;
+            add_trials(task, c, &first, settings, share.min(deadline));
+        }
+        progress.finished(k, c);
+    }
+    let mut candidates: Vec<Candidate> = candidates.into_iter().map(|(c, _)| c).collect();
+    sort(&mut candidates, |c| c);
+    candidates
+}
+
+/// Sorts by the ranking key (module documentation).
+fn sort<T>(items: &mut [T], candidate: impl Fn(&T) -> &Candidate) {
+    items.sort_by(|a, b| {
+        let (ka, kb) = (candidate(a).key(), candidate(b).key());
         ka.0.cmp(&kb.0)
             .then(ka.1.total_cmp(&kb.1))
             .then(ka.2.total_cmp(&kb.2))
             .then(ka.3.total_cmp(&kb.3))
             .then(ka.4.cmp(&kb.4))
     });
-    candidates
+}
+
+/// Runs the perturbed trials of an achieved candidate until `deadline`
+/// and sets its robustness and score.
+fn add_trials(
+    task: &Task,
+    c: &mut Candidate,
+    first: &ActivePlan,
+    settings: &PipelineSettings,
+    deadline: Instant,
+) {
+    if settings.robustness.trials == 0 {
+        return;
+    }
+    let problem = LoopProblem {
+        task,
+        collocation: &settings.collocation,
+        ipopt: &settings.ipopt,
+        settings: &settings.closed_loop,
+        deadline: Some(deadline),
+        plant: None,
+    };
+    let robustness = trials(problem, &Plant::nominal(task), first, &settings.robustness)
+        .ok()
+        .map(|t| Robustness::of(&t));
+    if let Stage::Evaluated { robustness: r, .. } = &mut c.stage {
+        *r = robustness;
+    }
+    if let Some(r) = robustness {
+        c.score = -r.lower_bound;
+    }
 }
 
 /// A candidate that stopped before the end of its evaluation.
@@ -249,26 +307,31 @@ fn nlp_only(outcome: Outcome) -> Stage {
 /// The score of a candidate that could not run or was cut off.
 const NOT_RUN: f64 = 1e3 + 1.0;
 
-fn evaluate_one(
+/// Phase 1 of a candidate: its NLP (within `nlp_share` s and the
+/// deadline) and its nominal closed loop; with the first plan to try under
+/// perturbation when the loop ran.
+fn nominal(
     task: &Task,
     proposal: Proposal,
     order: usize,
     settings: &PipelineSettings,
     deadline: Instant,
-) -> Candidate {
+    nlp_share: f64,
+) -> (Candidate, Option<ActivePlan>) {
     let left = deadline.saturating_duration_since(Instant::now());
     if left.is_zero() {
         let why = format!(
             "cut off: the time limit ({} s) ran out before its NLP started",
             settings.time_limit
         );
-        return stopped(proposal, order, Stage::CutOff, why, NOT_RUN);
+        return (stopped(proposal, order, Stage::CutOff, why, NOT_RUN), None);
     }
+    let budget = left.as_secs_f64().min(nlp_share.max(1e-3));
     let mut ipopt = settings.ipopt.clone();
     ipopt.ipopt_max_cpu_time = Some(
         ipopt
             .ipopt_max_cpu_time
-            .map_or(left.as_secs_f64(), |t| t.min(left.as_secs_f64()))
+            .map_or(budget, |t| t.min(budget))
             .max(1e-3),
     );
     let start = match &proposal.guess {
@@ -285,7 +348,8 @@ fn evaluate_one(
         Ok(o) => o,
         Err(e) => {
             let why = format!("the trajectory optimization could not run: {e}");
-            return stopped(proposal, order, Stage::Error(e.to_string()), why, NOT_RUN);
+            let c = stopped(proposal, order, Stage::Error(e.to_string()), why, NOT_RUN);
+            return (c, None);
         }
     };
     if !outcome.solved() {
@@ -297,7 +361,10 @@ fn evaluate_one(
             } else {
                 1e6
             };
-        return stopped(proposal, order, nlp_only(outcome), why, score);
+        return (
+            stopped(proposal, order, nlp_only(outcome), why, score),
+            None,
+        );
     }
     let problem = LoopProblem {
         task,
@@ -312,23 +379,18 @@ fn evaluate_one(
         Ok(r) => r,
         Err(e) => {
             let why = format!("the closed loop could not run: {e}");
-            return stopped(proposal, order, nlp_only(outcome), why, NOT_RUN);
+            return (
+                stopped(proposal, order, nlp_only(outcome), why, NOT_RUN),
+                None,
+            );
         }
     };
-    let achieved = run.verdict.achieved;
-    let robustness = if achieved && settings.robustness.trials > 0 {
-        trials(problem, &Plant::nominal(task), &first, &settings.robustness)
-            .ok()
-            .map(|t| Robustness::of(&t))
+    let score = if run.verdict.achieved {
+        -run.verdict.goal_margin
     } else {
-        None
+        1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3)
     };
-    let score = match (achieved, robustness) {
-        (true, Some(r)) => -r.lower_bound,
-        (true, None) => -run.verdict.goal_margin,
-        (false, _) => 1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3),
-    };
-    Candidate {
+    let c = Candidate {
         failure: run
             .verdict
             .failure
@@ -338,9 +400,10 @@ fn evaluate_one(
         stage: Stage::Evaluated {
             outcome: Box::new(outcome),
             run: Some(Box::new(run)),
-            robustness,
+            robustness: None,
         },
         score,
         order,
-    }
+    };
+    (c, Some(first))
 }
