@@ -15,7 +15,10 @@
 //!
 //! Candidates are ranked, best first, by
 //!
-//! 1. achieved in closed loop (the nominal world) first;
+//! 1. achieved in closed loop (the nominal world) first; among the
+//!    achieved, the sequencer's (and a fixed sequence) before the
+//!    round-robin baseline, which is there to compare against and is
+//!    chosen only when no other candidate achieved the task;
 //! 2. with `[robustness] trials > 0`, the Wilson 95 % lower bound of the
 //!    success rate over the perturbed trials (larger first; only achieved
 //!    candidates get trials);
@@ -161,9 +164,9 @@ impl Candidate {
         }
     }
 
-    /// The sort key: (not achieved, −lower bound, −goal margin in whole
-    /// millimetres, objective, order).
-    fn key(&self) -> (bool, f64, f64, f64, usize) {
+    /// The sort key: (not achieved, achieved baseline, −lower bound, −goal
+    /// margin in whole millimetres, objective, order).
+    fn key(&self) -> ((bool, bool), f64, f64, f64, usize) {
         let margin = self
             .run()
             .map_or(f64::NEG_INFINITY, |r| margin_mm(r.verdict.goal_margin));
@@ -173,7 +176,14 @@ impl Candidate {
             .filter(|v| v.is_finite())
             .unwrap_or(f64::INFINITY);
         let bound = self.robustness().map_or(0.0, |r| r.lower_bound);
-        (!self.achieved(), -bound, -margin, objective, self.order)
+        let baseline = self.achieved() && self.proposal.source == Source::RoundRobin;
+        (
+            (!self.achieved(), baseline),
+            -bound,
+            -margin,
+            objective,
+            self.order,
+        )
     }
 }
 

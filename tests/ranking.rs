@@ -226,3 +226,36 @@ fn without_trials_the_ranking_is_by_goal_margin_then_objective() {
         objective(b)
     );
 }
+
+/// The round-robin baseline is there to compare against: an achieved
+/// baseline ranks after every achieved sequencer candidate, even one it
+/// ties on the later keys. Here both are the carry (the same sequence, so
+/// the same plan, margin and objective), the baseline proposed first so
+/// that the proposal order would favour it; the graph's still comes first.
+#[test]
+fn an_achieved_baseline_ranks_after_the_sequencers_candidates() {
+    let scenario = task();
+    let (mut settings, _) = pipeline_settings(&scenario, &IpoptSettings::default(), false);
+    settings.robustness.trials = 0;
+    let baseline = Proposal {
+        source: Source::RoundRobin,
+        ..carry()
+    };
+    let graph = Proposal {
+        source: Source::Graph,
+        abstract_cost: Some(1.0),
+        ..carry()
+    };
+    let candidates = evaluate(
+        &scenario.task,
+        vec![baseline, graph],
+        &settings,
+        Instant::now(),
+        &(),
+    );
+    assert_eq!(candidates.len(), 2);
+    assert!(candidates.iter().all(Candidate::achieved));
+    assert_eq!(candidates[0].proposal.source, Source::Graph);
+    assert_eq!(candidates[1].proposal.source, Source::RoundRobin);
+    assert_eq!(objective(&candidates[0]), objective(&candidates[1]));
+}
