@@ -32,7 +32,12 @@
     slider.dispatchEvent(new Event("input", { bubbles: true }));
     out.scrub = R.state();
     document.getElementById("stage").style.width = "640px";
-    await wait(300);
+    // The page re-lays out from a ResizeObserver, whose callback can come
+    // late on a loaded machine: wait for the layout (up to 3 s), then for
+    // the page's own response to it.
+    for (let k = 0; k < 150 && canvas.clientWidth !== 640; k++) await wait(20);
+    for (let k = 0; k < 150 && canvas.width !== 2 * canvas.clientWidth; k++) await wait(20);
+    await wait(50);
     out.resized = [canvas.width, canvas.height, canvas.clientWidth];
     // Headless Chromium paints no frames under a virtual-time budget, so
     // animation frames come from a 60 Hz timer here.
