@@ -21,7 +21,7 @@
 use crate::estimate::RestitutionEstimate;
 use crate::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
 use crate::optimize::optimize;
-use crate::problem::{CollocationSettings, Task, TrajoptError};
+use crate::problem::{CollocationSettings, Task, TerminalMode, TrajoptError};
 use crate::replan::{shift, ActivePlan};
 use crate::robustness::{noise_rng, Noisy, Plant};
 use crate::tvlqr::{Tracker, TvlqrSettings};
@@ -118,6 +118,11 @@ pub struct ReplanRecord {
     /// plan's `trajectory`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<crate::optimize::Trajectory>,
+    /// Whether it was solved with soft goals (extra key, absent when
+    /// false): the boxes could not all be reached any more, and the plan
+    /// minimises the balls' squared distances to their goals instead.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub soft_goals: bool,
 }
 
 /// How a planned impact went in the simulation.
@@ -203,6 +208,10 @@ const REPLAN_MAX_ITER: usize = 100;
 /// the balls fly freely and exactly as measured, so a plan that ends with
 /// them anywhere inside their boxes achieves the task.
 const FINAL_GOAL_MARGIN: f64 = 0.02;
+
+/// Weight of the soft goals of a re-plan's last try, 1/m² (a 1 cm miss
+/// costs about what a paper task's whole effort does).
+const SOFT_GOAL_WEIGHT: f64 = 1e4;
 
 /// What a closed loop needs besides the first plan: the task, how it was
 /// planned, and how to run.
@@ -417,6 +426,26 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                     Some(&next.warm),
                 );
             }
+            // A ball past its last impact, or one whose impacts cannot
+            // make up for what the world did to it, may no longer reach its
+            // box: the hard boxes are then infeasible and the old plan would
+            // be tracked on for every ball. The last try makes the goals
+            // soft, so the others are still re-planned from where they are.
+            let mut soft_goals = false;
+            if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
+                next.settings.terminal = TerminalMode::Quadratic {
+                    weight: SOFT_GOAL_WEIGHT,
+                };
+                replan_settings.ipopt_max_cpu_time = left();
+                solved = optimize(
+                    &next.task,
+                    &next.impacts,
+                    &next.settings,
+                    &replan_settings,
+                    Some(&next.warm),
+                );
+                soft_goals = true;
+            }
             match solved {
                 Ok(out) => {
                     // Latency: the whole re-plan (warm start, NLP set-up,
@@ -436,6 +465,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                             .then(|| out.worst_constraint.clone())
                             .flatten(),
                         trajectory: next_tracker.is_some().then(|| out.trajectory.clone()),
+                        soft_goals,
                     });
                     if let Some(next_tracker) = next_tracker {
                         let plan = ActivePlan::new(&out, &next.impacts, t_r);
@@ -456,6 +486,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
                     error: Some(e.to_string()),
                     worst_constraint: None,
                     trajectory: None,
+                    soft_goals,
                 }),
             }
         }

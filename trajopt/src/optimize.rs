@@ -92,6 +92,11 @@ impl Outcome {
         self.solution.status.is_solved()
     }
 
+    /// Whether IPOPT was stopped at its time limit.
+    pub fn timed_out(&self) -> bool {
+        self.solution.status_name == crate::ipopt::status::TIME_LIMIT
+    }
+
     /// Whether it converged and keeps every clearance.
     pub fn clean(&self) -> bool {
         self.solved() && self.worst_clearance.is_none()

@@ -96,3 +96,39 @@ fn trials_cut_off_by_the_deadline_are_not_counted() {
     assert_eq!((r.trials, r.achieved, r.cut_off), (0, 0, 4), "{r:?}");
     assert_eq!(r.lower_bound, 0.0);
 }
+
+/// A re-plan whose goal boxes cannot be reached any more (here the ball's
+/// restitution is 0.8, not the planned 1, and is not identified, so after
+/// its impacts it flies off its box) is solved again with soft goals:
+/// recorded as such, solved, and tracked, instead of the old plan being
+/// tracked on.
+#[test]
+fn an_unreachable_box_is_re_planned_with_soft_goals() {
+    let (task, impacts) = common::single_ball(0.05);
+    let collocation = common::settings(80, true);
+    let ipopt = IpoptSettings::default();
+    let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
+    assert!(out.solved(), "{:?}", out.solution.status_name);
+    let settings = LoopSettings {
+        estimate_restitution: false,
+        ..LoopSettings::default()
+    };
+    let mut world = Plant::nominal(&task);
+    world.model.balls[0].restitution = 0.8;
+    let problem = LoopProblem {
+        task: &task,
+        collocation: &collocation,
+        ipopt: &ipopt,
+        settings: &settings,
+        deadline: None,
+        plant: Some(&world),
+    };
+    let run =
+        trajopt::closed_loop::run(problem, ActivePlan::new(&out, &impacts, 0.0)).expect("runs");
+    let soft: Vec<_> = run.replans.iter().filter(|r| r.soft_goals).collect();
+    assert!(!soft.is_empty(), "{:?}", run.replans);
+    for r in soft {
+        assert!(r.status.is_solved(), "{r:?}");
+        assert!(r.trajectory.is_some(), "tracked from then on");
+    }
+}
