@@ -588,6 +588,7 @@ mod tests {
             error: None,
             worst_constraint: None,
             trajectory: None,
+            soft_goals: false,
         };
         let v = serde_json::to_value(r).expect("serialise");
         assert_eq!(
