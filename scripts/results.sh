@@ -37,6 +37,8 @@ if chosen is not None:
     ach += f" ({chosen['source']}, {len(chosen['sequence'])} impacts)"
 r = chosen.get("robustness") if chosen else None
 trials = f"{r['achieved']}/{r['trials']}" if r else "-"
+if r and r.get("cut_off"):
+    trials += f" (+{r['cut_off']} cut off)"
 m = re.search(r"candidate\(s\) in ([0-9.]+) s \(sequencer ([0-9.]+) s\)", text)
 total, seqt = (m.group(1), m.group(2)) if m else ("?", "?")
 seqt = "-" if fixed else f"{float(seqt):.2f} s"
