@@ -31,13 +31,14 @@
     slider.value = "1.2";
     slider.dispatchEvent(new Event("input", { bubbles: true }));
     out.scrub = R.state();
+    // A narrower window, as a person makes one: the stage narrows and the
+    // window says it resized. (The page also watches the stage with a
+    // ResizeObserver, but headless Chromium under a virtual-time budget
+    // delivers its callbacks only when it happens to render a frame, which
+    // on a loaded machine it may not do within the test.)
     document.getElementById("stage").style.width = "640px";
-    // The page re-lays out from a ResizeObserver, whose callback can come
-    // late on a loaded machine: wait for the layout (up to 3 s), then for
-    // the page's own response to it.
-    for (let k = 0; k < 150 && canvas.clientWidth !== 640; k++) await wait(20);
-    for (let k = 0; k < 150 && canvas.width !== 2 * canvas.clientWidth; k++) await wait(20);
-    await wait(50);
+    window.dispatchEvent(new Event("resize"));
+    for (let k = 0; k < 50 && canvas.clientWidth !== 640; k++) await wait(20);
     out.resized = [canvas.width, canvas.height, canvas.clientWidth];
     // Headless Chromium paints no frames under a virtual-time budget, so
     // animation frames come from a 60 Hz timer here.
