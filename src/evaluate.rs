@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use sim::hybrid::EventKind;
-use trajopt::robustness::{trials, Plant};
+use trajopt::robustness::{trials, Plant, Robustness, Trial};
 use trajopt::{ActivePlan, Impact, LoopProblem, LoopRun, Trajectory, TrajoptError, WarmStart};
 
 use crate::plan::{PlanningDoc, PLAN_FORMAT};
@@ -304,30 +304,28 @@ pub fn evaluate(
         deadline: Some(deadline),
         plant: Some(&world),
     };
-    let docs: Vec<TrialDoc> = if trials_wanted <= 1 {
+    let runs: Vec<Trial> = if trials_wanted <= 1 {
         let run = trajopt::closed_loop::run(problem, plan.first.clone())?;
-        vec![TrialDoc::of(scenario.robustness.seed, &run)]
+        vec![Trial {
+            seed: scenario.robustness.seed,
+            run,
+        }]
     } else {
         let settings = trajopt::RobustnessSettings {
             trials: trials_wanted,
             ..scenario.robustness
         };
         trials(problem, &world, &plan.first, &settings)?
-            .iter()
-            .map(|t| TrialDoc::of(t.seed, &t.run))
-            .collect()
     };
-    let cut_off = docs.iter().filter(|d| d.cut_off).count();
-    let n = docs.len() - cut_off;
-    let k = docs.iter().filter(|d| d.achieved).count();
+    let summary = Robustness::of(&runs);
     Ok(EvaluationDoc {
         format: EVALUATION_FORMAT,
         plan: plan.name.clone(),
         scenario: scenario.name.clone(),
-        trials: docs,
-        achieved: k,
-        rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
-        lower_bound: trajopt::robustness::wilson_lower_bound(k, n),
-        cut_off,
+        trials: runs.iter().map(|t| TrialDoc::of(t.seed, &t.run)).collect(),
+        achieved: summary.achieved,
+        rate: summary.rate,
+        lower_bound: summary.lower_bound,
+        cut_off: summary.cut_off,
     })
 }

@@ -257,6 +257,22 @@ fn sort<T>(items: &mut [T], candidate: impl Fn(&T) -> &Candidate) {
     });
 }
 
+/// The closed loop of a candidate of `task` in its own world, until `deadline`.
+fn loop_problem<'a>(
+    task: &'a Task,
+    settings: &'a PipelineSettings,
+    deadline: Instant,
+) -> LoopProblem<'a> {
+    LoopProblem {
+        task,
+        collocation: &settings.collocation,
+        ipopt: &settings.ipopt,
+        settings: &settings.closed_loop,
+        deadline: Some(deadline),
+        plant: None,
+    }
+}
+
 /// Runs the perturbed trials of an achieved candidate until `deadline`
 /// and sets its robustness and score.
 fn add_trials(
@@ -269,14 +285,7 @@ fn add_trials(
     if settings.robustness.trials == 0 {
         return;
     }
-    let problem = LoopProblem {
-        task,
-        collocation: &settings.collocation,
-        ipopt: &settings.ipopt,
-        settings: &settings.closed_loop,
-        deadline: Some(deadline),
-        plant: None,
-    };
+    let problem = loop_problem(task, settings, deadline);
     let robustness = trials(problem, &Plant::nominal(task), first, &settings.robustness)
         .ok()
         .map(|t| Robustness::of(&t));
@@ -376,14 +385,7 @@ fn nominal(
             None,
         );
     }
-    let problem = LoopProblem {
-        task,
-        collocation: &settings.collocation,
-        ipopt: &settings.ipopt,
-        settings: &settings.closed_loop,
-        deadline: Some(deadline),
-        plant: None,
-    };
+    let problem = loop_problem(task, settings, deadline);
     let first = ActivePlan::new(&outcome, &proposal.sequence, 0.0);
     let run = match trajopt::closed_loop::run(problem, first.clone()) {
         Ok(r) => r,

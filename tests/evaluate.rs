@@ -28,10 +28,16 @@ fn json(path: &Path) -> Value {
 
 /// `volley plan` of a paper scenario into `dir/plan`; the plan document.
 fn planned(dir: &Path, scenario: &str) -> (PathBuf, Value) {
+    planned_from(dir, Path::new(&format!("scenarios/{scenario}.toml")))
+}
+
+/// `volley plan` of the scenario file `scenario` into `dir/plan`, which
+/// must achieve it; the plan document.
+fn planned_from(dir: &Path, scenario: &Path) -> (PathBuf, Value) {
     let out = dir.join("plan");
     let o = volley(&[
         "plan",
-        &format!("scenarios/{scenario}.toml"),
+        scenario.to_str().expect("utf-8"),
         "--out",
         out.to_str().expect("utf-8"),
     ]);
@@ -219,21 +225,7 @@ fn a_plan_with_clearance_groups_is_evaluated() {
     let text = std::fs::read_to_string("scenarios/clearance-ball-swap.toml").expect("scenario");
     let scenario = dir.join("swap.toml");
     std::fs::write(&scenario, format!("{text}\n[robustness]\ntrials = 0\n")).expect("write");
-    let out = dir.join("plan");
-    let o = volley(&[
-        "plan",
-        scenario.to_str().expect("utf-8"),
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    let plan = out.join("plan.json");
-    let doc = json(&plan);
+    let (plan, doc) = planned_from(&dir, &scenario);
     let groups = doc["point"]["groups"].as_array().map_or(0, Vec::len);
     assert!(groups > 0, "the plan has clearance groups");
     let eval = dir.join("eval");

@@ -393,38 +393,27 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             let clock = std::time::Instant::now();
             estimate.apply(&mut planning.model);
             let model = &planning.model;
-            let Some(mut next) = shift(&cur, t_r, sim.state(), &planning, collocation) else {
+            let Some(next) = shift(&cur, t_r, sim.state(), &planning, collocation) else {
                 continue;
             };
-            let mut replan_settings = replan_ipopt(ipopt);
-            // This re-plan's deadline: its own budget, within the run's.
+            // This re-plan's deadline: its own budget, within the run's;
+            // each try below gets what is left of it.
             let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
             let replan_deadline = deadline.map_or(clock + budget, |d| d.min(clock + budget));
-            let left = || {
+            let attempt = |tried: &CollocationSettings| {
+                let mut ip = replan_ipopt(ipopt);
                 let left = replan_deadline.saturating_duration_since(std::time::Instant::now());
-                Some(left.as_secs_f64().max(1e-3))
+                ip.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
+                optimize(&next.task, &next.impacts, tried, &ip, Some(&next.warm))
             };
-            replan_settings.ipopt_max_cpu_time = left();
-            let mut solved = optimize(
-                &next.task,
-                &next.impacts,
-                &next.settings,
-                &replan_settings,
-                Some(&next.warm),
-            );
+            let mut tried = next.settings.clone();
+            let mut solved = attempt(&tried);
             if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
                 // The final re-plan: the balls' free flights may miss the
                 // shrunk boxes at every end time the quads can make, and
                 // still pass through the full ones.
-                next.settings.goal_margin = FINAL_GOAL_MARGIN;
-                replan_settings.ipopt_max_cpu_time = left();
-                solved = optimize(
-                    &next.task,
-                    &next.impacts,
-                    &next.settings,
-                    &replan_settings,
-                    Some(&next.warm),
-                );
+                tried.goal_margin = FINAL_GOAL_MARGIN;
+                solved = attempt(&tried);
             }
             // A ball past its last impact, or one whose impacts cannot
             // make up for what the world did to it, may no longer reach its
@@ -433,17 +422,10 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
             // soft, so the others are still re-planned from where they are.
             let mut soft_goals = false;
             if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
-                next.settings.terminal = TerminalMode::Quadratic {
+                tried.terminal = TerminalMode::Quadratic {
                     weight: SOFT_GOAL_WEIGHT,
                 };
-                replan_settings.ipopt_max_cpu_time = left();
-                solved = optimize(
-                    &next.task,
-                    &next.impacts,
-                    &next.settings,
-                    &replan_settings,
-                    Some(&next.warm),
-                );
+                solved = attempt(&tried);
                 soft_goals = true;
             }
             match solved {

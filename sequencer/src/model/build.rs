@@ -30,6 +30,28 @@ fn scaled_col(p: &mut Program, z: &Aff, lo: f64, hi: f64) -> usize {
     x
 }
 
+/// Ties a body's state at a slot to its convex-hull copies: each of the
+/// three columns `cols` equals the sum of its impact copies `parts` plus a
+/// no-impact copy scaled by `1 − Σ z` (`z`: the slot's impact indicators;
+/// nothing to tie without any).
+fn tie_copies(p: &mut Program, z: &Aff, cols: [usize; 3], parts: &[Aff; 3]) {
+    if z.terms.is_empty() && z.c == 0.0 {
+        return;
+    }
+    let mut none = Aff::konst(1.0);
+    none.add_aff(z, -1.0);
+    for (&col, part) in cols.iter().zip(parts) {
+        let (lo, hi) = (p.cols[col].lo, p.cols[col].hi);
+        let mut r = Aff::var(col);
+        r.add_aff(part, -1.0);
+        if !none.is_const() || none.c > 0.5 {
+            let o = scaled_col(p, &none, lo, hi);
+            r.add(o, -1.0);
+        }
+        p.eq0(&r);
+    }
+}
+
 /// Builds the abstract model (the crate docs state it).
 pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
     let mut p = Program::default();
@@ -246,44 +268,14 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
     // States = impact copies + the no-impact copy.
     for b in 0..nb {
         for s in 1..n {
-            let zs = &ball_z[b][s];
-            if zs.terms.is_empty() && zs.c == 0.0 {
-                continue;
-            }
-            let mut none = Aff::konst(1.0);
-            none.add_aff(zs, -1.0);
-            for k in 0..3 {
-                let col = [ball[b][s][0], ball[b][s][1], ball[b][s][3]][k];
-                let (lo, hi) = (p.cols[col].lo, p.cols[col].hi);
-                let mut r = Aff::var(col);
-                r.add_aff(&ball_parts[b][s][k], -1.0);
-                if !none.is_const() || none.c > 0.5 {
-                    let o = scaled_col(&mut p, &none, lo, hi);
-                    r.add(o, -1.0);
-                }
-                p.eq0(&r);
-            }
+            let cols = [ball[b][s][0], ball[b][s][1], ball[b][s][3]];
+            tie_copies(&mut p, &ball_z[b][s], cols, &ball_parts[b][s]);
         }
     }
     for q in 0..nq {
         for s in 1..n {
-            let zs = &quad_z[q][s];
-            if zs.terms.is_empty() && zs.c == 0.0 {
-                continue;
-            }
-            let mut none = Aff::konst(1.0);
-            none.add_aff(zs, -1.0);
-            for k in 0..3 {
-                let col = [quad[q][s][0], quad[q][s][1], quad[q][s][3]][k];
-                let (lo, hi) = (p.cols[col].lo, p.cols[col].hi);
-                let mut r = Aff::var(col);
-                r.add_aff(&quad_parts[q][s][k], -1.0);
-                if !none.is_const() || none.c > 0.5 {
-                    let o = scaled_col(&mut p, &none, lo, hi);
-                    r.add(o, -1.0);
-                }
-                p.eq0(&r);
-            }
+            let cols = [quad[q][s][0], quad[q][s][1], quad[q][s][3]];
+            tie_copies(&mut p, &quad_z[q][s], cols, &quad_parts[q][s]);
         }
     }
 
