@@ -6,6 +6,7 @@
 # scenario and weight from plan.json: the chosen candidate's nominal
 # verdict, its perturbed trials (achieved / trials, Wilson 95 % lower
 # bound), the NLP objective and the balls' final free flights (s).
+# KEY=goal_weight studies the goal-centring weight instead (any [plan] key).
 # ROBUSTNESS="restitution = 0.1" (TOML lines) adds a [robustness] table to
 # every copy, e.g. wider perturbations than the defaults.
 # Usage: scripts/robustness-study.sh [-w "0 0.1 1 10"] [scenario.toml ...]
@@ -30,7 +31,7 @@ for f in "${files[@]}"; do
 import os, sys
 path, w = sys.argv[1:3]
 lines = open(path).read().splitlines()
-key = f"robustness_weight = {w}"
+key = f"{os.environ.get('KEY', 'robustness_weight')} = {w}"
 if "[plan]" in (l.strip() for l in lines):
     i = [l.strip() for l in lines].index("[plan]")
     lines.insert(i + 1, key)

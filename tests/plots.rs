@@ -122,8 +122,12 @@ fn ball_paths_hold_the_simulated_samples_to_a_thousandth_of_a_pixel() {
                 "ball {j}: sample {x:?} not on its path at {want:?}"
             );
         }
-        // Not rounded to whole pixels.
-        let fractional = pts.iter().filter(|p| p.0.fract() != 0.0).count();
+        // Not rounded to whole pixels (a ball may fall straight down, at
+        // one x throughout: either coordinate counts).
+        let fractional = pts
+            .iter()
+            .filter(|p| p.0.fract() != 0.0 || p.1.fract() != 0.0)
+            .count();
         assert!(
             fractional * 10 > pts.len() * 9,
             "coordinates rounded to pixels"

@@ -127,6 +127,10 @@ pub struct PlanSettings {
     /// of the balls), 1/s² (default 0 = off). Not in
     /// `shared/spec/scenario-format.md` yet: see the README.
     pub robustness_weight: f64,
+    /// Weight of the NLP's goal-centring cost (each ball's squared final
+    /// distance from its goal's centre over its tolerance squared;
+    /// dimensionless). Not in `shared/spec/scenario-format.md`: see the README.
+    pub goal_weight: f64,
     /// Time-step freedom of the collocation. Not a file key (the format
     /// has none): the command line's `--steps` sets it (default: one step
     /// per interval, the seed paper's).
@@ -150,6 +154,7 @@ impl Default for PlanSettings {
             clearance: 0.02,
             time_limit: 120.0,
             robustness_weight: 0.0,
+            goal_weight: trajopt::CollocationSettings::default().goal_weight,
             steps: StepMode::PerInterval,
         }
     }
@@ -168,6 +173,7 @@ impl PlanSettings {
             clearance: self.clearance,
             quad_separation: self.quad_separation,
             robustness_weight: self.robustness_weight,
+            goal_weight: self.goal_weight,
             steps: self.steps,
             ..CollocationSettings::default()
         }

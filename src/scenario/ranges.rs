@@ -123,6 +123,7 @@ pub(super) const FRACTION: Rule = Rule::below(0.0, 1.0, "");
 pub(super) const MARGIN: Rule = Rule::closed(0.0, 1.0, "m");
 pub(super) const TIME_LIMIT: Rule = Rule::above(0.0, 86_400.0, "s");
 pub(super) const ROBUSTNESS_WEIGHT: Rule = Rule::closed(0.0, 100.0, "1/s²");
+pub(super) const GOAL_WEIGHT: Rule = Rule::closed(0.0, 100.0, "");
 pub(super) const SIGMA_POSITION: Rule = Rule::closed(0.0, 1.0, "m");
 pub(super) const SIGMA_VELOCITY: Rule = Rule::closed(0.0, 10.0, "m/s");
 pub(super) const SIGMA_RELATIVE: Rule = Rule::closed(0.0, 1.0, "");

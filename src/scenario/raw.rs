@@ -68,6 +68,7 @@ const PLAN_KEYS: &[&str] = &[
     "clearance",
     "time_limit",
     "robustness_weight",
+    "goal_weight",
 ];
 const ROBUSTNESS_KEYS: &[&str] = &[
     "trials",
@@ -153,6 +154,7 @@ pub(super) struct RawPlan {
     pub(super) clearance: Option<f64>,
     pub(super) time_limit: Option<f64>,
     pub(super) robustness_weight: Option<f64>,
+    pub(super) goal_weight: Option<f64>,
 }
 
 #[derive(Default)]
@@ -259,6 +261,7 @@ pub(super) fn read(src: Source<'_>, doc: &DeTable<'_>) -> Result<RawScenario, Sc
                 clearance: t.number("clearance")?,
                 time_limit: t.number("time_limit")?,
                 robustness_weight: t.number("robustness_weight")?,
+                goal_weight: t.number("goal_weight")?,
             })
         })
         .transpose()?;

@@ -512,6 +512,12 @@ impl Validator<'_> {
                 d.robustness_weight,
                 ROBUSTNESS_WEIGHT,
             )?,
+            goal_weight: self.optional(
+                "plan.goal_weight",
+                raw.goal_weight,
+                d.goal_weight,
+                GOAL_WEIGHT,
+            )?,
             steps: d.steps,
         })
     }

@@ -8,6 +8,10 @@
 //!   thrust spikes at knots before `h_min` steps).
 //! * **Terminal** (with [`TerminalMode::Quadratic`]): `w |p_N − goal|²` per
 //!   ball, in place of the goal box.
+//! * **Goal centring** (`goal_weight = c > 0`, with the box or without):
+//!   `c |p_N − goal|² / tol²` per ball. An effort-optimal plan ends on its
+//!   (shrunk) box's edge, where the smallest error of the world takes the
+//!   ball out; the term trades effort for the distance to that edge.
 //! * **Robustness** (`robustness_weight = ρ > 0`): `ρ Σ_j τ_j²`, `τ_j` the
 //!   duration of ball `j`'s final free flight, from its last planned impact
 //!   at knot `k_j` to the end, `τ_j = Σ_{k ≥ k_j} h_k`. After its last
@@ -40,15 +44,20 @@ struct FinalFlight {
     hess: Vec<usize>,
 }
 
-/// A ball's terminal cost: its final position's index, its goal, the
-/// Hessian entries of its two coordinates.
-type TerminalBall = (usize, [f64; 2], [usize; 2]);
+/// A ball's terminal cost `weight |p_N − goal|²`: its final position's
+/// index, its goal, the weight, the Hessian entries of its two coordinates.
+struct TerminalBall {
+    p: usize,
+    goal: [f64; 2],
+    weight: f64,
+    hess: [usize; 2],
+}
 
 /// The objective's structure and its evaluation.
 pub(crate) struct Objective {
     effort: Vec<Effort>,
-    /// `(weight, per ball)`.
-    terminal: Option<(f64, Vec<TerminalBall>)>,
+    /// Per ball with a terminal or centring cost.
+    terminal: Vec<TerminalBall>,
     robustness_weight: f64,
     flights: Vec<FinalFlight>,
 }
@@ -82,24 +91,27 @@ impl Objective {
                 }
             }
         }
-        let terminal = match settings.terminal {
-            TerminalMode::Quadratic { weight } => Some((
-                weight,
-                task.ball_goals
-                    .iter()
-                    .enumerate()
-                    .map(|(j, goal)| {
-                        let p = layout.ball_x(n, j);
-                        (
-                            p,
-                            [goal.position[0], goal.position[1]],
-                            [hb.index(p, p), hb.index(p + 1, p + 1)],
-                        )
-                    })
-                    .collect(),
-            )),
-            TerminalMode::Box => None,
+        let soft = match settings.terminal {
+            TerminalMode::Quadratic { weight } => weight,
+            TerminalMode::Box => 0.0,
         };
+        let terminal = task
+            .ball_goals
+            .iter()
+            .enumerate()
+            .filter_map(|(j, goal)| {
+                let weight = soft + settings.goal_weight / goal.tolerance.powi(2);
+                (weight > 0.0).then(|| {
+                    let p = layout.ball_x(n, j);
+                    TerminalBall {
+                        p,
+                        goal: [goal.position[0], goal.position[1]],
+                        weight,
+                        hess: [hb.index(p, p), hb.index(p + 1, p + 1)],
+                    }
+                })
+            })
+            .collect();
         let robustness_weight = settings.robustness_weight;
         let flights = if robustness_weight > 0.0 {
             (0..layout.balls)
@@ -132,10 +144,8 @@ impl Objective {
         for e in &self.effort {
             f += 0.5 * x[e.step] * ((x[e.u] - e.hover).powi(2) + (x[e.u + 1] - e.hover).powi(2));
         }
-        if let Some((weight, balls)) = &self.terminal {
-            for (p, goal, _) in balls {
-                f += weight * ((x[*p] - goal[0]).powi(2) + (x[p + 1] - goal[1]).powi(2));
-            }
+        for b in &self.terminal {
+            f += b.weight * ((x[b.p] - b.goal[0]).powi(2) + (x[b.p + 1] - b.goal[1]).powi(2));
         }
         for flight in &self.flights {
             let tau: f64 = flight.steps.iter().map(|&h| x[h]).sum();
@@ -153,11 +163,9 @@ impl Objective {
             grad[e.u] += x[e.step] * d1;
             grad[e.u + 1] += x[e.step] * d2;
         }
-        if let Some((weight, balls)) = &self.terminal {
-            for (p, goal, _) in balls {
-                grad[*p] += 2.0 * weight * (x[*p] - goal[0]);
-                grad[p + 1] += 2.0 * weight * (x[p + 1] - goal[1]);
-            }
+        for b in &self.terminal {
+            grad[b.p] += 2.0 * b.weight * (x[b.p] - b.goal[0]);
+            grad[b.p + 1] += 2.0 * b.weight * (x[b.p + 1] - b.goal[1]);
         }
         for flight in &self.flights {
             let tau: f64 = flight.steps.iter().map(|&h| x[h]).sum();
@@ -176,11 +184,9 @@ impl Objective {
             values[hu1] += obj_factor * (x[e.u] - e.hover);
             values[hu2] += obj_factor * (x[e.u + 1] - e.hover);
         }
-        if let Some((weight, balls)) = &self.terminal {
-            for (_, _, idx) in balls {
-                for &i in idx {
-                    values[i] += obj_factor * 2.0 * weight;
-                }
+        for b in &self.terminal {
+            for &i in &b.hess {
+                values[i] += obj_factor * 2.0 * b.weight;
             }
         }
         for flight in &self.flights {

@@ -15,8 +15,14 @@ use trajopt::{
     LoopSettings, Outcome, Task,
 };
 
+/// The clearance tasks' settings: pure effort (no goal centring), the
+/// objective their crossing flights were built against (with centring the
+/// lob's effort-optimal arc is another, and need not pass through quad 1).
 fn settings(on: bool) -> CollocationSettings {
-    common::settings(40, on)
+    CollocationSettings {
+        goal_weight: 0.0,
+        ..common::settings(40, on)
+    }
 }
 
 fn solve(task: &Task, impacts: &[Impact], s: &CollocationSettings) -> Outcome {

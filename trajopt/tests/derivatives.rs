@@ -373,6 +373,17 @@ fn whole_nlp_single_ball_matches_central_differences() {
         &small(TerminalMode::Quadratic { weight: 30.0 }),
         5,
     );
+    // The goal-centring cost on top of the box, and with the soft goals.
+    for (seed, terminal) in [
+        (6, TerminalMode::Box),
+        (7, TerminalMode::Quadratic { weight: 30.0 }),
+    ] {
+        let settings = CollocationSettings {
+            goal_weight: 2.5,
+            ..small(terminal)
+        };
+        check_nlp(&task, &impacts, &settings, seed);
+    }
 }
 
 #[test]

@@ -132,3 +132,56 @@ fn an_unreachable_box_is_re_planned_with_soft_goals() {
         assert!(r.trajectory.is_some(), "tracked from then on");
     }
 }
+
+/// The goal-centring cost: without it an effort-optimal plan ends its
+/// balls on the edge of their shrunk goal boxes (margin `goal_margin ·
+/// tol`, the smallest the NLP allows), with it well inside, for more effort.
+/// The NLP's own objective at the centred plan, the centring term taken
+/// out, is at least the uncentred plan's (that one is effort-optimal).
+#[test]
+fn goal_centring_ends_the_balls_inside_their_boxes_for_more_effort() {
+    let (task, impacts) = common::two_by_two(0.05);
+    let ipopt = IpoptSettings::default();
+    let solve = |goal_weight: f64| {
+        let collocation = trajopt::CollocationSettings {
+            goal_weight,
+            ..common::settings(80, true)
+        };
+        let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
+        assert!(out.solved(), "{:?}", out.solution.status_name);
+        let terms: Vec<(f64, f64)> = task
+            .ball_goals
+            .iter()
+            .zip(&out.trajectory.balls)
+            .map(|(g, states)| {
+                let last = states.last().expect("knots");
+                let p = nalgebra::Vector2::new(last[0], last[1]);
+                (
+                    g.margin(p),
+                    (p - g.position).norm_squared() / g.tolerance.powi(2),
+                )
+            })
+            .collect();
+        let centring: f64 = goal_weight * terms.iter().map(|t| t.1).sum::<f64>();
+        (out.solution.objective - centring, terms)
+    };
+    let (effort_off, off) = solve(0.0);
+    let (effort_on, on) = solve(1.0);
+    for (j, (a, b)) in off.iter().zip(&on).enumerate() {
+        assert!(
+            (a.0 - 0.25 * 0.05).abs() < 1e-4,
+            "ball {j} ends on its shrunk box's edge without centring: margin {}",
+            a.0
+        );
+        assert!(
+            b.0 > a.0 + 0.01,
+            "ball {j}: margin {} with centring, {} without",
+            b.0,
+            a.0
+        );
+    }
+    assert!(
+        effort_on >= effort_off - 1e-9,
+        "{effort_on} vs {effort_off}"
+    );
+}
