@@ -247,3 +247,29 @@ fn a_factorization_past_its_deadline_is_interrupted() {
     let inertia = LdlSolver::factor(&mut f, &v, 1e-8).expect("factors");
     assert_eq!(inertia.negative, negative_eigenvalues(&a).0);
 }
+
+/// A front larger than its bound is refused (`FrontGrowth`, no factor to
+/// solve with), and the same values factor with the default bound (8 × the
+/// analysed largest front, at least 2048 rows: only delayed pivots can
+/// exceed it; this matrix, a KKT matrix with a near-zero constraint block
+/// at the threshold 0.5, has them).
+#[test]
+fn a_front_grown_past_its_bound_is_refused() {
+    use trajopt::linsolve::LdlSolver;
+    let a = kkt(30, 12, 3, 0.0, 1e-8, 0.3);
+    let (r, c, v) = triplets(&a);
+    let mut f = KktFactor::analyze(42, &r, &c).expect("analysis");
+    let inertia = LdlSolver::factor(&mut f, &v, 0.5).expect("factors");
+    assert_eq!(inertia.negative, negative_eigenvalues(&a).0);
+    assert!(f.delayed() > 0, "the matrix delays pivots");
+    f.set_front_limit(Some(2));
+    match LdlSolver::factor(&mut f, &v, 0.5) {
+        Err(KktError::FrontGrowth { front, limit }) => assert!(front > limit && limit == 2),
+        other => panic!("{other:?}"),
+    }
+    let mut b = vec![1.0; 42];
+    assert!(!f.solve(&mut b));
+    f.set_front_limit(None);
+    let again = LdlSolver::factor(&mut f, &v, 0.5).expect("factors");
+    assert_eq!(again.negative, inertia.negative);
+}

@@ -110,6 +110,7 @@ impl KktFactor {
             delayed: 0,
             inertia: None,
             deadline: None,
+            front_limit: None,
         })
     }
 

@@ -1,7 +1,7 @@
 //! Factorization and solve: the fronts children first, threshold pivoting
 //! with delayed pivots, and the dense kernels of a front.
 
-use super::{KktError, KktFactor, NONE, ZERO_PIVOT};
+use super::{KktError, KktFactor, FRONT_FLOOR, FRONT_GROWTH, NONE, ZERO_PIVOT};
 
 impl KktFactor {
     /// Factors the matrix with the given triplet values (in the order of the
@@ -13,7 +13,8 @@ impl KktFactor {
     /// for a NaN or infinite value, [`KktError::Singular`] when a pivot is
     /// zero to working precision, [`KktError::Interrupted`] past the
     /// deadline ([`crate::linsolve::LdlSolver::set_deadline`]; checked
-    /// every few fronts).
+    /// every few fronts), [`KktError::FrontGrowth`] when delayed pivots
+    /// would grow a front past its bound ([`KktFactor::set_front_limit`]).
     pub fn factorize(&mut self, values: &[f64], u: f64) -> Result<usize, KktError> {
         self.factored = false;
         if values.len() < self.slot.len() {
@@ -44,6 +45,10 @@ impl KktFactor {
         self.stack_val.clear();
         self.stack_idx.clear();
         self.delayed = 0;
+        let limit = self.front_limit.unwrap_or_else(|| {
+            let planned = self.nodes.iter().map(|n| n.end - n.first + n.rows.len());
+            (FRONT_GROWTH * planned.max().unwrap_or(0)).max(FRONT_FLOOR)
+        });
         let mut negative = 0;
         let mut rank = 0;
         for s in 0..self.nodes.len() {
@@ -53,6 +58,13 @@ impl KktFactor {
                     .is_some_and(|d| std::time::Instant::now() >= d)
             {
                 return Err(KktError::Interrupted);
+            }
+            let node = &self.nodes[s];
+            let children = &self.stack[self.stack.len() - node.children..];
+            let delayed_in: usize = children.iter().map(|c| c.3).sum();
+            let front = delayed_in + node.end - node.first + node.rows.len();
+            if front > limit {
+                return Err(KktError::FrontGrowth { front, limit });
             }
             let (neg, piv) = self.factor_node(s, u, zero);
             negative += neg;

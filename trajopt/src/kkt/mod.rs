@@ -35,6 +35,14 @@ const NONE: usize = usize::MAX;
 /// Below this fraction of the largest entry of `K`, a pivot is zero.
 pub const ZERO_PIVOT: f64 = 1e-20;
 
+/// Delayed pivots may grow a front to at most this many times the analysed
+/// largest front ([`FRONT_FLOOR`] rows at least); past it the factorization
+/// is refused with [`KktError::FrontGrowth`].
+pub const FRONT_GROWTH: usize = 8;
+
+/// The least front bound, rows (a dense front of 2048 rows is ~3·10⁹ flops).
+pub const FRONT_FLOOR: usize = 2048;
+
 /// Why a KKT matrix could not be analysed or factored.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum KktError {
@@ -76,6 +84,19 @@ pub enum KktError {
     /// The factorization ran past its deadline and was abandoned.
     #[error("the factorization was stopped at its deadline")]
     Interrupted,
+    /// Delayed pivots grew a front to `front` rows, past `limit`. Pivots that
+    /// fail the threshold front after front cascade towards a dense root
+    /// (measured: a 7,995-row KKT of rotation-3x3 whose largest analysed
+    /// front is ~130 rows grew one to 7,857, a minute of work): the matrix
+    /// is near-singular at the pivot threshold. IPOPT is told it is singular
+    /// (MA27's rank-deficient warning), so it regularizes the matrix instead.
+    #[error("delayed pivots grew a front to {front} rows (bound {limit})")]
+    FrontGrowth {
+        /// Rows of the front.
+        front: usize,
+        /// The bound.
+        limit: usize,
+    },
     /// The matrix is singular to working precision (`rank` of `n`).
     #[error("singular matrix (numerical rank {rank} of {n})")]
     Singular {
@@ -169,6 +190,8 @@ pub struct KktFactor {
     /// a matrix whose pivots are delayed front after front can grow its
     /// fronts towards a dense root, seconds of work).
     deadline: Option<std::time::Instant>,
+    /// The front bound, if set ([`KktFactor::set_front_limit`]).
+    front_limit: Option<usize>,
 }
 
 impl std::fmt::Debug for KktFactor {
@@ -191,6 +214,13 @@ impl KktFactor {
     /// Pivots delayed to a parent front in the latest factorization.
     pub fn delayed(&self) -> usize {
         self.delayed
+    }
+
+    /// Sets the largest front, in rows, that delayed pivots may grow a
+    /// factorization's front to (`None`: [`FRONT_GROWTH`] times the
+    /// analysed largest front, at least [`FRONT_FLOOR`]).
+    pub fn set_front_limit(&mut self, rows: Option<usize>) {
+        self.front_limit = rows;
     }
 }
 

@@ -426,7 +426,8 @@ unsafe extern "C" fn ma27bd(
                     info[1] = 8;
                 }
             }
-            Err(KktError::Singular { .. }) => info[0] = 3,
+            // Rank deficient: IPOPT regularizes (δ_w, δ_c) and factors again.
+            Err(KktError::Singular { .. } | KktError::FrontGrowth { .. }) => info[0] = 3,
             Err(KktError::Interrupted) => {
                 // Remembered as the deadline's: IPOPT stops on the error.
                 past_deadline();
