@@ -264,12 +264,13 @@ fn loop_problem<'a>(
     deadline: Instant,
 ) -> LoopProblem<'a> {
     LoopProblem {
-        task,
-        collocation: &settings.collocation,
-        ipopt: &settings.ipopt,
-        settings: &settings.closed_loop,
         deadline: Some(deadline),
-        plant: None,
+        ..LoopProblem::new(
+            task,
+            &settings.collocation,
+            &settings.ipopt,
+            &settings.closed_loop,
+        )
     }
 }
 

@@ -235,6 +235,26 @@ pub struct LoopProblem<'a> {
     pub plant: Option<&'a Plant>,
 }
 
+impl<'a> LoopProblem<'a> {
+    /// A run of `task` in its own world with no deadline (set `deadline`
+    /// and `plant` by struct update where wanted).
+    pub fn new(
+        task: &'a Task,
+        collocation: &'a CollocationSettings,
+        ipopt: &'a IpoptSettings,
+        settings: &'a LoopSettings,
+    ) -> Self {
+        Self {
+            task,
+            collocation,
+            ipopt,
+            settings,
+            deadline: None,
+            plant: None,
+        }
+    }
+}
+
 /// Runs the closed loop from `first`, a solved plan from time 0
 /// ([`ActivePlan::new`]).
 ///

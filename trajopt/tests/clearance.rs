@@ -59,14 +59,8 @@ fn closed_loop(
     s: &CollocationSettings,
     first: &Outcome,
 ) -> LoopRun {
-    let problem = LoopProblem {
-        task,
-        collocation: s,
-        ipopt: &IpoptSettings::default(),
-        settings: &LoopSettings::default(),
-        deadline: None,
-        plant: None,
-    };
+    let (ipopt, settings) = (IpoptSettings::default(), LoopSettings::default());
+    let problem = LoopProblem::new(task, s, &ipopt, &settings);
     let r = run(problem, trajopt::ActivePlan::new(first, impacts, 0.0)).expect("runs");
     for e in &r.log.events {
         println!("  event {:?} {:?} at {:.3}", e.kind, e.bodies, e.t);

@@ -8,8 +8,8 @@ use sim::hybrid::{EventKind, SimStatus};
 use trajopt::closed_loop::run;
 use trajopt::replan::{shift, ActivePlan};
 use trajopt::{
-    optimize, CollocationSettings, ContactMode, Impact, IpoptSettings, LoopProblem, LoopSettings,
-    Outcome, ReplanRule, SolveStatus, Task,
+    optimize, CollocationSettings, ContactMode, IpoptSettings, LoopProblem, LoopSettings,
+    ReplanRule, SolveStatus,
 };
 
 fn central() -> CollocationSettings {
@@ -19,11 +19,7 @@ fn central() -> CollocationSettings {
     }
 }
 
-fn solved(task: &Task, impacts: &[Impact], settings: &CollocationSettings) -> Outcome {
-    let out = optimize(task, impacts, settings, &IpoptSettings::default(), None).expect("runs");
-    assert!(out.solved(), "{:?}", out.solution.status_name);
-    out
-}
+use common::solved;
 
 #[test]
 fn a_ball_arriving_off_schedule_does_not_destabilise_the_quad() {
@@ -38,14 +34,8 @@ fn a_ball_arriving_off_schedule_does_not_destabilise_the_quad() {
         replan: ReplanRule::Never,
         ..LoopSettings::default()
     };
-    let problem = LoopProblem {
-        task: &late,
-        collocation: &collocation,
-        ipopt: &IpoptSettings::default(),
-        settings: &settings,
-        deadline: None,
-        plant: None,
-    };
+    let ipopt = IpoptSettings::default();
+    let problem = LoopProblem::new(&late, &collocation, &ipopt, &settings);
     let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
     assert!(
         matches!(run.status, SimStatus::ReachedEnd),
@@ -79,14 +69,8 @@ fn a_failed_replan_keeps_the_previous_plan_and_is_recorded() {
         ipopt_max_iter: 1,
         ..Default::default()
     };
-    let problem = LoopProblem {
-        task: &task,
-        collocation: &collocation,
-        ipopt: &starved,
-        settings: &LoopSettings::default(),
-        deadline: None,
-        plant: None,
-    };
+    let settings = LoopSettings::default();
+    let problem = LoopProblem::new(&task, &collocation, &starved, &settings);
     let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
     assert!(!run.replans.is_empty());
     for r in &run.replans {
@@ -122,14 +106,7 @@ fn the_replan_delay_is_applied_in_simulated_time() {
             realtime,
             ..LoopSettings::default()
         };
-        let problem = LoopProblem {
-            task: &task,
-            collocation: &collocation,
-            ipopt: &ipopt,
-            settings: &settings,
-            deadline: None,
-            plant: None,
-        };
+        let problem = LoopProblem::new(&task, &collocation, &ipopt, &settings);
         run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs")
     };
     let never = go(ReplanRule::Never, false);
@@ -259,13 +236,10 @@ fn a_run_past_its_deadline_ends_at_once_with_finite_errors() {
     let (task, impacts) = common::single_ball(0.05);
     let collocation = central();
     let first = solved(&task, &impacts, &collocation);
+    let (ipopt, settings) = (IpoptSettings::default(), LoopSettings::default());
     let problem = LoopProblem {
-        task: &task,
-        collocation: &collocation,
-        ipopt: &IpoptSettings::default(),
-        settings: &LoopSettings::default(),
         deadline: Some(std::time::Instant::now()),
-        plant: None,
+        ..LoopProblem::new(&task, &collocation, &ipopt, &settings)
     };
     let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
     assert!(!run.verdict.achieved);

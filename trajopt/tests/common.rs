@@ -3,7 +3,16 @@
 
 use nalgebra::{Vector2, Vector4, Vector6};
 use sim::{BallParams, Model, QuadParams, SceneState, World};
-use trajopt::{BallGoal, CollocationSettings, ContactMode, Impact, Task};
+use trajopt::{
+    optimize, BallGoal, CollocationSettings, ContactMode, Impact, IpoptSettings, Outcome, Task,
+};
+
+/// The plan of `task` and `impacts` with default IPOPT settings, asserted solved.
+pub fn solved(task: &Task, impacts: &[Impact], settings: &CollocationSettings) -> Outcome {
+    let out = optimize(task, impacts, settings, &IpoptSettings::default(), None).expect("runs");
+    assert!(out.solved(), "{:?}", out.solution.status_name);
+    out
+}
 
 /// The paper scenarios' settings (central impacts) with `knots` intervals,
 /// with the default clearance and separation (`on`) or both at 0.

@@ -14,16 +14,8 @@ fn two_by_two_rate(n: usize, only_restitution: bool, settings: &LoopSettings) ->
     let (task, impacts) = common::two_by_two(0.05);
     let collocation = common::settings(80, true);
     let ipopt = IpoptSettings::default();
-    let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
-    assert!(out.solved(), "{:?}", out.solution.status_name);
-    let problem = LoopProblem {
-        task: &task,
-        collocation: &collocation,
-        ipopt: &ipopt,
-        settings,
-        deadline: None,
-        plant: None,
-    };
+    let out = common::solved(&task, &impacts, &collocation);
+    let problem = LoopProblem::new(&task, &collocation, &ipopt, settings);
     let mut worlds = RobustnessSettings {
         trials: n,
         seed: 1,
@@ -78,12 +70,8 @@ fn trials_cut_off_by_the_deadline_are_not_counted() {
     let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
     let settings = LoopSettings::default();
     let problem = LoopProblem {
-        task: &task,
-        collocation: &collocation,
-        ipopt: &ipopt,
-        settings: &settings,
         deadline: Some(std::time::Instant::now()),
-        plant: None,
+        ..LoopProblem::new(&task, &collocation, &ipopt, &settings)
     };
     let worlds = RobustnessSettings {
         trials: 4,
@@ -107,8 +95,7 @@ fn an_unreachable_box_is_re_planned_with_soft_goals() {
     let (task, impacts) = common::single_ball(0.05);
     let collocation = common::settings(80, true);
     let ipopt = IpoptSettings::default();
-    let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
-    assert!(out.solved(), "{:?}", out.solution.status_name);
+    let out = common::solved(&task, &impacts, &collocation);
     let settings = LoopSettings {
         estimate_restitution: false,
         ..LoopSettings::default()
@@ -116,12 +103,8 @@ fn an_unreachable_box_is_re_planned_with_soft_goals() {
     let mut world = Plant::nominal(&task);
     world.model.balls[0].restitution = 0.8;
     let problem = LoopProblem {
-        task: &task,
-        collocation: &collocation,
-        ipopt: &ipopt,
-        settings: &settings,
-        deadline: None,
         plant: Some(&world),
+        ..LoopProblem::new(&task, &collocation, &ipopt, &settings)
     };
     let run =
         trajopt::closed_loop::run(problem, ActivePlan::new(&out, &impacts, 0.0)).expect("runs");
@@ -141,14 +124,12 @@ fn an_unreachable_box_is_re_planned_with_soft_goals() {
 #[test]
 fn goal_centring_ends_the_balls_inside_their_boxes_for_more_effort() {
     let (task, impacts) = common::two_by_two(0.05);
-    let ipopt = IpoptSettings::default();
     let solve = |goal_weight: f64| {
         let collocation = trajopt::CollocationSettings {
             goal_weight,
             ..common::settings(80, true)
         };
-        let out = optimize(&task, &impacts, &collocation, &ipopt, None).expect("runs");
-        assert!(out.solved(), "{:?}", out.solution.status_name);
+        let out = common::solved(&task, &impacts, &collocation);
         let terms: Vec<(f64, f64)> = task
             .ball_goals
             .iter()
