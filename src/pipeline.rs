@@ -24,9 +24,10 @@
 //!    candidates get trials);
 //! 3. the smallest margin of any ball inside its goal box at the final
 //!    time (`trajopt::Verdict::goal_margin`, larger first), in whole
-//!    millimetres: every plan ends its balls near the edge of their boxes
-//!    shrunk by `goal_margin`, so nominal margins differ by tenths of a
-//!    millimetre of tracking error, which must not outrank the objective;
+//!    millimetres: plans that aim at the same place (the shrunk box's
+//!    edge without goal centring, near the centre with it) differ by
+//!    tenths of a millimetre of tracking error, which must not outrank the
+//!    objective;
 //! 4. the NLP objective (smaller first);
 //!
 //! and then by the order they were proposed. A candidate's `score` is its

@@ -126,9 +126,8 @@ fn with_impacts(candidates: &[Candidate], n: usize) -> &Candidate {
 /// The NLP's objective (effort) prefers the lob: the incoming ball already
 /// has most of the speed it needs, and one hit costs less thrust than
 /// following it with three. Ranking by the objective would choose the
-/// fragile plan, and the nominal goal margin cannot tell them apart (both
-/// plans end on the edge of the box shrunk by `[plan] goal_margin`: their
-/// tracked margins differ by a tenth of a millimetre); the Wilson lower
+/// fragile plan, and the nominal goal margin cannot tell them apart (their
+/// tracked margins share a millimetre, asserted below); the Wilson lower
 /// bound of the perturbed success rate chooses the robust one.
 #[test]
 fn the_robust_carry_outranks_the_cheaper_fragile_lob() {
@@ -190,10 +189,11 @@ fn the_robust_carry_outranks_the_cheaper_fragile_lob() {
 /// With `trials = 0` no candidate is tried under perturbation and the
 /// ranking is the sequencer issue's (`volley::pipeline`): achieved, then
 /// the nominal goal margin in whole millimetres (larger first), then the
-/// objective; the score is `−goal_margin`. Both plans aim at the edge of
-/// the shrunk box, so their margins differ by a tenth of a millimetre of
-/// tracking error (12.6 and 12.5 mm): they share a millimetre and the
-/// objective decides, so the cheaper lob comes first.
+/// objective; the score is `−goal_margin`. The two plans' nominal margins
+/// differ by less than a millimetre (written when both ended on the shrunk
+/// box's edge, 12.6 and 12.5 mm; asserted, not assumed, since the goal
+/// centring): they share a millimetre and the objective decides, so the
+/// cheaper lob comes first.
 #[test]
 fn without_trials_the_ranking_is_by_goal_margin_then_objective() {
     let candidates = ranked(0);
