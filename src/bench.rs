@@ -10,13 +10,12 @@
 //! * the simulator's real-time factor (3 quads + 3 balls, 10 s at 200 Hz).
 
 use crate::scenario::{self, Scenario};
+use control::closed_loop::run;
+use control::{LoopProblem, ReplanRule};
 use std::path::Path;
 use std::time::Instant;
-use trajopt::closed_loop::run;
-use trajopt::{
-    optimize, CollocationSettings, Impact, IpoptSettings, LoopProblem, ReplanRule, SolveStatus,
-    Task,
-};
+use task::{Impact, Task};
+use trajopt::{optimize, CollocationSettings, IpoptSettings, SolveStatus};
 
 /// One row of the summary.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -233,7 +232,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             deadline: None,
             plant: None,
         };
-        let r = run(problem, trajopt::ActivePlan::new(&first, &seq(&s), 0.0))?;
+        let r = run(problem, control::ActivePlan::new(&first, &seq(&s), 0.0))?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
         let mut lat: Vec<f64> = r.replans.iter().map(|p| p.seconds).collect();
         let max = lat.iter().copied().fold(0.0, f64::max);
@@ -278,19 +277,19 @@ fn trial_rows(two: &Scenario) -> anyhow::Result<Vec<Row>> {
         deadline: None,
         plant: None,
     };
-    let robustness = trajopt::RobustnessSettings {
+    let robustness = control::RobustnessSettings {
         trials: 40,
         ..two.robustness
     };
     let started = Instant::now();
-    let trials = trajopt::robustness::trials(
+    let trials = control::robustness::trials(
         problem,
-        &trajopt::Plant::nominal(&two.task),
-        &trajopt::ActivePlan::new(&first, &impacts, 0.0),
+        &control::Plant::nominal(&two.task),
+        &control::ActivePlan::new(&first, &impacts, 0.0),
         &robustness,
     )?;
     let wall = started.elapsed().as_secs_f64();
-    let r = trajopt::Robustness::of(&trials);
+    let r = control::Robustness::of(&trials);
     Ok(vec![Row {
         case: "perturbed closed-loop trials, paper-two-by-two (40 on every core)".into(),
         seconds: wall,

@@ -6,16 +6,19 @@
 //! restitutions, ...) and starts are the truth, while the planner keeps
 //! the plan's own task and settings for every re-plan, as `plan` did. With
 //! `--trials N > 1`, N worlds are drawn around the scenario's per its
-//! `[robustness]` table ([`trajopt::robustness`]). The document is
+//! `[robustness]` table ([`control::robustness`]). The document is
 //! plan-format.md's `volley-evaluation/1`.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use control::robustness::{trials, Plant, Robustness, Trial};
+use control::ControlError;
+use control::{ActivePlan, LoopProblem, LoopRun};
 use serde::{Deserialize, Serialize};
 use sim::hybrid::EventKind;
-use trajopt::robustness::{trials, Plant, Robustness, Trial};
-use trajopt::{ActivePlan, Impact, LoopProblem, LoopRun, Trajectory, TrajoptError, WarmStart};
+use task::Impact;
+use trajopt::{Trajectory, WarmStart};
 
 use crate::plan::{PlanningDoc, PLAN_FORMAT};
 use crate::scenario::Scenario;
@@ -274,7 +277,7 @@ fn is_zero(n: &usize) -> bool {
 /// drawn around it, concurrently; the run ends by the scenario's time limit
 /// after `started`. With `blind`, every re-plan keeps the restitution the
 /// plan was made for, instead of the one each ball's impacts show
-/// ([`trajopt::estimate`]).
+/// ([`control::estimate`]).
 ///
 /// # Errors
 /// A closed loop that cannot run at all.
@@ -284,9 +287,9 @@ pub fn evaluate(
     trials_wanted: usize,
     started: Instant,
     blind: bool,
-) -> Result<EvaluationDoc, TrajoptError> {
+) -> Result<EvaluationDoc, ControlError> {
     let p = &plan.planning;
-    let loop_settings = trajopt::LoopSettings {
+    let loop_settings = control::LoopSettings {
         estimate_restitution: p.closed_loop.estimate_restitution && !blind,
         ..p.closed_loop.clone()
     };
@@ -305,13 +308,13 @@ pub fn evaluate(
         plant: Some(&world),
     };
     let runs: Vec<Trial> = if trials_wanted <= 1 {
-        let run = trajopt::closed_loop::run(problem, plan.first.clone())?;
+        let run = control::closed_loop::run(problem, plan.first.clone())?;
         vec![Trial {
             seed: scenario.robustness.seed,
             run,
         }]
     } else {
-        let settings = trajopt::RobustnessSettings {
+        let settings = control::RobustnessSettings {
             trials: trials_wanted,
             ..scenario.robustness
         };

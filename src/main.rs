@@ -311,7 +311,7 @@ fn load_fixed(
 ) -> Result<(
     scenario::Scenario,
     trajopt::IpoptSettings,
-    Vec<trajopt::Impact>,
+    Vec<task::Impact>,
 )> {
     let mut scenario = scenario::load(path)?;
     scenario.plan.steps = steps;
@@ -478,7 +478,7 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
     if json {
         #[derive(serde::Serialize)]
         struct Entry<'a> {
-            sequence: &'a [trajopt::Impact],
+            sequence: &'a [task::Impact],
             source: &'static str,
             abstract_cost: f64,
         }
@@ -661,7 +661,7 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
     let mut controller = Hover::new(&task.model);
     let status = sim.advance_to(duration, &mut controller);
     let log = sim.into_log();
-    let verdict = trajopt::judge(task, &log, &status);
+    let verdict = control::judge(task, &log, &status);
     let doc = SimulationDoc::new(&log, &verdict);
     let file = SimulationFile::new(&scenario.name, "hover", duration, doc);
 

@@ -9,9 +9,9 @@
 use std::fmt::{self, Display};
 use std::path::{Path, PathBuf};
 
+use control::{LoopRun, ReplanRecord, Verdict};
 use serde::ser::{self, Serialize};
 use sim::hybrid::{Event, SimLog};
-use trajopt::{LoopRun, ReplanRecord, Verdict};
 
 /// The `format` key of the document `volley simulate` writes.
 pub const SIMULATION_FORMAT: &str = "volley-simulation/1";
@@ -59,7 +59,7 @@ pub struct SimulationDoc {
     pub replans: Vec<ReplanRecord>,
     /// Per ball, its distance from its goal position at the final time, m.
     pub ball_errors: Vec<f64>,
-    /// Whether the task was achieved (see [`trajopt::verdict`]).
+    /// Whether the task was achieved (see [`control::verdict`]).
     pub achieved: bool,
     /// Why not, as a sentence; `None` when achieved.
     pub failure: Option<String>,

@@ -23,7 +23,7 @@
 //!    success rate over the perturbed trials (larger first; only achieved
 //!    candidates get trials);
 //! 3. the smallest margin of any ball inside its goal box at the final
-//!    time (`trajopt::Verdict::goal_margin`, larger first), in whole
+//!    time (`control::Verdict::goal_margin`, larger first), in whole
 //!    millimetres: plans that aim at the same place (the shrunk box's
 //!    edge without goal centring, near the centre with it) differ by
 //!    tenths of a millimetre of tracking error, which must not outrank the
@@ -39,12 +39,13 @@
 
 use std::time::{Duration, Instant};
 
+use control::robustness::{trials, Plant, Robustness};
+use control::{ActivePlan, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
 use rayon::prelude::*;
-use trajopt::robustness::{trials, Plant, Robustness};
+use task::{Impact, SequenceGuess, Task};
 use trajopt::{
     optimize::{optimize_from, Start},
-    ActivePlan, CollocationSettings, Impact, IpoptSettings, LoopProblem, LoopRun, LoopSettings,
-    Outcome, RobustnessSettings, SequenceGuess, Task,
+    CollocationSettings, IpoptSettings, Outcome,
 };
 
 /// Where a sequence came from (plan-format.md, a candidate's `source`).
@@ -389,7 +390,7 @@ fn nominal(
     }
     let problem = loop_problem(task, settings, deadline);
     let first = ActivePlan::new(&outcome, &proposal.sequence, 0.0);
-    let run = match trajopt::closed_loop::run(problem, first.clone()) {
+    let run = match control::closed_loop::run(problem, first.clone()) {
         Ok(r) => r,
         Err(e) => {
             let why = format!("the closed loop could not run: {e}");

@@ -1,11 +1,10 @@
 //! The plan document (`plan-format.md`) and its parts, built from the
 //! typed results of the algorithm crates.
 
+use control::LoopSettings;
 use serde::{Deserialize, Serialize};
-use trajopt::{
-    CollocationSettings, Impact, IpoptSettings, LoopSettings, Outcome, SolveStatus, Task,
-    Trajectory, WarmStart,
-};
+use task::{Impact, Task};
+use trajopt::{CollocationSettings, IpoptSettings, Outcome, SolveStatus, Trajectory, WarmStart};
 
 use crate::output::SimulationDoc;
 use crate::pipeline::{evaluate, Candidate, PipelineSettings, Progress, Proposal, Source, Stage};
@@ -70,7 +69,7 @@ pub struct CandidateDoc {
     /// Its perturbed trials (absent when `[robustness] trials = 0` or it
     /// was not achieved).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub robustness: Option<trajopt::Robustness>,
+    pub robustness: Option<control::Robustness>,
     /// What the ranking sorted by (lower is better; `crate::pipeline`).
     pub score: f64,
 }
@@ -256,7 +255,7 @@ pub fn pipeline_settings(
     ipopt: &IpoptSettings,
     realtime: bool,
 ) -> (PipelineSettings, PlanningDoc) {
-    let closed_loop = trajopt::LoopSettings {
+    let closed_loop = control::LoopSettings {
         realtime,
         ..scenario.plan.closed_loop()
     };
@@ -356,7 +355,7 @@ pub struct FixedRun {
     /// The first plan's NLP outcome.
     pub outcome: Outcome,
     /// The closed-loop run, when the first plan solved.
-    pub run: Option<trajopt::LoopRun>,
+    pub run: Option<control::LoopRun>,
 }
 
 /// Optimizes the scenario's fixed `sequence` and, if it solved, tracks it

@@ -669,7 +669,7 @@ fn plotting_huge_values_ends_with_finite_files() {
     for u in run.log.inputs.iter_mut().flatten() {
         u[0] = f64::MAX;
     }
-    let settings = trajopt::LoopSettings::default();
+    let settings = control::LoopSettings::default();
     let (tx, rx) = std::sync::mpsc::channel();
     let dir = out_dir("plots-huge");
     let worker = dir.clone();

@@ -6,7 +6,8 @@
 use std::path::Path;
 use std::time::Instant;
 
-use trajopt::{Impact, IpoptSettings};
+use task::Impact;
+use trajopt::IpoptSettings;
 use volley::pipeline::{evaluate, Candidate, Proposal, Source};
 use volley::plan::pipeline_settings;
 use volley::scenario::{parse, Scenario};
@@ -117,7 +118,7 @@ fn with_impacts(candidates: &[Candidate], n: usize) -> &Candidate {
 /// the ball leaves it at about 4.7 m/s, so a restitution 5 % off (the σ of
 /// `[robustness] restitution`) changes `v⁺` by about 0.2 m/s and the final
 /// position by about 12 cm, over twice the 5 cm box. The closed loop
-/// identifies the restitution from each impact (`trajopt::estimate`), but
+/// identifies the restitution from each impact (`control::estimate`), but
 /// only later impacts can use it: for the carry, whose last hit comes
 /// about 0.2 s before the end, the same error moves the ball by 4 cm, and
 /// its earlier hits' errors are corrected by the re-plans. The start's

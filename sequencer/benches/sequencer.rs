@@ -56,7 +56,7 @@ fn milp(c: &mut Criterion) {
 }
 
 /// The brute force of the oracle test: every valid choice's LP.
-fn brute_force(task: &sequencer::trajopt::Task, set: &SequencerSettings) -> usize {
+fn brute_force(task: &task::Task, set: &SequencerSettings) -> usize {
     let Ok(Some(gr)) = grid(task, set) else {
         return 0;
     };

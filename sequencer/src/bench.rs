@@ -5,7 +5,7 @@ use crate::{GraphSearch, Milp, SequencerSettings};
 use nalgebra::{Vector2, Vector4, Vector6};
 use sim::{BallParams, Model, QuadParams, SceneState, World};
 use std::time::Instant;
-use trajopt::{BallGoal, Task};
+use task::{BallGoal, Task};
 
 /// A transport task: `nq` quads 1.5 m apart at y = 0.4, `nb` balls at
 /// rest 0.6 m above quads (ball j above quad `j mod nq`), each carried to

@@ -6,7 +6,7 @@ use crate::model::{AbstractSolution, Ctx, Structure};
 use crate::SequencerSettings;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-use trajopt::{ContactMode, Impact, ImpactGuess, SequenceGuess};
+use task::{ContactMode, Impact, ImpactGuess, SequenceGuess};
 
 /// Where a candidate came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]

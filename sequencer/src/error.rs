@@ -15,6 +15,10 @@ pub enum SequencerError {
         /// What was expected.
         expected: String,
     },
+    /// The task or a shared setting is out of range ([`task::Task::validate`],
+    /// [`task::keys`]).
+    #[error(transparent)]
+    Task(#[from] task::TaskError),
     /// The MILP solver could not run (CBC abandoned the problem or stopped
     /// for a reason other than its time limit).
     #[error("the MILP could not run: {0}")]

@@ -13,7 +13,7 @@ use petgraph::visit::EdgeRef;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap, HashSet};
 use std::time::{Duration, Instant};
-use trajopt::Task;
+use task::Task;
 
 /// The graph-search sequencer (see the crate docs).
 #[derive(Debug, Clone, Copy, Default)]

@@ -219,11 +219,10 @@ pub use round_robin::{
     ROUND_ROBIN_TAIL,
 };
 pub use settings::SequencerSettings;
-pub use trajopt;
 
 use std::collections::HashSet;
 use std::time::Instant;
-use trajopt::Task;
+use task::Task;
 
 /// The slot grid of the abstract model for a task: slot times, the range
 /// of end slots, and the most impacts per ball.

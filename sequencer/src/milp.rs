@@ -9,7 +9,7 @@ use crate::program::{Aff, Ended, NoSolution, Program};
 use crate::{Sequencer, SequencerError, SequencerSettings};
 use std::collections::HashSet;
 use std::time::{Duration, Instant};
-use trajopt::Task;
+use task::Task;
 
 /// The MILP sequencer (see the crate docs for the formulation).
 #[derive(Debug, Clone, Copy, Default)]

@@ -6,7 +6,7 @@ use crate::model::{Choice, Ctx, SlotImpact};
 use crate::{SequencerError, SequencerSettings};
 use nalgebra::Vector2;
 use std::time::{Duration, Instant};
-use trajopt::{ImpactGuess, Task};
+use task::{ImpactGuess, Task};
 
 /// Time between a ball's impacts after its first, s.
 pub const ROUND_ROBIN_PERIOD: f64 = 0.6;

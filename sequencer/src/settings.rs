@@ -3,7 +3,8 @@
 
 use crate::SequencerError;
 use serde::{Deserialize, Serialize};
-use trajopt::ContactMode;
+use task::keys;
+use task::ContactMode;
 
 /// Settings of the impact-sequence search (the `[plan]` keys it shares with
 /// the NLP, and its own knobs). Every field has a default (see
@@ -108,17 +109,17 @@ pub struct SequencerSettings {
 impl Default for SequencerSettings {
     fn default() -> Self {
         Self {
-            max_impacts: 8,
+            max_impacts: keys::MAX_IMPACTS.default,
             max_impacts_per_ball: 8,
-            candidates: 5,
-            knots: 80,
-            h_min: 0.005,
-            h_max: 0.08,
-            goal_margin: 0.25,
-            contact: ContactMode::Free,
-            contact_margin: 0.05,
-            quad_separation: 0.05,
-            clearance: 0.02,
+            candidates: keys::CANDIDATES.default,
+            knots: keys::KNOTS.default,
+            h_min: keys::H_MIN.default,
+            h_max: keys::H_MAX.default,
+            goal_margin: keys::GOAL_MARGIN.default,
+            contact: keys::CONTACT,
+            contact_margin: keys::CONTACT_MARGIN.default,
+            quad_separation: keys::QUAD_SEPARATION.default,
+            clearance: keys::CLEARANCE.default,
             keep_apart: true,
             time_limit: 2.0,
             slot: 0.2,
@@ -131,7 +132,7 @@ impl Default for SequencerSettings {
             ball_speed_max: 5.0,
             apex_margin: 1.5,
             arena_margin: 1.0,
-            ground_clearance: 0.05,
+            ground_clearance: keys::GROUND_CLEARANCE.default,
             cone_fraction: 0.8,
             thrust_fraction: 0.7,
             offset_max: 0.1,
@@ -151,7 +152,22 @@ impl Default for SequencerSettings {
 }
 
 impl SequencerSettings {
-    /// Checks every field's range.
+    /// The grid keys it shares with the scenario and the NLP.
+    pub fn grid(&self) -> keys::Grid {
+        keys::Grid {
+            knots: self.knots,
+            h_min: self.h_min,
+            h_max: self.h_max,
+            goal_margin: self.goal_margin,
+            contact_margin: self.contact_margin,
+            clearance: self.clearance,
+            quad_separation: self.quad_separation,
+            ground_clearance: self.ground_clearance,
+        }
+    }
+
+    /// Checks every field's range: the keys shared with the scenario and
+    /// the NLP by their [`keys`], the sequencer's own here.
     pub fn validate(&self) -> Result<(), SequencerError> {
         let bad = |name: &str, value: String, expected: &str| {
             Err(SequencerError::Invalid {
@@ -161,10 +177,7 @@ impl SequencerSettings {
             })
         };
         for (name, v, lo, hi) in [
-            ("max_impacts", self.max_impacts, 0, 64),
             ("max_impacts_per_ball", self.max_impacts_per_ball, 0, 64),
-            ("candidates", self.candidates, 1, 64),
-            ("knots", self.knots, 2, 2000),
             ("max_slots", self.max_slots, 2, 400),
             ("knots_per_segment_min", self.knots_per_segment_min, 1, 100),
             ("milp_max_binaries", self.milp_max_binaries, 0, 1_000_000),
@@ -177,21 +190,10 @@ impl SequencerSettings {
                 return bad(name, v.to_string(), &format!("{lo} to {hi}"));
             }
         }
-        if !(self.h_min > 0.0 && self.h_min <= self.h_max && self.h_max.is_finite()) {
-            return bad(
-                "h_min/h_max",
-                format!("{}/{}", self.h_min, self.h_max),
-                "0 < h_min ≤ h_max",
-            );
-        }
-        if !(0.0..1.0).contains(&self.goal_margin) {
-            return bad("goal_margin", self.goal_margin.to_string(), "in [0, 1)");
-        }
+        self.grid().validate()?;
+        keys::MAX_IMPACTS.check(self.max_impacts)?;
+        keys::CANDIDATES.check(self.candidates)?;
         for (name, v) in [
-            ("contact_margin", self.contact_margin),
-            ("quad_separation", self.quad_separation),
-            ("clearance", self.clearance),
-            ("ground_clearance", self.ground_clearance),
             ("arena_margin", self.arena_margin),
             ("offset_max", self.offset_max),
             ("approach_speed_min", self.approach_speed_min),

@@ -12,7 +12,7 @@ use sequencer::{
     choice_cost, grid, is_valid, Choice, Milp, SequencerSettings, SlotImpact, Structure,
 };
 use std::collections::HashMap;
-use trajopt::Task;
+use task::Task;
 
 /// A small deterministic generator (64-bit LCG).
 struct Rng(u64);

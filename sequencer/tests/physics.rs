@@ -9,7 +9,7 @@ mod common;
 
 use sequencer::{propose_all, Candidate, GraphSearch, Milp, Sequencer, SequencerSettings, Source};
 use sim::dynamics::ball_flight;
-use trajopt::{ContactMode, Task};
+use task::{ContactMode, Task};
 
 fn check(task: &Task, set: &SequencerSettings, c: &Candidate, name: &str) {
     let g = task.model.world.gravity;

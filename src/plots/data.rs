@@ -2,7 +2,7 @@
 //! derives from it through `sim` and `trajopt` (nothing re-derived here):
 //! ballistic arcs by [`sim::dynamics::ball_flight`], quads between samples
 //! by [`sim::dynamics::quad_rk4_step`], the planned quads between knots by
-//! [`trajopt::reference::QuadReference`] (the Hermite spline and impact
+//! [`control::reference::QuadReference`] (the Hermite spline and impact
 //! branches the tracker follows).
 //!
 //! **The reference followed.** The closed loop tracks the first plan from
@@ -12,11 +12,13 @@
 //! reference switches to its next impact branch at the simulated impact
 //! that the plan had next, as the tracker's does.
 
+use control::reference::QuadReference;
+use control::ReplanRecord;
 use sim::dynamics::{ball_flight, quad_rk4_step};
 use sim::hybrid::{Body, EventKind, SimLog};
 use sim::{BallState, QuadState};
-use trajopt::reference::QuadReference;
-use trajopt::{ReplanRecord, Task, Trajectory};
+use task::Task;
+use trajopt::Trajectory;
 
 use super::style::Palette;
 use super::{PlotError, PlotInput};

@@ -31,7 +31,9 @@
 
 use std::path::{Path, PathBuf};
 
-use trajopt::{LoopRun, LoopSettings, Task, Trajectory};
+use control::{LoopRun, LoopSettings};
+use task::Task;
+use trajopt::Trajectory;
 
 mod axes;
 mod ball_paths;

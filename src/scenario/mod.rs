@@ -23,7 +23,6 @@
 //! `[ball_defaults]`, else the defaults of `shared/spec/physics.md`
 //! ([`sim::Model::default`] and friends).
 
-mod ranges;
 mod raw;
 mod reader;
 mod validate;
@@ -31,31 +30,24 @@ mod validate;
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
+use control::{LoopSettings, ReplanRule, RobustnessSettings};
 use serde::Serialize;
+use task::{ContactMode, Impact, Task};
 use toml::de::DeTable;
-use trajopt::{
-    CollocationSettings, ContactMode, Impact, LoopSettings, ReplanRule, RobustnessSettings,
-    StepMode, Task,
-};
+use trajopt::{CollocationSettings, StepMode};
 
 use reader::{line_column, Source};
+use task::keys;
 
-/// Most quadrotors a scenario may have.
-pub const MAX_QUADS: usize = 16;
-/// Most balls a scenario may have.
-pub const MAX_BALLS: usize = 16;
-/// Largest `plan.knots`.
-pub const MAX_KNOTS: usize = 2000;
-/// Largest `plan.knots × (quads + balls)`: paper-single-ball at N = 640
-/// and paper-two-by-two at N = 320 (both 1280) solve in 11 s and 9 s on
-/// this machine kind (2 cores); beyond, a solve takes minutes.
-pub const MAX_KNOT_BODIES: usize = 1280;
-/// Largest `plan.max_impacts`.
-pub const MAX_IMPACTS: usize = 64;
-/// Largest `plan.candidates`.
-pub const MAX_CANDIDATES: usize = 64;
-/// Largest `plan.control_rate`, Hz.
-pub const MAX_CONTROL_RATE: f64 = 100_000.0;
+pub use task::keys::MAX_KNOT_BODIES;
+pub use task::ranges::MAX_CONTROL_RATE;
+pub use task::{MAX_BALLS, MAX_QUADS};
+/// Largest `plan.knots` ([`task::keys::KNOTS`]).
+pub const MAX_KNOTS: usize = task::keys::KNOTS.max;
+/// Largest `plan.max_impacts` ([`task::keys::MAX_IMPACTS`]).
+pub const MAX_IMPACTS: usize = task::keys::MAX_IMPACTS.max;
+/// Largest `plan.candidates` ([`task::keys::CANDIDATES`]).
+pub const MAX_CANDIDATES: usize = task::keys::CANDIDATES.max;
 /// Largest number of control samples of a plan's horizon,
 /// `task.duration_max × plan.control_rate`: TVLQR keeps a gain (and a
 /// Riccati matrix) per sample and quad, 384 bytes each, so 10⁵ samples
@@ -140,21 +132,21 @@ pub struct PlanSettings {
 impl Default for PlanSettings {
     fn default() -> Self {
         Self {
-            knots: 80,
-            h_min: 0.005,
-            h_max: 0.08,
-            max_impacts: 8,
-            candidates: 5,
+            knots: keys::KNOTS.default,
+            h_min: keys::H_MIN.default,
+            h_max: keys::H_MAX.default,
+            max_impacts: keys::MAX_IMPACTS.default,
+            candidates: keys::CANDIDATES.default,
             control_rate: 200.0,
             replan: ReplanRule::Round,
-            goal_margin: 0.25,
-            contact: ContactMode::Free,
-            contact_margin: 0.05,
-            quad_separation: 0.05,
-            clearance: 0.02,
+            goal_margin: keys::GOAL_MARGIN.default,
+            contact: keys::CONTACT,
+            contact_margin: keys::CONTACT_MARGIN.default,
+            quad_separation: keys::QUAD_SEPARATION.default,
+            clearance: keys::CLEARANCE.default,
             time_limit: 120.0,
-            robustness_weight: 0.0,
-            goal_weight: trajopt::CollocationSettings::default().goal_weight,
+            robustness_weight: keys::ROBUSTNESS_WEIGHT.default,
+            goal_weight: keys::GOAL_WEIGHT.default,
             steps: StepMode::PerInterval,
         }
     }

@@ -6,35 +6,28 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use control::{ReplanRule, RobustnessSettings};
 use nalgebra::Vector2;
 use sim::geometry::{self, Pair};
 use sim::{BallParams, BallState, Model, QuadParams, QuadState, SceneState, World};
-use trajopt::{BallGoal, ContactMode, Impact, ReplanRule, RobustnessSettings, Task};
+use task::{BallGoal, ContactMode, Impact, Task};
 
-use super::ranges::*;
 use super::raw::{
     RawBallParams, RawPlan, RawQuadParams, RawRobustness, RawScenario, RawSequence, RawTask,
     RawWorld,
 };
 use super::reader::Integer;
 use super::{
-    PlanSettings, Scenario, ScenarioError, MAX_BALLS, MAX_CANDIDATES, MAX_CONTROL_SAMPLES,
-    MAX_IMPACTS, MAX_KNOTS, MAX_KNOT_BODIES, MAX_QUADS,
+    PlanSettings, Scenario, ScenarioError, MAX_BALLS, MAX_CONTROL_SAMPLES, MAX_KNOT_BODIES,
+    MAX_QUADS,
 };
+use task::keys;
+use task::ranges::*;
 
 // ---------------------------------------------------------------------------
 // Ranges: raw → Scenario.
 
-/// A number as the file would write it (`nan`, `inf`, `-1.0`, `0.005`).
-pub(super) fn fmt_num(v: f64) -> String {
-    if v.is_nan() {
-        "nan".to_string()
-    } else if v.is_infinite() {
-        if v > 0.0 { "inf" } else { "-inf" }.to_string()
-    } else {
-        format!("{v:?}")
-    }
-}
+pub(super) use task::ranges::fmt_num;
 
 /// `v` rounded to 1e-9, so that computed values print short (`5.6`, not `5.6000000000000005`).
 fn rounded(v: f64) -> f64 {
@@ -235,22 +228,40 @@ impl Validator<'_> {
         self.start_state(&model, &start)?;
         self.goals(&model, &quad_goals, &ball_goals)?;
 
+        let task = Task {
+            model,
+            start,
+            quad_goals,
+            ball_goals,
+            duration_min,
+            duration_max,
+        };
+        // The one check the NLP and the sequencer make too: the fields
+        // above were checked one by one with the same rules (for messages
+        // that name the file's own keys), so this only fails if the two
+        // drift apart.
+        task.validate().map_err(|e| self.task_error(e))?;
         Ok(Scenario {
             path: self.path.to_path_buf(),
             name,
             description: raw.description,
-            task: Task {
-                model,
-                start,
-                quad_goals,
-                ball_goals,
-                duration_min,
-                duration_max,
-            },
+            task,
             plan,
             robustness,
             sequence,
         })
+    }
+
+    /// A [`task::TaskError`] as the file's error.
+    fn task_error(&self, e: task::TaskError) -> ScenarioError {
+        match e {
+            task::TaskError::Invalid {
+                field,
+                value,
+                expected,
+            } => self.invalid(field, Some(value), expected),
+            other => self.invalid(other.field().to_string(), None, other.to_string()),
+        }
     }
 
     fn name(&self, name: &str) -> Result<String, ScenarioError> {
@@ -371,12 +382,12 @@ impl Validator<'_> {
             "plan.knots",
             &raw.knots,
             d.knots,
-            1,
-            MAX_KNOTS,
+            keys::KNOTS.min,
+            keys::KNOTS.max,
             "an integer",
         )?;
-        let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, STEP)?;
-        let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, STEP)?;
+        let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, keys::H_MIN.rule)?;
+        let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, keys::H_MAX.rule)?;
         if h_min > h_max {
             return Err(self.invalid(
                 "plan.h_min",
@@ -427,16 +438,16 @@ impl Validator<'_> {
             "plan.max_impacts",
             &raw.max_impacts,
             d.max_impacts,
-            0,
-            MAX_IMPACTS,
+            keys::MAX_IMPACTS.min,
+            keys::MAX_IMPACTS.max,
             "an integer",
         )?;
         let candidates = int(
             "plan.candidates",
             &raw.candidates,
             d.candidates,
-            1,
-            MAX_CANDIDATES,
+            keys::CANDIDATES.min,
+            keys::CANDIDATES.max,
             "an integer",
         )?;
         let control_rate = self.optional(
@@ -457,8 +468,12 @@ impl Validator<'_> {
                 ),
             ));
         }
-        let goal_margin =
-            self.optional("plan.goal_margin", raw.goal_margin, d.goal_margin, FRACTION)?;
+        let goal_margin = self.optional(
+            "plan.goal_margin",
+            raw.goal_margin,
+            d.goal_margin,
+            keys::GOAL_MARGIN.rule,
+        )?;
         let replan = match raw.replan.as_deref() {
             None => d.replan,
             Some("round") => ReplanRule::Round,
@@ -484,8 +499,9 @@ impl Validator<'_> {
                 ))
             }
         };
-        let length =
-            |field: &str, v: Option<f64>, default: f64| self.optional(field, v, default, MARGIN);
+        let length = |key: keys::NumKey, v: Option<f64>, default: f64| {
+            self.optional(&format!("plan.{}", key.name), v, default, key.rule)
+        };
         let time_limit =
             self.optional("plan.time_limit", raw.time_limit, d.time_limit, TIME_LIMIT)?;
         Ok(PlanSettings {
@@ -498,25 +514,25 @@ impl Validator<'_> {
             replan,
             goal_margin,
             contact,
-            contact_margin: length("plan.contact_margin", raw.contact_margin, d.contact_margin)?,
+            contact_margin: length(keys::CONTACT_MARGIN, raw.contact_margin, d.contact_margin)?,
             quad_separation: length(
-                "plan.quad_separation",
+                keys::QUAD_SEPARATION,
                 raw.quad_separation,
                 d.quad_separation,
             )?,
-            clearance: length("plan.clearance", raw.clearance, d.clearance)?,
+            clearance: length(keys::CLEARANCE, raw.clearance, d.clearance)?,
             time_limit,
             robustness_weight: self.optional(
                 "plan.robustness_weight",
                 raw.robustness_weight,
                 d.robustness_weight,
-                ROBUSTNESS_WEIGHT,
+                keys::ROBUSTNESS_WEIGHT.rule,
             )?,
             goal_weight: self.optional(
                 "plan.goal_weight",
                 raw.goal_weight,
                 d.goal_weight,
-                GOAL_WEIGHT,
+                keys::GOAL_WEIGHT.rule,
             )?,
             steps: d.steps,
         })

@@ -63,9 +63,7 @@
 
 pub mod bench;
 pub mod clearance;
-pub mod closed_loop;
 pub mod defects;
-pub mod estimate;
 pub mod guess;
 pub mod ipopt;
 pub mod kkt;
@@ -75,15 +73,9 @@ pub mod nlp;
 pub mod objective;
 pub mod optimize;
 pub mod problem;
-pub mod reference;
-pub mod replan;
-pub mod robustness;
 pub mod transcription;
-pub mod tvlqr;
-pub mod verdict;
 
 pub use clearance::{Group, Pair};
-pub use closed_loop::{LoopProblem, LoopRun, LoopSettings, ReplanRecord, ReplanRule};
 pub use ipopt::{
     solve, IpoptError, IpoptOption, IpoptSettings, LinearSolver, OptionValue, Solution, SolveStatus,
 };
@@ -93,9 +85,5 @@ pub use optimize::{
 };
 pub use problem::{
     BallGoal, CollocationSettings, ContactMode, Impact, ImpactGuess, SequenceGuess, StepMode, Task,
-    TerminalMode, TrajoptError,
+    TaskError, TerminalMode, TrajoptError,
 };
-pub use replan::ActivePlan;
-pub use robustness::{Plant, Robustness, RobustnessSettings};
-pub use tvlqr::{Tracker, TvlqrSettings};
-pub use verdict::{judge, Verdict};

@@ -148,61 +148,19 @@ pub enum Start<'a> {
     Warm(&'a WarmStart),
 }
 
-/// Validates a task and impact sequence against the settings.
+/// Validates a task and impact sequence against the settings: the task by
+/// [`Task::validate`], the sequence by [`task::validate_impacts`] (the same
+/// checks as the scenario's and the sequencer's), and the grid's size.
 pub fn validate(
     task: &Task,
     impacts: &[Impact],
     settings: &CollocationSettings,
 ) -> Result<(), TrajoptError> {
     settings.validate()?;
-    let bad = |name: String, value: String, expected: &str| {
-        Err(TrajoptError::Invalid {
-            name,
-            value,
-            expected: expected.into(),
-        })
-    };
-    let nq = task.model.quads.len();
-    let nb = task.model.balls.len();
-    if task.start.quads.len() != nq
-        || task.start.balls.len() != nb
-        || task.quad_goals.len() != nq
-        || task.ball_goals.len() != nb
-    {
-        return bad(
-            "task".into(),
-            "dimensions".into(),
-            "one start and goal per body",
-        );
-    }
-    for (m, imp) in impacts.iter().enumerate() {
-        if imp.quad >= nq || imp.ball >= nb || imp.knot == 0 || imp.knot >= settings.knots {
-            return bad(
-                format!("impacts[{m}]"),
-                format!("{imp:?}"),
-                "indices in range and 1 ≤ knot ≤ N − 1",
-            );
-        }
-        if let Some(s) = imp.offset {
-            let w = task.model.quads[imp.quad].half_width;
-            if s.is_nan() || s.abs() > w {
-                return bad(
-                    format!("impacts[{m}].offset"),
-                    s.to_string(),
-                    "a point on the quad's top face, |offset| ≤ half_width",
-                );
-            }
-        }
-        for (m2, other) in impacts.iter().enumerate().skip(m + 1) {
-            if other.knot == imp.knot && (other.quad == imp.quad || other.ball == imp.ball) {
-                return bad(
-                    format!("impacts[{m2}]"),
-                    format!("{other:?}"),
-                    "one impact per body and knot",
-                );
-            }
-        }
-    }
+    task.validate()?;
+    let bodies = task.model.quads.len() + task.model.balls.len();
+    task::keys::check_grid_size(settings.knots, bodies)?;
+    task::validate_impacts(task, impacts, settings.knots)?;
     Ok(())
 }
 

@@ -3,7 +3,7 @@
 
 use super::Choice;
 use crate::{SequencerError, SequencerSettings};
-use trajopt::{ContactMode, Task};
+use task::{ContactMode, Task};
 
 #[derive(Debug, Clone)]
 pub(crate) struct QuadC {
@@ -113,128 +113,18 @@ fn sector_chords(a_n: f64, pitch_max: f64) -> Vec<(f64, f64, f64)> {
 /// Chords of the thrust sector's arc (see [`sector_chords`]).
 pub(crate) const SECTOR_CHORDS: usize = 4;
 
-fn invalid(name: &str, value: String, expected: &str) -> SequencerError {
-    SequencerError::Invalid {
-        name: name.into(),
-        value,
-        expected: expected.into(),
-    }
-}
-
-fn finite_pos(name: &str, v: f64) -> Result<(), SequencerError> {
-    if v > 0.0 && v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(name, v.to_string(), "finite, > 0"))
-    }
-}
-
 impl Ctx {
     /// The constants of `task` under `set`; `Ok(None)` when the time grid
     /// has no room for a plan (then nothing is feasible).
     pub fn new(task: &Task, set: &SequencerSettings) -> Result<Option<Ctx>, SequencerError> {
         set.validate()?;
+        task.validate()?;
+        let bodies = task.model.quads.len() + task.model.balls.len();
+        task::keys::check_grid_size(set.knots, bodies)?;
         let model = &task.model;
         let (nq, nb) = (model.quads.len(), model.balls.len());
-        if nq == 0 || nb == 0 {
-            return Err(invalid(
-                "task bodies",
-                format!("{nq} quads, {nb} balls"),
-                "at least one of each",
-            ));
-        }
-        if task.start.quads.len() != nq
-            || task.start.balls.len() != nb
-            || task.ball_goals.len() != nb
-            || task.quad_goals.len() != nq
-        {
-            return Err(invalid(
-                "task",
-                "mismatched lengths".into(),
-                "one start and goal per body",
-            ));
-        }
-        if !task.start.is_finite() {
-            return Err(invalid("start", "non-finite".into(), "finite states"));
-        }
         let g = model.world.gravity;
-        finite_pos("gravity", g)?;
         let ground = model.world.ground;
-        if !ground.is_finite() {
-            return Err(invalid("ground", ground.to_string(), "finite"));
-        }
-        if !(task.duration_max.is_finite() && task.duration_max > 0.0 && task.duration_max <= 1e4) {
-            return Err(invalid(
-                "duration_max",
-                task.duration_max.to_string(),
-                "finite, in (0, 1e4]",
-            ));
-        }
-        if !(task.duration_min.is_finite()
-            && task.duration_min >= 0.0
-            && task.duration_min <= task.duration_max)
-        {
-            return Err(invalid(
-                "duration_min",
-                task.duration_min.to_string(),
-                "in [0, duration_max]",
-            ));
-        }
-        for (i, q) in model.quads.iter().enumerate() {
-            for (n, v) in [
-                ("mass", q.mass),
-                ("inertia", q.inertia),
-                ("half_width", q.half_width),
-                ("half_height", q.half_height),
-                ("thrust_max", q.thrust_max),
-                ("pitch_max", q.pitch_max),
-            ] {
-                finite_pos(&format!("quads[{i}].{n}"), v)?;
-            }
-            if q.pitch_max >= 1.5 {
-                return Err(invalid(
-                    &format!("quads[{i}].pitch_max"),
-                    q.pitch_max.to_string(),
-                    "< 1.5 rad",
-                ));
-            }
-        }
-        for (j, b) in model.balls.iter().enumerate() {
-            for (n, v) in [("mass", b.mass), ("radius", b.radius)] {
-                finite_pos(&format!("balls[{j}].{n}"), v)?;
-            }
-            if !(b.restitution > 0.0 && b.restitution <= 1.0) {
-                return Err(invalid(
-                    &format!("balls[{j}].restitution"),
-                    b.restitution.to_string(),
-                    "in (0, 1]",
-                ));
-            }
-        }
-        for (j, bg) in task.ball_goals.iter().enumerate() {
-            let ok = bg.position.iter().all(|v| v.is_finite())
-                && bg.tolerance.is_finite()
-                && bg.tolerance >= 0.0
-                && bg.velocity.is_none_or(|v| v.iter().all(|x| x.is_finite()))
-                && bg.velocity_tolerance.is_finite()
-                && bg.velocity_tolerance >= 0.0;
-            if !ok {
-                return Err(invalid(
-                    &format!("ball_goals[{j}]"),
-                    format!("{bg:?}"),
-                    "finite, tolerances ≥ 0",
-                ));
-            }
-        }
-        for (i, qg) in task.quad_goals.iter().enumerate() {
-            if qg.is_some_and(|q| q.iter().any(|v| !v.is_finite())) {
-                return Err(invalid(
-                    &format!("quad_goals[{i}]"),
-                    "non-finite".into(),
-                    "finite",
-                ));
-            }
-        }
 
         // Time grid (see the crate docs): uniform, plus each ball's free-fall
         // time to each quad's starting contact height.

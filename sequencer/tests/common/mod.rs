@@ -3,7 +3,7 @@
 
 use nalgebra::{Vector2, Vector4, Vector6};
 use sim::{BallParams, Model, QuadParams, SceneState, World};
-use trajopt::{BallGoal, Task};
+use task::{BallGoal, Task};
 
 /// A task with default bodies: quads at `quads` (x, y) at rest, balls at
 /// `balls` (x, y, vx, vy), goals `goals` (x, y) with tolerance `tol`.

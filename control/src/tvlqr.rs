@@ -18,7 +18,6 @@
 //! `[0, thrust_max]`, with the reference on the branch of the impacts that
 //! have actually happened ([`crate::reference`]).
 
-use crate::optimize::Trajectory;
 use crate::reference::QuadReference;
 use nalgebra::{Matrix2, Matrix6, SMatrix};
 use serde::{Deserialize, Serialize};
@@ -26,6 +25,7 @@ use sim::dynamics::quad_jacobians;
 use sim::hybrid::{Body, Controller, Event, EventKind};
 use sim::reset::quad_ball_face_reset_jacobian;
 use sim::{Model, QuadInput, SceneState};
+use trajopt::optimize::Trajectory;
 
 /// Feedback gain `K` (2×6).
 pub type Gain = SMatrix<f64, 2, 6>;
@@ -54,7 +54,7 @@ impl Default for TvlqrSettings {
 
 impl TvlqrSettings {
     /// Checks that the weights are finite and positive.
-    pub fn validate(&self) -> Result<(), crate::problem::TrajoptError> {
+    pub fn validate(&self) -> Result<(), crate::ControlError> {
         let ok = self
             .tvlqr_q
             .iter()
@@ -65,7 +65,7 @@ impl TvlqrSettings {
         if ok {
             Ok(())
         } else {
-            Err(crate::problem::TrajoptError::Invalid {
+            Err(crate::ControlError::Invalid {
                 name: "tvlqr".into(),
                 value: format!("{self:?}"),
                 expected: "finite weights > 0".into(),

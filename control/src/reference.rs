@@ -11,9 +11,9 @@
 //! simulator's event, and one whose ball arrives early tracks the
 //! post-impact branch from the event on.
 
-use crate::optimize::Trajectory;
 use sim::dynamics::quad_derivative;
 use sim::{QuadInput, QuadParams, QuadState, World};
+use trajopt::optimize::Trajectory;
 
 /// One branch of a quad's reference.
 #[derive(Debug, Clone)]

@@ -19,15 +19,16 @@
 //! collision).
 
 use crate::estimate::RestitutionEstimate;
-use crate::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
-use crate::optimize::optimize;
-use crate::problem::{CollocationSettings, Task, TerminalMode, TrajoptError};
 use crate::replan::{shift, ActivePlan};
 use crate::robustness::{noise_rng, Noisy, Plant};
 use crate::tvlqr::{Tracker, TvlqrSettings};
 use crate::verdict::{judge, Verdict};
+use crate::ControlError;
 use serde::{Deserialize, Serialize};
 use sim::hybrid::{Body, Controller, EventKind, SimLog, SimSettings, SimStatus, Simulator};
+use trajopt::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
+use trajopt::optimize::optimize;
+use trajopt::{CollocationSettings, Task, TerminalMode};
 
 /// When the closed loop re-plans (`[plan] replan`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -117,7 +118,7 @@ pub struct ReplanRecord {
     /// was tracked from then on (plan-format.md: the same layout as the
     /// plan's `trajectory`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub trajectory: Option<crate::optimize::Trajectory>,
+    pub trajectory: Option<trajopt::optimize::Trajectory>,
     /// Whether it was solved with soft goals (extra key, absent when
     /// false): the boxes could not all be reached any more, and the plan
     /// minimises the balls' squared distances to their goals instead.
@@ -259,11 +260,11 @@ impl<'a> LoopProblem<'a> {
 /// ([`ActivePlan::new`]).
 ///
 /// # Errors
-/// [`TrajoptError::Simulator`] when the simulator cannot start (settings
+/// [`ControlError::Simulator`] when the simulator cannot start (settings
 /// out of range, a start state that does not match the model), and
-/// [`TrajoptError::Invalid`] for invalid loop settings. A run that fails
+/// [`ControlError::Invalid`] for invalid loop settings. A run that fails
 /// its task is an `Ok` whose verdict says why.
-pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, TrajoptError> {
+pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, ControlError> {
     let LoopProblem {
         task,
         collocation,
@@ -274,7 +275,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
     } = problem;
     let rate = settings.control_rate;
     if !(rate.is_finite() && rate > 0.0) {
-        return Err(TrajoptError::Invalid {
+        return Err(ControlError::Invalid {
             name: "control_rate".into(),
             value: rate.to_string(),
             expected: "a finite rate > 0 Hz".into(),
@@ -282,7 +283,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Trajo
     }
     let budget = settings.replan_time_limit;
     if !(budget.is_finite() && budget > 0.0 && budget <= 86_400.0) {
-        return Err(TrajoptError::Invalid {
+        return Err(ControlError::Invalid {
             name: "replan_time_limit".into(),
             value: budget.to_string(),
             expected: "a finite budget in (0, 86400] s".into(),

@@ -1,13 +1,14 @@
 //! TVLQR: the Riccati recursion against an independent infinite-horizon
 //! solution, the properties of its cost matrices, and tracking.
 
+use control::reference::QuadReference;
+use control::tvlqr::{dare_doubling, discretize, quad_gains, Horizon};
+use control::{Tracker, TvlqrSettings};
 use nalgebra::{Matrix2, Matrix6, Vector4, Vector6};
 use sim::dynamics::quad_jacobians;
 use sim::hybrid::{SimSettings, Simulator};
 use sim::{BallParams, Model, QuadInput, QuadParams, SceneState, World};
-use trajopt::reference::QuadReference;
-use trajopt::tvlqr::{dare_doubling, discretize, quad_gains, Horizon};
-use trajopt::{Tracker, Trajectory, TvlqrSettings};
+use trajopt::Trajectory;
 
 fn hover_trajectory(model: &Model, duration: f64, n: usize) -> Trajectory {
     let hover = model.quads[0].hover_thrust(&model.world);

@@ -2,15 +2,14 @@
 //! failed re-plans, the re-plan delay, and the warm-start shift.
 //! These run the optimizer: use `--release`.
 
+#[path = "../../trajopt/tests/common.rs"]
 mod common;
 
+use control::closed_loop::run;
+use control::replan::{shift, ActivePlan};
+use control::{LoopProblem, LoopSettings, ReplanRule};
 use sim::hybrid::{EventKind, SimStatus};
-use trajopt::closed_loop::run;
-use trajopt::replan::{shift, ActivePlan};
-use trajopt::{
-    optimize, CollocationSettings, ContactMode, IpoptSettings, LoopProblem, LoopSettings,
-    ReplanRule, SolveStatus,
-};
+use trajopt::{optimize, CollocationSettings, ContactMode, IpoptSettings, SolveStatus};
 
 fn central() -> CollocationSettings {
     CollocationSettings {
@@ -117,7 +116,7 @@ fn the_replan_delay_is_applied_in_simulated_time() {
     assert!(r.seconds > 0.0);
     let t_on = r.t + r.seconds;
     let t = &delayed.log.t;
-    let u = |run: &trajopt::LoopRun, k: usize| run.log.inputs[0][k];
+    let u = |run: &control::LoopRun, k: usize| run.log.inputs[0][k];
     // Identical to the never-re-planning run while the old plan holds.
     let before: Vec<usize> = (0..t.len()).filter(|&k| t[k] < t_on - 1e-12).collect();
     assert!(
@@ -129,7 +128,7 @@ fn the_replan_delay_is_applied_in_simulated_time() {
     }
     // The new plan drives the quad from the first sample at or after t_on.
     let k_on = before.last().map_or(0, |k| k + 1);
-    let differs = |run: &trajopt::LoopRun, from: usize| {
+    let differs = |run: &control::LoopRun, from: usize| {
         (from..(from + 5).min(t.len())).any(|k| u(run, k) != u(&never, k))
     };
     assert!(differs(&delayed, k_on), "the new plan took over at {t_on}");
@@ -200,7 +199,7 @@ fn the_warm_start_shift_at_a_later_knot_continues_the_plan() {
         s.warm.lambda[row(&l_new, 5)],
         first.solution.lambda[row(&l_old, k + 5)]
     );
-    let ipopt = trajopt::closed_loop::replan_ipopt(&IpoptSettings::default());
+    let ipopt = control::closed_loop::replan_ipopt(&IpoptSettings::default());
     let again = optimize(&s.task, &s.impacts, &s.settings, &ipopt, Some(&s.warm)).expect("runs");
     assert!(again.solved());
     assert!(

@@ -2,10 +2,12 @@
 //! at least 90 % of the runs achieved under the default perturbation).
 //! These run the optimizer: use `--release`.
 
+#[path = "../../trajopt/tests/common.rs"]
 mod common;
 
-use trajopt::robustness::{trials, Plant, Robustness};
-use trajopt::{optimize, ActivePlan, IpoptSettings, LoopProblem, LoopSettings, RobustnessSettings};
+use control::robustness::{trials, Plant, Robustness};
+use control::{ActivePlan, LoopProblem, LoopSettings, RobustnessSettings};
+use trajopt::{optimize, IpoptSettings};
 
 /// The success rate of paper-two-by-two's plan in `n` seeded worlds of the
 /// default perturbation (or, with `only_restitution`, of its restitution
@@ -107,7 +109,7 @@ fn an_unreachable_box_is_re_planned_with_soft_goals() {
         ..LoopProblem::new(&task, &collocation, &ipopt, &settings)
     };
     let run =
-        trajopt::closed_loop::run(problem, ActivePlan::new(&out, &impacts, 0.0)).expect("runs");
+        control::closed_loop::run(problem, ActivePlan::new(&out, &impacts, 0.0)).expect("runs");
     let soft: Vec<_> = run.replans.iter().filter(|r| r.soft_goals).collect();
     assert!(!soft.is_empty(), "{:?}", run.replans);
     for r in soft {

@@ -12,11 +12,11 @@
 //! `t_{s+1}`, knot `s + 1` is the one replaced (and the first step reaches
 //! `t_{s+2}`).
 
-use crate::clearance::Group;
-use crate::layout::Layout;
-use crate::optimize::{Outcome, Trajectory, WarmStart};
-use crate::problem::{CollocationSettings, Impact, StepMode, Task};
 use sim::SceneState;
+use trajopt::clearance::Group;
+use trajopt::layout::Layout;
+use trajopt::optimize::{Outcome, Trajectory, WarmStart};
+use trajopt::{CollocationSettings, Impact, StepMode, Task};
 
 /// A plan being tracked: its trajectory and primal–dual point, its impacts
 /// (in knot order) and which of them have happened, and when it started.

@@ -5,15 +5,14 @@
 //! sequencer's guess is a valid start. These run the optimizer: use
 //! `--release`.
 
+#[path = "../../trajopt/tests/common.rs"]
 mod common;
 
+use control::closed_loop::run;
+use control::{LoopProblem, LoopRun, LoopSettings};
 use nalgebra::Vector2;
 use sim::hybrid::{Body, EventKind};
-use trajopt::closed_loop::run;
-use trajopt::{
-    optimize, CollocationSettings, ContactMode, Impact, IpoptSettings, LoopProblem, LoopRun,
-    LoopSettings, Outcome, Task,
-};
+use trajopt::{optimize, CollocationSettings, ContactMode, Impact, IpoptSettings, Outcome, Task};
 
 /// The clearance tasks' settings: pure effort (no goal centring), the
 /// objective their crossing flights were built against (with centring the
@@ -61,7 +60,7 @@ fn closed_loop(
 ) -> LoopRun {
     let (ipopt, settings) = (IpoptSettings::default(), LoopSettings::default());
     let problem = LoopProblem::new(task, s, &ipopt, &settings);
-    let r = run(problem, trajopt::ActivePlan::new(first, impacts, 0.0)).expect("runs");
+    let r = run(problem, control::ActivePlan::new(first, impacts, 0.0)).expect("runs");
     for e in &r.log.events {
         println!("  event {:?} {:?} at {:.3}", e.kind, e.bodies, e.t);
     }
@@ -362,7 +361,7 @@ fn the_warm_start_shift_moves_the_clearance_groups() {
     let first = solve(&t, &imp, &s);
     assert!(first.clean() && !first.groups.is_empty());
     let plan = {
-        let mut p = trajopt::ActivePlan::new(&first, &imp, 0.0);
+        let mut p = control::ActivePlan::new(&first, &imp, 0.0);
         p.done[0] = true;
         p
     };
@@ -373,7 +372,7 @@ fn the_warm_start_shift_moves_the_clearance_groups() {
         quads: tr.quads.iter().map(|q| q[k]).collect(),
         balls: tr.balls.iter().map(|b| b[k]).collect(),
     };
-    let shifted = trajopt::replan::shift(&plan, t_r, &state, &t, &s).expect("a re-plan");
+    let shifted = control::replan::shift(&plan, t_r, &state, &t, &s).expect("a re-plan");
     assert_eq!(shifted.knot, k);
     let kept: Vec<_> = first.groups.iter().filter(|g| g.interval >= k).collect();
     assert!(!kept.is_empty());
@@ -397,7 +396,7 @@ fn the_warm_start_shift_moves_the_clearance_groups() {
             first.solution.lambda[old.group_first_row(g_old) + 3]
         );
     }
-    let ipopt = trajopt::closed_loop::replan_ipopt(&IpoptSettings::default());
+    let ipopt = control::closed_loop::replan_ipopt(&IpoptSettings::default());
     let again = optimize(
         &shifted.task,
         &shifted.impacts,

@@ -8,9 +8,9 @@
 //! for); the closed loop ([`crate::closed_loop`]) adds its own checks of
 //! the planned contacts.
 
-use crate::problem::Task;
 use nalgebra::Vector2;
 use sim::hybrid::{Event, EventKind, SimLog, SimStatus, Termination};
+use trajopt::Task;
 
 /// The verdict on a run.
 #[derive(Debug, Clone, PartialEq)]
@@ -25,7 +25,7 @@ pub struct Verdict {
     /// (NaN for a ball without a final state).
     pub ball_errors: Vec<f64>,
     /// The smallest margin of any ball inside its goal box at the final
-    /// time, m ([`crate::BallGoal::margin`]: negative when a ball is outside;
+    /// time, m ([`task::BallGoal::margin`]: negative when a ball is outside;
     /// `-∞` without a final state). Larger is better.
     pub goal_margin: f64,
 }
@@ -158,9 +158,9 @@ fn termination_sentence(t: f64, reason: &Termination, events: &[Event]) -> Strin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::problem::BallGoal;
     use sim::hybrid::Body;
     use sim::{BallParams, Model, QuadParams, SceneState};
+    use trajopt::BallGoal;
 
     fn task() -> Task {
         let goal = |x: f64, velocity: Option<Vector2<f64>>| BallGoal {

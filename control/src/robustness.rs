@@ -28,8 +28,9 @@ use sim::hybrid::{Controller, Event};
 use sim::{Model, QuadInput, SceneState};
 
 use crate::closed_loop::{run, LoopProblem, LoopRun};
-use crate::problem::{Task, TrajoptError};
 use crate::replan::ActivePlan;
+use crate::ControlError;
+use trajopt::Task;
 
 /// How candidates are tried under perturbation (scenario-format.md, `[robustness]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -67,8 +68,8 @@ impl RobustnessSettings {
     /// Checks that every σ is finite and `>= 0`.
     ///
     /// # Errors
-    /// [`TrajoptError::Invalid`] naming the first bad field.
-    pub fn validate(&self) -> Result<(), TrajoptError> {
+    /// [`ControlError::Invalid`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), ControlError> {
         for (name, v) in [
             ("start_position", self.start_position),
             ("start_velocity", self.start_velocity),
@@ -76,7 +77,7 @@ impl RobustnessSettings {
             ("thrust", self.thrust),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(TrajoptError::Invalid {
+                return Err(ControlError::Invalid {
                     name: format!("robustness.{name}"),
                     value: v.to_string(),
                     expected: "a finite σ >= 0".into(),
@@ -266,7 +267,7 @@ pub fn trials(
     nominal: &Plant,
     first: &ActivePlan,
     settings: &RobustnessSettings,
-) -> Result<Vec<Trial>, TrajoptError> {
+) -> Result<Vec<Trial>, ControlError> {
     settings.validate()?;
     (0..settings.trials)
         .into_par_iter()
