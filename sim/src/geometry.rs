@@ -423,8 +423,12 @@ pub fn quad_quad_normal_velocity(x1: &QuadState, x2: &QuadState, c: &Contact) ->
     (point_velocity(x2) - point_velocity(x1)).dot(&c.normal)
 }
 
-/// Which pair of bodies (or body and ground) an overlap concerns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A pair of bodies, or a body and the ground: what an overlap, a
+/// simulator's witness or an event concerns, and what the NLP's clearance
+/// rows keep apart (there only the body–body pairs: the ground is kept by
+/// bounds). The one pair type of the workspace.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Pair {
     /// Quad `quad` and ball `ball`.
     QuadBall {
@@ -457,6 +461,24 @@ pub enum Pair {
         /// Ball index.
         ball: usize,
     },
+}
+
+impl Pair {
+    /// The bodies in words, e.g. "ball 0 and quad 1", "quad 2 and the ground".
+    pub fn describe(&self) -> String {
+        match *self {
+            Pair::QuadBall { quad, ball } => format!("ball {ball} and quad {quad}"),
+            Pair::BallBall { a, b } => format!("balls {a} and {b}"),
+            Pair::QuadQuad { a, b } => format!("quads {a} and {b}"),
+            Pair::QuadGround { quad } => format!("quad {quad} and the ground"),
+            Pair::BallGround { ball } => format!("ball {ball} and the ground"),
+        }
+    }
+
+    /// Whether the pair is a body and the ground.
+    pub fn is_ground(&self) -> bool {
+        matches!(self, Pair::QuadGround { .. } | Pair::BallGround { .. })
+    }
 }
 
 /// A pair of bodies that touch or overlap, with their signed distance.

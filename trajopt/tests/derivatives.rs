@@ -424,6 +424,7 @@ fn clearance_rows_match_central_differences() {
                 trajopt::Pair::QuadBall { .. } => kind == "quad-ball",
                 trajopt::Pair::BallBall { .. } => kind == "ball-ball",
                 trajopt::Pair::QuadQuad { .. } => kind == "quad-quad",
+                _ => false,
             })
             .count();
         assert!(n > 0, "{kind} rows are checked");

@@ -125,6 +125,8 @@ pub fn approach(
                 }
             }
         }
+        // Never a clearance group: no approach to measure.
+        Pair::QuadGround { .. } | Pair::BallGround { .. } => {}
     }
     best.slack = best.distance - margin - bound;
     best

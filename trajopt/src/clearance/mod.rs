@@ -117,43 +117,11 @@ pub const MAX_ROUNDS: usize = 5;
 /// Points per interval at which the outer loop checks a pair's distance.
 pub(super) const CHECK_POINTS: usize = 9;
 
-/// Two bodies that the plan keeps apart.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Pair {
-    /// A quad and a ball (its own server too, away from their impacts).
-    QuadBall {
-        /// Quad index.
-        quad: usize,
-        /// Ball index.
-        ball: usize,
-    },
-    /// Two balls, `a < b`.
-    BallBall {
-        /// First ball.
-        a: usize,
-        /// Second ball.
-        b: usize,
-    },
-    /// Two quads, `a < b`.
-    QuadQuad {
-        /// First quad.
-        a: usize,
-        /// Second quad.
-        b: usize,
-    },
-}
-
-impl Pair {
-    /// The bodies in words, e.g. "ball 0 and quad 1".
-    pub fn describe(&self) -> String {
-        match *self {
-            Pair::QuadBall { quad, ball } => format!("ball {ball} and quad {quad}"),
-            Pair::BallBall { a, b } => format!("balls {a} and {b}"),
-            Pair::QuadQuad { a, b } => format!("quads {a} and {b}"),
-        }
-    }
-}
+/// Two bodies that the plan keeps apart: the simulator's pair type; the
+/// ground variants never form a clearance group (the ground is kept by
+/// bounds and rows of its own), and count as no rows where a match must
+/// name them.
+pub use sim::geometry::Pair;
 
 /// The clearance rows of one pair on one knot interval, with their
 /// separating line (see the module documentation).
@@ -181,6 +149,7 @@ impl Group {
             Pair::QuadBall { .. } => 12,
             Pair::BallBall { .. } => 2,
             Pair::QuadQuad { .. } => 24,
+            Pair::QuadGround { .. } | Pair::BallGround { .. } => 0,
         }
     }
 
@@ -207,6 +176,7 @@ impl Group {
             Pair::QuadBall { .. } => r / 4,
             Pair::BallBall { .. } => 2 * r,
             Pair::QuadQuad { .. } => (r % 12) / 4,
+            Pair::QuadGround { .. } | Pair::BallGround { .. } => 0,
         };
         let at = match sample {
             0 => format!("at knot {k}"),
@@ -242,6 +212,8 @@ pub fn margin(
     let full = match group.pair {
         Pair::BallBall { .. } | Pair::QuadBall { .. } => settings.clearance,
         Pair::QuadQuad { .. } => settings.quad_separation,
+        // The ground is kept by bounds and rows of its own.
+        Pair::QuadGround { .. } | Pair::BallGround { .. } => return None,
     };
     if full <= 0.0 {
         return None;
@@ -304,6 +276,7 @@ fn start_distance(task: &Task, pair: &Pair) -> f64 {
             )
             .distance
         }
+        Pair::QuadGround { .. } | Pair::BallGround { .. } => f64::INFINITY,
     }
 }
 
@@ -315,6 +288,7 @@ pub(super) fn bound(task: &Task, pair: &Pair, h: f64) -> f64 {
         Pair::QuadQuad { a, b } => {
             bound_coefficient(task, pair, a) + bound_coefficient(task, pair, b)
         }
+        Pair::QuadGround { .. } | Pair::BallGround { .. } => 0.0,
     };
     coef * h * h
 }
@@ -353,7 +327,7 @@ pub fn candidates(task: &Task, impacts: &[Impact], settings: &CollocationSetting
 /// The `A h²/32` coefficient of a group's rows (`A/32`), per sampled side.
 pub(super) fn bound_coefficient(task: &Task, pair: &Pair, quad: usize) -> f64 {
     match pair {
-        Pair::BallBall { .. } => 0.0,
+        Pair::BallBall { .. } | Pair::QuadGround { .. } | Pair::BallGround { .. } => 0.0,
         Pair::QuadBall { .. } => curvature_bound(&task.model.quads[quad]) / 32.0,
         Pair::QuadQuad { .. } => {
             (curvature_bound(&task.model.quads[quad]) + task.model.world.gravity) / 32.0

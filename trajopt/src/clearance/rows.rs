@@ -357,5 +357,6 @@ pub(crate) fn samples(
             }
             out
         }
+        Pair::QuadGround { .. } | Pair::BallGround { .. } => Vec::new(),
     }
 }
