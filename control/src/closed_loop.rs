@@ -19,81 +19,20 @@
 //! collision).
 
 use crate::estimate::RestitutionEstimate;
-use crate::replan::{shift, ActivePlan};
+pub use crate::loop_settings::{replan_ipopt, LoopSettings, ReplanRule};
+use crate::loop_settings::{FINAL_GOAL_MARGIN, SOFT_GOAL_WEIGHT};
+use crate::replan::{shift, ActivePlan, Shift};
 use crate::robustness::{noise_rng, Noisy, Plant};
-use crate::tvlqr::{Tracker, TvlqrSettings};
+use crate::tvlqr::Tracker;
 use crate::verdict::{judge, Verdict};
 use crate::ControlError;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use sim::hybrid::{Body, Controller, EventKind, SimLog, SimSettings, SimStatus, Simulator};
-use trajopt::ipopt::{IpoptOption, IpoptSettings, LinearSolver, OptionValue, SolveStatus};
-use trajopt::optimize::optimize;
-use trajopt::{CollocationSettings, Task, TerminalMode};
-
-/// When the closed loop re-plans (`[plan] replan`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ReplanRule {
-    /// After every round of impacts (the seed paper's rule; the default).
-    #[default]
-    Round,
-    /// After every impact.
-    Impact,
-    /// Never: track the first plan to the end.
-    Never,
-}
-
-impl ReplanRule {
-    /// The scenario format's name: `round`, `impact` or `never`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ReplanRule::Round => "round",
-            ReplanRule::Impact => "impact",
-            ReplanRule::Never => "never",
-        }
-    }
-}
-
-/// Settings of a closed-loop run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct LoopSettings {
-    /// TVLQR update rate, Hz (default 200): inputs are held for `1 / control_rate`.
-    pub control_rate: f64,
-    /// When to re-plan (default [`ReplanRule::Round`]).
-    pub replan: ReplanRule,
-    /// Delay each new plan by its measured solve time (default false).
-    pub realtime: bool,
-    /// Wall-clock budget of one re-plan, s (default 5): a re-plan that
-    /// runs out of it (IPOPT `Time_Limit_Exceeded`) is recorded and the
-    /// plan being tracked is kept, as an online re-planner must. Perturbed
-    /// worlds can give IPOPT a restoration phase whose KKT matrices delay
-    /// their pivots front after front: seconds per factorization (one
-    /// re-plan of rotation-3x3 took 18 s in 4 iterations).
-    pub replan_time_limit: f64,
-    /// Re-plan (and re-compute the gains) with each ball's restitution as
-    /// identified from its impacts so far ([`crate::estimate`]) instead of
-    /// the task's (default true).
-    pub estimate_restitution: bool,
-    /// TVLQR weights.
-    pub tvlqr: TvlqrSettings,
-    /// Simulator settings.
-    pub sim: SimSettings,
-}
-
-impl Default for LoopSettings {
-    fn default() -> Self {
-        Self {
-            control_rate: 200.0,
-            replan: ReplanRule::Round,
-            realtime: false,
-            replan_time_limit: 5.0,
-            estimate_restitution: true,
-            tvlqr: TvlqrSettings::default(),
-            sim: SimSettings::default(),
-        }
-    }
-}
+use sim::geometry::Pair;
+use sim::hybrid::{Controller as _, SimLog, SimStatus, Simulator};
+use trajopt::ipopt::{IpoptSettings, SolveStatus};
+use trajopt::optimize::{optimize, Outcome};
+use trajopt::{CollocationSettings, Task, TerminalMode, TrajoptError};
 
 /// One re-planning of a closed-loop run (plan-format.md, `simulation.replans`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -159,61 +98,6 @@ pub struct LoopRun {
     pub out_of_time: Option<f64>,
 }
 
-/// IPOPT settings of a warm-started re-plan, from those of the run (the
-/// user's extra options, applied last, still override them): start close
-/// to the central path of the previous solution, skip MUMPS's matrix
-/// scalings if MUMPS is the linear solver (their analysis cost 19 of the
-/// first re-plan's 55 ms on paper-two-by-two, for no fewer iterations;
-/// Volley's own solver, the default, has none), and stop at feasibility
-/// 1e-6 (defects, resets, guards: the plan's dynamics stay exact to that)
-/// with a scaled optimality error of 1e-5 instead of the cold solve's 1e-8,
-/// as an MPC step does: the next re-plan replaces the plan after the next
-/// impacts anyway. On paper-two-by-two this (with `mu_init` 1e-7 instead of
-/// 1e-6) takes the re-plans from 9 and 7 iterations to 3 and 3, with the
-/// same closed-loop ball errors to 0.1 mm. (The cold solve keeps MUMPS's
-/// scalings: without them it needs 54–82 iterations instead of 49–52.)
-pub fn replan_ipopt(run: &IpoptSettings) -> IpoptSettings {
-    let mut s = run.clone();
-    // A re-plan is an MPC step: one that needs more than this is not worth
-    // waiting for (the previous plan is kept).
-    s.ipopt_max_iter = s.ipopt_max_iter.min(REPLAN_MAX_ITER);
-    s.ipopt_tol = 1e-5;
-    s.ipopt_constr_viol_tol = 1e-6;
-    s.ipopt_mu_strategy = "monotone".to_owned();
-    let mumps = s.linear_solver() == Some(LinearSolver::Mumps);
-    let extra = [
-        ("mumps_permuting_scaling", OptionValue::Int(0), mumps),
-        ("mumps_scaling", OptionValue::Int(0), mumps),
-        ("mu_init", OptionValue::Num(1e-7), true),
-        ("warm_start_bound_push", OptionValue::Num(1e-6), true),
-        ("warm_start_mult_bound_push", OptionValue::Num(1e-6), true),
-        ("warm_start_slack_bound_push", OptionValue::Num(1e-6), true),
-    ];
-    let given: Vec<String> = s.ipopt_options.iter().map(|o| o.key.clone()).collect();
-    let ours = extra
-        .into_iter()
-        .filter(|(key, _, applies)| *applies && !given.iter().any(|g| g == key))
-        .map(|(key, value, _)| IpoptOption {
-            key: key.to_owned(),
-            value,
-        });
-    s.ipopt_options = ours.chain(std::mem::take(&mut s.ipopt_options)).collect();
-    s
-}
-
-/// Most IPOPT iterations of a re-plan (warm-started re-plans of the paper
-/// tasks take 3–16).
-const REPLAN_MAX_ITER: usize = 100;
-
-/// The goal margin of a final re-plan's second try: after the last impact
-/// the balls fly freely and exactly as measured, so a plan that ends with
-/// them anywhere inside their boxes achieves the task.
-const FINAL_GOAL_MARGIN: f64 = 0.02;
-
-/// Weight of the soft goals of a re-plan's last try, 1/m² (a 1 cm miss
-/// costs about what a paper task's whole effort does).
-const SOFT_GOAL_WEIGHT: f64 = 1e4;
-
 /// What a closed loop needs besides the first plan: the task, how it was
 /// planned, and how to run.
 #[derive(Debug, Clone, Copy)]
@@ -259,229 +143,262 @@ impl<'a> LoopProblem<'a> {
 /// Runs the closed loop from `first`, a solved plan from time 0
 /// ([`ActivePlan::new`]).
 ///
+/// Each control period is one pass of small steps: [`Loop::measure`] (the
+/// world advances under the tracker, with rotor noise in a perturbed
+/// world), [`Loop::swap_pending`] (a delayed plan takes effect),
+/// [`Loop::match_events`] (new contacts against the planned impacts,
+/// which says whether a re-plan is due) and [`Loop::replan`]; at the end
+/// [`Loop::judge`].
+///
 /// # Errors
 /// [`ControlError::Simulator`] when the simulator cannot start (settings
 /// out of range, a start state that does not match the model), and
 /// [`ControlError::Invalid`] for invalid loop settings. A run that fails
 /// its task is an `Ok` whose verdict says why.
 pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, ControlError> {
-    let LoopProblem {
-        task,
-        collocation,
-        ipopt,
-        settings,
-        deadline,
-        plant,
-    } = problem;
-    let rate = settings.control_rate;
-    if !(rate.is_finite() && rate > 0.0) {
-        return Err(ControlError::Invalid {
-            name: "control_rate".into(),
-            value: rate.to_string(),
-            expected: "a finite rate > 0 Hz".into(),
-        });
-    }
-    let budget = settings.replan_time_limit;
-    if !(budget.is_finite() && budget > 0.0 && budget <= 86_400.0) {
-        return Err(ControlError::Invalid {
-            name: "replan_time_limit".into(),
-            value: budget.to_string(),
-            expected: "a finite budget in (0, 86400] s".into(),
-        });
-    }
-    settings.tvlqr.validate()?;
-    let dt = 1.0 / rate;
-    // The planner's model: the task's, with the balls' restitution as
-    // identified so far (when estimated).
-    let mut planning = task.clone();
-    let mut estimate = RestitutionEstimate::new(task.model.balls.len());
-    let (world, start) = match plant {
-        Some(p) => (&p.model, p.start.clone()),
-        None => (&task.model, task.start.clone()),
-    };
-    // A world that starts elsewhere than the plan did (a perturbed or
-    // another start) is measured and re-planned from at the first control
-    // step, as an MPC's first solve starts from the measured state; in the
-    // task's own start nothing changes.
-    let mut initial_replan = settings.replan != ReplanRule::Never && start != task.start;
-    let mut sim = Simulator::new(world, start, rate, settings.sim.clone())?;
-    let mut noise = plant
-        .and_then(|p| p.thrust_noise)
-        .map(|n| (noise_rng(&n), n.sigma));
-    let thrust_max: Vec<f64> = world.quads.iter().map(|q| q.thrust_max).collect();
-    let mut outcomes: Vec<ImpactOutcome> = Vec::new();
-    let mut cur = first;
-    let mut tracker = Tracker::new(&task.model, &cur.trajectory, 0.0, dt, &settings.tvlqr);
-    let mut pending: Option<(f64, Tracker, ActivePlan)> = None;
-    let mut replans = Vec::new();
-    let mut unplanned: Vec<String> = Vec::new();
-    let mut round_balls: Vec<usize> = Vec::new();
-    let mut seen_events = 0;
-    let mut status = SimStatus::ReachedEnd;
-    let mut step = 0u64;
-    let mut out_of_time = None;
-    loop {
-        let t_end = pending.as_ref().map_or(cur.end(), |(_, _, c)| c.end());
-        let now = sim.time();
-        if now >= t_end - 1e-9 {
+    problem.settings.validate()?;
+    let mut lp = Loop::new(problem, first)?;
+    while !lp.finished() {
+        if let SimStatus::Terminated { .. } = lp.measure() {
             break;
         }
-        if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
-            out_of_time = Some(now);
-            break;
+        lp.swap_pending();
+        if lp.match_events() {
+            lp.replan();
         }
-        step += 1;
-        let target = (step as f64 * dt).min(t_end);
-        status = match &mut noise {
-            Some((rng, sigma)) => sim.advance_to(
+    }
+    Ok(lp.judge())
+}
+
+/// A plan solved ahead of its use: it takes effect at `t_on`.
+struct Pending {
+    t_on: f64,
+    tracker: Tracker,
+    plan: ActivePlan,
+}
+
+/// The state of a closed-loop run between its steps.
+struct Loop<'a> {
+    problem: LoopProblem<'a>,
+    /// Control period, s.
+    dt: f64,
+    /// The planner's task: the task's, with the balls' restitution as
+    /// identified so far (when estimated).
+    planning: Task,
+    estimate: RestitutionEstimate,
+    sim: Simulator<'a>,
+    /// Rotor noise of a perturbed world: its generator and σ.
+    noise: Option<(ChaCha8Rng, f64)>,
+    thrust_max: Vec<f64>,
+    /// The plan being tracked, and its tracker.
+    cur: ActivePlan,
+    tracker: Tracker,
+    pending: Option<Pending>,
+    replans: Vec<ReplanRecord>,
+    outcomes: Vec<ImpactOutcome>,
+    unplanned: Vec<String>,
+    /// Balls hit since the last re-plan (the `round` rule).
+    round_balls: Vec<usize>,
+    /// Events of the log already matched.
+    seen_events: usize,
+    /// A re-plan at the first control step: the world starts elsewhere
+    /// than the plan did.
+    initial_replan: bool,
+    status: SimStatus,
+    step: u64,
+    out_of_time: Option<f64>,
+}
+
+impl<'a> Loop<'a> {
+    fn new(problem: LoopProblem<'a>, first: ActivePlan) -> Result<Self, ControlError> {
+        let LoopProblem {
+            task,
+            settings,
+            plant,
+            ..
+        } = problem;
+        let rate = settings.control_rate;
+        let dt = 1.0 / rate;
+        let (world, start) = match plant {
+            Some(p) => (&p.model, p.start.clone()),
+            None => (&task.model, task.start.clone()),
+        };
+        // A world that starts elsewhere than the plan did (a perturbed or
+        // another start) is measured and re-planned from at the first
+        // control step, as an MPC's first solve starts from the measured
+        // state; in the task's own start nothing changes.
+        let initial_replan = settings.replan != ReplanRule::Never && start != task.start;
+        let sim = Simulator::new(world, start, rate, settings.sim.clone())?;
+        let noise = plant
+            .and_then(|p| p.thrust_noise)
+            .map(|n| (noise_rng(&n), n.sigma));
+        let thrust_max = world.quads.iter().map(|q| q.thrust_max).collect();
+        let tracker = Tracker::new(&task.model, &first.trajectory, 0.0, dt, &settings.tvlqr);
+        Ok(Self {
+            problem,
+            dt,
+            planning: task.clone(),
+            estimate: RestitutionEstimate::new(task.model.balls.len()),
+            sim,
+            noise,
+            thrust_max,
+            cur: first,
+            tracker,
+            pending: None,
+            replans: Vec::new(),
+            outcomes: Vec::new(),
+            unplanned: Vec::new(),
+            round_balls: Vec::new(),
+            seen_events: 0,
+            initial_replan,
+            status: SimStatus::ReachedEnd,
+            step: 0,
+            out_of_time: None,
+        })
+    }
+
+    /// The end of the plan that will be tracked last, s.
+    fn t_end(&self) -> f64 {
+        self.pending
+            .as_ref()
+            .map_or(self.cur.end(), |p| p.plan.end())
+    }
+
+    /// Whether the run is over: its plan's end reached, or its deadline
+    /// passed (then `out_of_time` records when).
+    fn finished(&mut self) -> bool {
+        let now = self.sim.time();
+        if now >= self.t_end() - 1e-9 {
+            return true;
+        }
+        if self
+            .problem
+            .deadline
+            .is_some_and(|d| std::time::Instant::now() >= d)
+        {
+            self.out_of_time = Some(now);
+            return true;
+        }
+        false
+    }
+
+    /// Advances the world by one control period under the tracker (with
+    /// the world's rotor noise).
+    fn measure(&mut self) -> SimStatus {
+        self.step += 1;
+        let target = (self.step as f64 * self.dt).min(self.t_end());
+        self.status = match &mut self.noise {
+            Some((rng, sigma)) => self.sim.advance_to(
                 target,
                 &mut Noisy {
-                    inner: &mut tracker,
+                    inner: &mut self.tracker,
                     rng,
                     sigma: *sigma,
-                    thrust_max: &thrust_max,
+                    thrust_max: &self.thrust_max,
                 },
             ),
-            None => sim.advance_to(target, &mut tracker),
+            None => self.sim.advance_to(target, &mut self.tracker),
         };
-        if matches!(status, SimStatus::Terminated { .. }) {
-            break;
-        }
-        // Swap in a pending plan whose delay has elapsed.
-        if pending
+        self.status.clone()
+    }
+
+    /// Swaps in a pending plan whose delay has elapsed.
+    fn swap_pending(&mut self) {
+        if !self
+            .pending
             .as_ref()
-            .is_some_and(|(t_on, _, _)| sim.time() >= *t_on - 1e-12)
+            .is_some_and(|p| self.sim.time() >= p.t_on - 1e-12)
         {
-            if let Some((_, mut tr, mut c)) = pending.take() {
-                // Impacts during the delay belong to the new plan too.
-                let t0 = c.t0;
-                for e in sim.log().events.iter().filter(|e| e.t >= t0) {
-                    if let (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) =
-                        (e.kind, &e.bodies[..])
-                    {
-                        if c.claim(*i, *j).is_some() {
-                            tr.on_event(e);
-                        }
-                    }
+            return;
+        }
+        let Some(Pending {
+            mut tracker,
+            mut plan,
+            ..
+        }) = self.pending.take()
+        else {
+            return;
+        };
+        // Impacts during the delay belong to the new plan too.
+        let t0 = plan.t0;
+        for e in self.sim.log().events.iter().filter(|e| e.t >= t0) {
+            if let Some(Pair::QuadBall { quad, ball }) = e.pair() {
+                if plan.claim(quad, ball).is_some() {
+                    tracker.on_event(e);
                 }
-                tracker = tr;
-                cur = c;
             }
         }
-        // New events: match them to planned impacts.
-        let mut replan_due = std::mem::take(&mut initial_replan);
-        let events = &sim.log().events;
-        for e in &events[seen_events..] {
-            match (e.kind, &e.bodies[..]) {
-                (EventKind::QuadBall, [Body::Quad(i), Body::Ball(j)]) => match cur.claim(*i, *j) {
+        self.tracker = tracker;
+        self.cur = plan;
+    }
+
+    /// Matches the log's new events to the planned impacts: a planned one
+    /// is recorded (and observed for the restitution estimate), anything
+    /// else is an unplanned contact. Returns whether a re-plan is due.
+    fn match_events(&mut self) -> bool {
+        let settings = self.problem.settings;
+        let mut replan_due = std::mem::take(&mut self.initial_replan);
+        let events = &self.sim.log().events;
+        for e in &events[self.seen_events..] {
+            match e.pair() {
+                Some(Pair::QuadBall { quad, ball }) => match self.cur.claim(quad, ball) {
                     Some(m) => {
-                        outcomes.push(impact_outcome(&cur, m, e));
+                        self.outcomes.push(impact_outcome(&self.cur, m, e));
                         if settings.estimate_restitution {
-                            estimate.observe(&task.model, e);
+                            self.estimate.observe(&self.problem.task.model, e);
                         }
-                        match settings.replan {
-                            ReplanRule::Impact => replan_due = true,
-                            ReplanRule::Round => {
-                                round_balls.push(*j);
-                                match cur.remaining().next() {
-                                    Some(next) if round_balls.contains(&next.ball) => {
-                                        replan_due = true;
-                                    }
-                                    Some(_) => {}
-                                    // The last impact: a final re-plan times the end.
-                                    None => replan_due = true,
-                                }
-                            }
-                            ReplanRule::Never => {}
-                        }
+                        replan_due |= replan_due_after(
+                            settings.replan,
+                            &self.cur,
+                            &mut self.round_balls,
+                            ball,
+                        );
                     }
-                    None => unplanned.push(format!(
-                        "quad {i} hit ball {j} at t = {:.3} s, which the plan did not have",
+                    None => self.unplanned.push(format!(
+                        "quad {quad} hit ball {ball} at t = {:.3} s, which the plan did not have",
                         e.t
                     )),
                 },
-                (EventKind::BallBall, [Body::Ball(a), Body::Ball(b)]) => unplanned.push(format!(
+                Some(Pair::BallBall { a, b }) => self.unplanned.push(format!(
                     "balls {a} and {b} collided at t = {:.3} s, which the plan did not have",
                     e.t
                 )),
                 _ => {}
             }
         }
-        seen_events = events.len();
-        if replan_due {
-            round_balls.clear();
-            let t_r = sim.time();
-            let clock = std::time::Instant::now();
-            estimate.apply(&mut planning.model);
-            let model = &planning.model;
-            let Some(next) = shift(&cur, t_r, sim.state(), &planning, collocation) else {
-                continue;
-            };
-            // This re-plan's deadline: its own budget, within the run's;
-            // each try below gets what is left of it.
-            let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
-            let replan_deadline = deadline.map_or(clock + budget, |d| d.min(clock + budget));
-            let attempt = |tried: &CollocationSettings| {
-                let mut ip = replan_ipopt(ipopt);
-                let left = replan_deadline.saturating_duration_since(std::time::Instant::now());
-                ip.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
-                optimize(&next.task, &next.impacts, tried, &ip, Some(&next.warm))
-            };
-            let mut tried = next.settings.clone();
-            let mut solved = attempt(&tried);
-            if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
-                // The final re-plan: the balls' free flights may miss the
-                // shrunk boxes at every end time the quads can make, and
-                // still pass through the full ones.
-                tried.goal_margin = FINAL_GOAL_MARGIN;
-                solved = attempt(&tried);
-            }
-            // A ball past its last impact, or one whose impacts cannot
-            // make up for what the world did to it, may no longer reach its
-            // box: the hard boxes are then infeasible and the old plan would
-            // be tracked on for every ball. The last try makes the goals
-            // soft, so the others are still re-planned from where they are.
-            let mut soft_goals = false;
-            if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
-                tried.terminal = TerminalMode::Quadratic {
-                    weight: SOFT_GOAL_WEIGHT,
-                };
-                solved = attempt(&tried);
-                soft_goals = true;
-            }
-            match solved {
-                Ok(out) => {
-                    // Latency: the whole re-plan (warm start, NLP set-up,
-                    // IPOPT, extraction) and, when it is used, the new
-                    // plan's gains; not IPOPT alone.
-                    let next_tracker = out
-                        .solved()
-                        .then(|| Tracker::new(model, &out.trajectory, t_r, dt, &settings.tvlqr));
-                    let latency = clock.elapsed().as_secs_f64();
-                    replans.push(ReplanRecord {
-                        t: t_r,
-                        seconds: latency,
-                        status: out.solution.status,
-                        iterations: out.solution.iterations,
-                        error: None,
-                        worst_constraint: (!out.solved())
-                            .then(|| out.worst_constraint.clone())
-                            .flatten(),
-                        trajectory: next_tracker.is_some().then(|| out.trajectory.clone()),
-                        soft_goals,
-                    });
-                    if let Some(next_tracker) = next_tracker {
-                        let plan = ActivePlan::new(&out, &next.impacts, t_r);
-                        let delay = if settings.realtime { latency } else { 0.0 };
-                        if delay <= 0.0 {
-                            tracker = next_tracker;
-                            cur = plan;
-                        } else {
-                            pending = Some((t_r + delay, next_tracker, plan));
-                        }
-                    }
-                }
-                Err(e) => replans.push(ReplanRecord {
+        self.seen_events = events.len();
+        replan_due
+    }
+
+    /// Re-plans from the measured state: solves the shifted problem
+    /// ([`solve_replan`]), records it, and tracks the new plan when it
+    /// solved (at once, or after its solve time with `realtime`).
+    fn replan(&mut self) {
+        self.round_balls.clear();
+        let settings = self.problem.settings;
+        let t_r = self.sim.time();
+        let clock = std::time::Instant::now();
+        self.estimate.apply(&mut self.planning.model);
+        let Some(next) = shift(
+            &self.cur,
+            t_r,
+            self.sim.state(),
+            &self.planning,
+            self.problem.collocation,
+        ) else {
+            return;
+        };
+        // This re-plan's deadline: its own budget, within the run's.
+        let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
+        let deadline = self
+            .problem
+            .deadline
+            .map_or(clock + budget, |d| d.min(clock + budget));
+        let (solved, soft_goals) = solve_replan(&next, self.problem.ipopt, deadline);
+        let out = match solved {
+            Ok(out) => out,
+            Err(e) => {
+                self.replans.push(ReplanRecord {
                     t: t_r,
                     seconds: clock.elapsed().as_secs_f64(),
                     status: SolveStatus::Error,
@@ -490,60 +407,175 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Contr
                     worst_constraint: None,
                     trajectory: None,
                     soft_goals,
-                }),
+                });
+                return;
+            }
+        };
+        // Latency: the whole re-plan (warm start, NLP set-up, IPOPT,
+        // extraction) and, when it is used, the new plan's gains; not
+        // IPOPT alone.
+        let tracker = out.solved().then(|| {
+            Tracker::new(
+                &self.planning.model,
+                &out.trajectory,
+                t_r,
+                self.dt,
+                &settings.tvlqr,
+            )
+        });
+        let latency = clock.elapsed().as_secs_f64();
+        self.replans.push(ReplanRecord {
+            t: t_r,
+            seconds: latency,
+            status: out.solution.status,
+            iterations: out.solution.iterations,
+            error: None,
+            worst_constraint: (!out.solved())
+                .then(|| out.worst_constraint.clone())
+                .flatten(),
+            trajectory: tracker.is_some().then(|| out.trajectory.clone()),
+            soft_goals,
+        });
+        if let Some(tracker) = tracker {
+            let plan = ActivePlan::new(&out, &next.impacts, t_r);
+            let delay = if settings.realtime { latency } else { 0.0 };
+            if delay <= 0.0 {
+                self.tracker = tracker;
+                self.cur = plan;
+            } else {
+                self.pending = Some(Pending {
+                    t_on: t_r + delay,
+                    tracker,
+                    plan,
+                });
             }
         }
     }
-    let state = sim.state().clone();
-    let t_now = sim.time();
-    let mut log = sim.into_log();
-    if log.t.is_empty() {
-        // Stopped before its first step (the deadline had passed): the
-        // start is the run's only sample, so that the verdict has a final
-        // state (and finite ball errors) to judge.
-        log.t.push(t_now);
-        for (xs, x) in log.quads.iter_mut().zip(&state.quads) {
-            xs.push(*x);
+
+    /// The record of the run and its verdict: the task's goals, the
+    /// deadline, unplanned contacts and planned impacts that did not
+    /// happen, and the impact that went most wrong.
+    fn judge(self) -> LoopRun {
+        let state = self.sim.state().clone();
+        let t_now = self.sim.time();
+        let mut log = self.sim.into_log();
+        if log.t.is_empty() {
+            // Stopped before its first step (the deadline had passed): the
+            // start is the run's only sample, so that the verdict has a
+            // final state (and finite ball errors) to judge.
+            log.t.push(t_now);
+            for (xs, x) in log.quads.iter_mut().zip(&state.quads) {
+                xs.push(*x);
+            }
+            for us in &mut log.inputs {
+                us.push(sim::QuadInput::zeros());
+            }
+            for (xs, x) in log.balls.iter_mut().zip(&state.balls) {
+                xs.push(*x);
+            }
         }
-        for us in &mut log.inputs {
-            us.push(sim::QuadInput::zeros());
+        let mut verdict = judge(self.problem.task, &log, &self.status);
+        let missed: Vec<String> = self
+            .cur
+            .remaining()
+            .map(|m| {
+                format!(
+                    "the planned impact of quad {} on ball {} did not happen",
+                    m.quad, m.ball
+                )
+            })
+            .collect();
+        let late = self
+            .out_of_time
+            .map(|t| format!("the time limit ran out at t = {t:.3} s of the run, before its end"));
+        verdict.fail_with(late.into_iter().chain(self.unplanned).chain(missed));
+        if !verdict.achieved {
+            if let Some(worst) = self
+                .outcomes
+                .iter()
+                .max_by(|a, b| a.velocity_error.total_cmp(&b.velocity_error))
+                .filter(|w| w.velocity_error > 1e-3)
+            {
+                verdict.fail_with([format!(
+                    "the impact that went most wrong: quad {} on ball {} at t = {:.3} s (planned \
+                     {:.3} s), the ball left {:.3} m/s off its planned velocity",
+                    worst.quad, worst.ball, worst.t, worst.planned_t, worst.velocity_error
+                )]);
+            }
         }
-        for (xs, x) in log.balls.iter_mut().zip(&state.balls) {
-            xs.push(*x);
+        LoopRun {
+            log,
+            status: self.status,
+            replans: self.replans,
+            impacts: self.outcomes,
+            verdict,
+            out_of_time: self.out_of_time,
         }
     }
-    let mut verdict = judge(task, &log, &status);
-    let missed = cur.remaining().map(|m| {
-        format!(
-            "the planned impact of quad {} on ball {} did not happen",
-            m.quad, m.ball
-        )
-    });
-    let missed: Vec<String> = missed.collect();
-    let late = out_of_time
-        .map(|t| format!("the time limit ran out at t = {t:.3} s of the run, before its end"));
-    verdict.fail_with(late.into_iter().chain(unplanned).chain(missed));
-    if !verdict.achieved {
-        if let Some(worst) = outcomes
-            .iter()
-            .max_by(|a, b| a.velocity_error.total_cmp(&b.velocity_error))
-            .filter(|w| w.velocity_error > 1e-3)
-        {
-            verdict.fail_with([format!(
-                "the impact that went most wrong: quad {} on ball {} at t = {:.3} s (planned \
-                 {:.3} s), the ball left {:.3} m/s off its planned velocity",
-                worst.quad, worst.ball, worst.t, worst.planned_t, worst.velocity_error
-            )]);
+}
+
+/// Whether `rule` asks for a re-plan after a planned impact on `ball` of
+/// `plan` (`round_balls`: the balls hit since the last re-plan).
+fn replan_due_after(
+    rule: ReplanRule,
+    plan: &ActivePlan,
+    round_balls: &mut Vec<usize>,
+    ball: usize,
+) -> bool {
+    match rule {
+        ReplanRule::Impact => true,
+        ReplanRule::Round => {
+            round_balls.push(ball);
+            match plan.remaining().next() {
+                Some(next) => round_balls.contains(&next.ball),
+                // The last impact: a final re-plan times the end.
+                None => true,
+            }
         }
+        ReplanRule::Never => false,
     }
-    Ok(LoopRun {
-        log,
-        status,
-        replans,
-        impacts: outcomes,
-        verdict,
-        out_of_time,
-    })
+}
+
+/// Solves a re-plan by up to three tries, each with what is left of
+/// `deadline`: the shifted problem; for the final re-plan (no impacts
+/// left) that does not solve, again with the goal margin of
+/// [`FINAL_GOAL_MARGIN`]; and one that still does not solve (and did not
+/// run out of time) with soft goals. Returns the last try's result and
+/// whether its goals were soft.
+fn solve_replan(
+    next: &Shift,
+    ipopt: &IpoptSettings,
+    deadline: std::time::Instant,
+) -> (Result<Outcome, TrajoptError>, bool) {
+    let attempt = |tried: &CollocationSettings| {
+        let mut ip = replan_ipopt(ipopt);
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        ip.ipopt_max_cpu_time = Some(left.as_secs_f64().max(1e-3));
+        optimize(&next.task, &next.impacts, tried, &ip, Some(&next.warm))
+    };
+    let mut tried = next.settings.clone();
+    let mut solved = attempt(&tried);
+    if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
+        // The final re-plan: the balls' free flights may miss the shrunk
+        // boxes at every end time the quads can make, and still pass
+        // through the full ones.
+        tried.goal_margin = FINAL_GOAL_MARGIN;
+        solved = attempt(&tried);
+    }
+    // A ball past its last impact, or one whose impacts cannot make up for
+    // what the world did to it, may no longer reach its box: the hard
+    // boxes are then infeasible and the old plan would be tracked on for
+    // every ball. The last try makes the goals soft, so the others are
+    // still re-planned from where they are.
+    let mut soft_goals = false;
+    if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
+        tried.terminal = TerminalMode::Quadratic {
+            weight: SOFT_GOAL_WEIGHT,
+        };
+        solved = attempt(&tried);
+        soft_goals = true;
+    }
+    (solved, soft_goals)
 }
 
 /// How planned impact `m` of `plan` went at event `e`: its time against the

@@ -19,6 +19,7 @@
 pub mod closed_loop;
 mod error;
 pub mod estimate;
+pub mod loop_settings;
 pub mod reference;
 pub mod replan;
 pub mod robustness;

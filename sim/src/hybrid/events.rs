@@ -83,6 +83,29 @@ pub struct Event {
     pub distance: f64,
 }
 
+impl Event {
+    /// The pair the event concerns ([`crate::geometry::Pair`]), from its
+    /// kind and bodies; `None` for a malformed one.
+    pub fn pair(&self) -> Option<crate::geometry::Pair> {
+        use crate::geometry::Pair;
+        Some(match (self.kind, &self.bodies[..]) {
+            (EventKind::QuadBall, [Body::Quad(quad), Body::Ball(ball)]) => Pair::QuadBall {
+                quad: *quad,
+                ball: *ball,
+            },
+            (EventKind::BallBall, [Body::Ball(a), Body::Ball(b)]) => {
+                Pair::BallBall { a: *a, b: *b }
+            }
+            (EventKind::QuadQuad, [Body::Quad(a), Body::Quad(b)]) => {
+                Pair::QuadQuad { a: *a, b: *b }
+            }
+            (EventKind::Ground, [Body::Quad(quad)]) => Pair::QuadGround { quad: *quad },
+            (EventKind::Ground, [Body::Ball(ball)]) => Pair::BallGround { ball: *ball },
+            _ => return None,
+        })
+    }
+}
+
 /// Why a run ended before its final time.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Termination {
