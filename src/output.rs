@@ -1,4 +1,6 @@
-//! Output documents (shared/spec/plan-format.md) and the task verdict.
+//! Output documents (shared/spec/plan-format.md): a run's samples, events
+//! and re-plans with the verdict that `control::verdict` gave it, and the
+//! finite-only atomic JSON writer.
 //!
 //! * [`SimulationDoc`]: the plan format's `simulation` object, built from a
 //!   [`SimLog`] and its [`Verdict`]; [`SimulationFile`] wraps it as the

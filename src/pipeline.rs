@@ -7,9 +7,11 @@
 //! NLP's initial guess). [`evaluate`] takes them concurrently on every core
 //! (rayon; each IPOPT solve owns its state, `trajopt::ipopt`), within one
 //! wall-clock deadline for the whole run: a candidate whose turn comes
-//! after the deadline is listed as cut off, with why; a solve or a closed
-//! loop running at the deadline is stopped by IPOPT's CPU-time limit and
-//! the loop's deadline, and reported as such.
+//! after the deadline is listed as cut off, with why; a solve running at
+//! the deadline is stopped by its wall-clock deadline (the IPOPT settings'
+//! `ipopt_max_cpu_time`, which Volley checks as wall-clock time inside
+//! iterations, not IPOPT's own CPU-time limit) and a closed loop by its
+//! deadline, and reported as such.
 //!
 //! # Ranking
 //!

@@ -1,5 +1,6 @@
 //! Builds `libhsl.so`, the stub that IPOPT's linear-solver loader opens for
-//! `linear_solver=ma27`; its entry points forward to `src/ipopt/hsl.rs`.
+//! `linear_solver=ma27`; its entry points forward to `src/ipopt/ffi/hsl.rs`
+//! (Volley's KKT solver, `src/kkt/`).
 
 use std::path::PathBuf;
 use std::process::Command;

@@ -1,8 +1,10 @@
 /* The `libhsl.so` that IPOPT's linear-solver loader opens for
  * `linear_solver=ma27`. It holds no solver: each MA27 entry point forwards
- * to the Rust implementation in trajopt/src/ipopt/hsl.rs (a sparse
- * Bunch-Kaufman factorization by faer), which registers itself through
- * volley_hsl_register() after loading this library. */
+ * to the Rust implementation in trajopt/src/ipopt/ffi/hsl.rs, which serves
+ * it with Volley's own multifrontal LDL^T (trajopt/src/kkt/: threshold
+ * pivoting with delayed pivots, fronts bounded by kkt::FRONT_GROWTH) and
+ * registers itself through volley_hsl_register() after loading this
+ * library. */
 typedef int fint;
 typedef void (*ma27id_fn)(fint *, double *);
 typedef void (*ma27ad_fn)(fint *, fint *, const fint *, const fint *, fint *, fint *, fint *,

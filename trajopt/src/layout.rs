@@ -248,8 +248,13 @@ pub enum Row {
     },
 }
 
-/// Rows per impact: the reset (10) and the guards (3).
-pub const IMPACT_ROWS: usize = 13;
+/// Rows of an impact's reset `x⁺ − Δ(x⁻) = 0`: a quad's 6 and a ball's 4
+/// post-impact states.
+pub const RESET_ROWS: usize = 10;
+
+/// Rows per impact: the reset ([`RESET_ROWS`]) and the guards
+/// ([`crate::defects::GUARDS`]).
+pub const IMPACT_ROWS: usize = RESET_ROWS + crate::defects::GUARDS;
 
 impl Layout {
     /// First rows of: the impacts, the ground rows, the duration row, the

@@ -1,5 +1,9 @@
 //! Trajectory optimization for Volley: direct collocation with impact knots.
 //!
+//! The task types come from the `task` crate (re-exported here); the
+//! closed loop that tracks and re-plans these trajectories is the `control`
+//! crate, on top of this one.
+//!
 //! # Formulation
 //!
 //! N knot intervals with variable steps `h_k ∈ [h_min, h_max]` and
@@ -47,8 +51,12 @@
 //!   the trapezoidal integral of the linear inputs' deviation from hover, so
 //!   every knot's input is paid for (the one-sided `Σ_k h_k |u_k − u_hover|²`
 //!   leaves `u_N` free and lets the optimizer hide thrust spikes at knots
-//!   before `h_min` steps); optionally a final-state
-//!   quadratic cost in place of the ball goal boxes.
+//!   before `h_min` steps); the goal-centring cost `c Σ_j |p_N,j −
+//!   goal_j|² / tol_j²` (`goal_weight`, default 1: an effort-optimal plan
+//!   would end each ball on its shrunk box's edge); the robustness term
+//!   `ρ Σ_j τ_j²` over the balls' final free flights (`robustness_weight`,
+//!   default 0); optionally a final-state quadratic cost in place of the
+//!   ball goal boxes ([`objective`]).
 //!
 //! The initial point is the physics-based guess, the sequencer's abstract
 //! solution ([`SequenceGuess`], [`Start::Sequence`]) or a warm start

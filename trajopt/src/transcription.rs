@@ -10,16 +10,20 @@
 //! 5. the step ties (per-segment steps);
 //! 6. per clearance group ([`crate::clearance`]): its separating-line rows `≥ 0`.
 //!
-//! Objective: the trapezoidal effort `Σ_k h_k (|u_k − u_hover|² + |u_{k+1} − u_hover|²) / 2`
-//! over intervals and quads (every knot's input counts), plus
-//! `w |p_N − goal|²` per ball in the quadratic terminal mode.
+//! Objective ([`crate::objective`]): the trapezoidal effort
+//! `Σ_k h_k (|u_k − u_hover|² + |u_{k+1} − u_hover|²) / 2` over intervals
+//! and quads (every knot's input counts); `w |p_N − goal|²` per ball in the
+//! quadratic terminal mode; the goal-centring cost `c Σ_j |p_N,j −
+//! goal_j|² / tol_j²` (`goal_weight`, default 1); and the robustness term
+//! `ρ Σ_j τ_j²` over the balls' final free flights (`robustness_weight`,
+//! default 0).
 
 use crate::clearance::{samples, Group, Sample};
 use crate::defects::{
     ball_defect, guards_hessian, guards_jacobian, quad_defect_hessian, quad_defect_jacobian,
     GUARDS, IMPACT_BLOCK, QUAD_BLOCK,
 };
-use crate::layout::{Layout, Row};
+use crate::layout::{Layout, Row, IMPACT_ROWS, RESET_ROWS};
 use crate::nlp::Nlp;
 use crate::objective::Objective;
 use crate::problem::{CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode};
@@ -60,6 +64,193 @@ impl HessianBuilder {
             }
         }
         out
+    }
+}
+
+/// The sparsity of the constraint Jacobian (triplets `jr`, `jc`) and of
+/// the Lagrangian's Hessian, built row block by row block; `row` is the
+/// next row.
+#[derive(Default)]
+struct Pattern {
+    hb: HessianBuilder,
+    jr: Vec<usize>,
+    jc: Vec<usize>,
+    row: usize,
+}
+
+/// The defect blocks' variables and Hessian entries.
+struct DefectBlocks {
+    quad_blocks: Vec<(usize, [usize; QUAD_BLOCK])>,
+    ball_blocks: Vec<(usize, usize, [usize; 9])>,
+    h_quad: Vec<Vec<usize>>,
+    h_ball: Vec<[usize; 4]>,
+}
+
+/// The impacts' pre-impact variables and Hessian entries.
+struct ImpactBlocks {
+    pre: Vec<[usize; IMPACT_BLOCK]>,
+    hessian: Vec<Vec<usize>>,
+}
+
+impl Pattern {
+    /// Rows `row .. row + rows`, each over every variable of `vars`.
+    fn dense(&mut self, rows: usize, vars: &[usize]) {
+        for r in 0..rows {
+            for &v in vars {
+                self.jr.push(self.row + r);
+                self.jc.push(v);
+            }
+        }
+    }
+
+    /// 1. Interval defects: per interval, each quad's (6 rows) and each
+    /// ball's (4).
+    fn defects(&mut self, layout: &Layout, n: usize, nq: usize, nb: usize) -> DefectBlocks {
+        let mut out = DefectBlocks {
+            quad_blocks: Vec::new(),
+            ball_blocks: Vec::new(),
+            h_quad: Vec::new(),
+            h_ball: Vec::new(),
+        };
+        for k in 0..n {
+            for i in 0..nq {
+                let mut vars = [0; QUAD_BLOCK];
+                vars[0] = layout.step(k);
+                let s = layout.quad_start(k, i);
+                for a in 0..6 {
+                    vars[1 + a] = s + a;
+                    vars[9 + a] = layout.quad_x(k + 1, i) + a;
+                }
+                for a in 0..2 {
+                    vars[7 + a] = layout.quad_u(k, i) + a;
+                    vars[15 + a] = layout.quad_u(k + 1, i) + a;
+                }
+                self.dense(6, &vars);
+                out.h_quad.push(self.hb.block(&vars));
+                out.quad_blocks.push((i, vars));
+                self.row += 6;
+            }
+            for j in 0..nb {
+                let mut vars = [0; 9];
+                vars[0] = layout.step(k);
+                let s = layout.ball_start(k, j);
+                for a in 0..4 {
+                    vars[1 + a] = s + a;
+                    vars[5 + a] = layout.ball_x(k + 1, j) + a;
+                }
+                self.dense(4, &vars);
+                // Bilinear h·v terms of the position rows.
+                out.h_ball.push([
+                    self.hb.index(vars[0], vars[3]),
+                    self.hb.index(vars[0], vars[4]),
+                    self.hb.index(vars[0], vars[7]),
+                    self.hb.index(vars[0], vars[8]),
+                ]);
+                out.ball_blocks.push((k, j, vars));
+                self.row += 4;
+            }
+        }
+        out
+    }
+
+    /// 2. Impacts: the reset ([`RESET_ROWS`], over the post-impact and the
+    /// pre-impact states) and the guards ([`GUARDS`], over the pre-impact
+    /// states; the first also over the offset `σ`).
+    fn impacts(&mut self, layout: &Layout) -> ImpactBlocks {
+        let mut out = ImpactBlocks {
+            pre: Vec::new(),
+            hessian: Vec::new(),
+        };
+        for (m, imp) in layout.impacts.iter().enumerate() {
+            let (xq, xb) = (
+                layout.quad_x(imp.knot, imp.quad),
+                layout.ball_x(imp.knot, imp.ball),
+            );
+            let pre: [usize; IMPACT_BLOCK] =
+                std::array::from_fn(|a| if a < 6 { xq + a } else { xb + a - 6 });
+            for r in 0..RESET_ROWS {
+                self.jr.push(self.row + r);
+                self.jc.push(layout.post(m) + r);
+                for &v in &pre {
+                    self.jr.push(self.row + r);
+                    self.jc.push(v);
+                }
+            }
+            let guards = self.row + RESET_ROWS;
+            for r in 0..GUARDS {
+                for &v in &pre {
+                    self.jr.push(guards + r);
+                    self.jc.push(v);
+                }
+                if r == 0 {
+                    // s − σ: the offset variable.
+                    self.jr.push(guards);
+                    self.jc.push(layout.offset(m));
+                }
+            }
+            out.hessian.push(self.hb.block(&pre));
+            out.pre.push(pre);
+            self.row += IMPACT_ROWS;
+        }
+        out
+    }
+
+    /// 3. Ground clearance of both lower corners of every quad at every
+    /// knot `k ≥ 1` (over `y` and `θ`); returns the `θθ` Hessian entries.
+    fn ground(&mut self, layout: &Layout, n: usize, nq: usize) -> Vec<usize> {
+        let mut h_ground = Vec::new();
+        for k in 1..=n {
+            for i in 0..nq {
+                let x = layout.quad_x(k, i);
+                for r in 0..2 {
+                    self.jr.push(self.row + r);
+                    self.jc.push(x + 1);
+                    self.jr.push(self.row + r);
+                    self.jc.push(x + 2);
+                }
+                h_ground.push(self.hb.index(x + 2, x + 2));
+                self.row += 2;
+            }
+        }
+        h_ground
+    }
+
+    /// 4. The duration row over every step, and 5. the step ties
+    /// `h_k − h_{k+1} = 0`.
+    fn duration_and_ties(&mut self, layout: &Layout, n: usize) {
+        for k in 0..n {
+            self.jr.push(self.row);
+            self.jc.push(layout.step(k));
+        }
+        self.row += 1;
+        for &k in layout.ties() {
+            self.jr.push(self.row);
+            self.jc.push(layout.step(k));
+            self.jr.push(self.row);
+            self.jc.push(layout.step(k + 1));
+            self.row += 1;
+        }
+    }
+
+    /// 6. Clearance groups: each sample's rows, dense over its variables.
+    fn clearance(
+        &mut self,
+        task: &Task,
+        settings: &CollocationSettings,
+        layout: &Layout,
+    ) -> Vec<Sample> {
+        let mut clearance = Vec::new();
+        for g in 0..layout.groups().len() {
+            for mut sample in samples(task, &layout.impacts, settings, layout, g) {
+                debug_assert_eq!(sample.row, self.row, "clearance rows in layout order");
+                sample.jac = self.jr.len();
+                self.dense(sample.rows(), &sample.vars);
+                sample.hess = self.hb.block(&sample.vars);
+                self.row += sample.rows();
+                clearance.push(sample);
+            }
+        }
+        clearance
     }
 }
 
@@ -110,7 +301,9 @@ impl<'a> Transcription<'a> {
     }
 
     /// Builds the structure of the NLP with the rows of the given clearance
-    /// groups (the guess has their line variables, [`Layout::line`]).
+    /// groups (the guess has their line variables, [`Layout::line`]): the
+    /// sparsity of every row block in the order of the module docs
+    /// ([`Pattern`]), then the bounds.
     pub fn with_groups(
         task: &'a Task,
         impacts: &[Impact],
@@ -125,158 +318,24 @@ impl<'a> Transcription<'a> {
             .with_step_ties(settings.steps == StepMode::PerSegment)
             .with_groups(groups);
         let nv = layout.len();
-        let mut hb = HessianBuilder::default();
-        let mut jr = Vec::new();
-        let mut jc = Vec::new();
-        let mut row = 0;
-
-        // 1. Interval defects.
-        let mut quad_blocks = Vec::new();
-        let mut ball_blocks = Vec::new();
-        let mut h_quad = Vec::new();
-        let mut h_ball = Vec::new();
-        for k in 0..n {
-            for i in 0..nq {
-                let mut vars = [0; QUAD_BLOCK];
-                vars[0] = layout.step(k);
-                let s = layout.quad_start(k, i);
-                for a in 0..6 {
-                    vars[1 + a] = s + a;
-                    vars[9 + a] = layout.quad_x(k + 1, i) + a;
-                }
-                for a in 0..2 {
-                    vars[7 + a] = layout.quad_u(k, i) + a;
-                    vars[15 + a] = layout.quad_u(k + 1, i) + a;
-                }
-                for r in 0..6 {
-                    for &v in &vars {
-                        jr.push(row + r);
-                        jc.push(v);
-                    }
-                }
-                h_quad.push(hb.block(&vars));
-                quad_blocks.push((i, vars));
-                row += 6;
-            }
-            for j in 0..nb {
-                let mut vars = [0; 9];
-                vars[0] = layout.step(k);
-                let s = layout.ball_start(k, j);
-                for a in 0..4 {
-                    vars[1 + a] = s + a;
-                    vars[5 + a] = layout.ball_x(k + 1, j) + a;
-                }
-                for r in 0..4 {
-                    for &v in &vars {
-                        jr.push(row + r);
-                        jc.push(v);
-                    }
-                }
-                // Bilinear h·v terms of the position rows.
-                h_ball.push([
-                    hb.index(vars[0], vars[3]),
-                    hb.index(vars[0], vars[4]),
-                    hb.index(vars[0], vars[7]),
-                    hb.index(vars[0], vars[8]),
-                ]);
-                ball_blocks.push((k, j, vars));
-                row += 4;
-            }
-        }
-
-        // 2. Impacts: reset (10) and guards (3).
-        let row_impacts = row;
-        let mut impact_pre = Vec::new();
-        let mut h_impact = Vec::new();
-        for (m, imp) in layout.impacts.iter().enumerate() {
-            let (xq, xb) = (
-                layout.quad_x(imp.knot, imp.quad),
-                layout.ball_x(imp.knot, imp.ball),
-            );
-            let pre: [usize; IMPACT_BLOCK] =
-                std::array::from_fn(|a| if a < 6 { xq + a } else { xb + a - 6 });
-            for r in 0..10 {
-                jr.push(row + r);
-                jc.push(layout.post(m) + r);
-                for &v in &pre {
-                    jr.push(row + r);
-                    jc.push(v);
-                }
-            }
-            for r in 0..GUARDS {
-                for &v in &pre {
-                    jr.push(row + 10 + r);
-                    jc.push(v);
-                }
-                if r == 0 {
-                    // s − σ: the offset variable.
-                    jr.push(row + 10);
-                    jc.push(layout.offset(m));
-                }
-            }
-            h_impact.push(hb.block(&pre));
-            impact_pre.push(pre);
-            row += 10 + GUARDS;
-        }
-
-        // 3. Ground clearance of both lower corners of every quad.
-        let row_ground = row;
-        let mut h_ground = Vec::new();
-        for k in 1..=n {
-            for i in 0..nq {
-                let x = layout.quad_x(k, i);
-                for r in 0..2 {
-                    jr.push(row + r);
-                    jc.push(x + 1);
-                    jr.push(row + r);
-                    jc.push(x + 2);
-                }
-                h_ground.push(hb.index(x + 2, x + 2));
-                row += 2;
-            }
-        }
-
-        // 4. Duration.
-        let row_duration = row;
-        for k in 0..n {
-            jr.push(row);
-            jc.push(layout.step(k));
-        }
-        row += 1;
-        // 5. Step ties: h_k − h_{k+1} = 0.
-        for &k in layout.ties() {
-            jr.push(row);
-            jc.push(layout.step(k));
-            jr.push(row);
-            jc.push(layout.step(k + 1));
-            row += 1;
-        }
-        // 6. Clearance groups.
-        let row_clearance = row;
-        let mut clearance = Vec::new();
-        for g in 0..layout.groups().len() {
-            for mut sample in samples(task, &layout.impacts, settings, &layout, g) {
-                debug_assert_eq!(sample.row, row, "clearance rows in layout order");
-                sample.jac = jr.len();
-                for r in 0..sample.rows() {
-                    for &v in &sample.vars {
-                        jr.push(row + r);
-                        jc.push(v);
-                    }
-                }
-                sample.hess = hb.block(&sample.vars);
-                row += sample.rows();
-                clearance.push(sample);
-            }
-        }
-        let n_cons = row;
+        let mut p = Pattern::default();
+        let defects = p.defects(&layout, n, nq, nb);
+        let row_impacts = p.row;
+        let impact_blocks = p.impacts(&layout);
+        let row_ground = p.row;
+        let h_ground = p.ground(&layout, n, nq);
+        let row_duration = p.row;
+        p.duration_and_ties(&layout, n);
+        let row_clearance = p.row;
+        let clearance = p.clearance(task, settings, &layout);
+        let n_cons = p.row;
         debug_assert_eq!(
             n_cons,
             layout.rows(),
             "row layout of Layout::row matches the transcription"
         );
 
-        let objective = Objective::new(task, &layout, settings, &mut hb);
+        let objective = Objective::new(task, &layout, settings, &mut p.hb);
 
         let mut t = Self {
             task,
@@ -289,17 +348,17 @@ impl<'a> Transcription<'a> {
             g_upper: vec![0.0; n_cons],
             x0: guess,
             warm: None,
-            quad_blocks,
-            ball_blocks,
-            impact_pre,
-            jac_rows: jr,
-            jac_cols: jc,
-            hess_rows: hb.rows,
-            hess_cols: hb.cols,
-            h_quad,
-            h_impact,
+            quad_blocks: defects.quad_blocks,
+            ball_blocks: defects.ball_blocks,
+            impact_pre: impact_blocks.pre,
+            jac_rows: p.jr,
+            jac_cols: p.jc,
+            hess_rows: p.hb.rows,
+            hess_cols: p.hb.cols,
+            h_quad: defects.h_quad,
+            h_impact: impact_blocks.hessian,
             objective,
-            h_ball,
+            h_ball: defects.h_ball,
             h_ground,
             clearance,
             row_impacts,
@@ -410,7 +469,7 @@ impl<'a> Transcription<'a> {
         }
         // Constraint bounds.
         for m in 0..l.impacts.len() {
-            let r = self.row_impacts + 13 * m;
+            let r = self.row_impacts + IMPACT_ROWS * m;
             self.g_lower[r + 12] = -INF;
             self.g_upper[r + 12] = -self.settings.approach_speed_min;
         }
@@ -439,9 +498,11 @@ impl<'a> Transcription<'a> {
             Row::Impact { m, c } => {
                 let imp = l.impacts[m];
                 let what = match c {
-                    0..=9 => format!("reset map (component {c})"),
-                    10 => "guard: contact at the offset, (p_b − p_q)·e_x = σ".to_string(),
-                    11 => "guard: contact gap = 0".to_string(),
+                    c if c < RESET_ROWS => format!("reset map (component {c})"),
+                    c if c == RESET_ROWS => {
+                        "guard: contact at the offset, (p_b − p_q)·e_x = σ".to_string()
+                    }
+                    c if c == RESET_ROWS + 1 => "guard: contact gap = 0".to_string(),
                     _ => "guard: approach speed".to_string(),
                 };
                 format!(
@@ -552,9 +613,9 @@ impl Nlp for Transcription<'_> {
                 g[row + 6 + a] = x[post + 6 + a] - pb[a];
             }
             let gd = crate::defects::guards_generic(q, b, &z);
-            g[row + 10..row + 13].copy_from_slice(gd.as_slice());
-            g[row + 10] -= x[self.layout.offset(m)];
-            row += 13;
+            g[row + RESET_ROWS..row + IMPACT_ROWS].copy_from_slice(gd.as_slice());
+            g[row + RESET_ROWS] -= x[self.layout.offset(m)];
+            row += IMPACT_ROWS;
         }
         for k in 1..=self.layout.knots {
             for (i, q) in model.quads.iter().enumerate() {
@@ -624,7 +685,7 @@ impl Nlp for Transcription<'_> {
             let xq = z.fixed_rows::<6>(0).into_owned();
             let xb = z.fixed_rows::<4>(6).into_owned();
             let (_, jr) = quad_ball_face_reset_jacobian(q, b, &xq, &xb);
-            for r in 0..10 {
+            for r in 0..RESET_ROWS {
                 values[e] = 1.0;
                 e += 1;
                 for c in 0..IMPACT_BLOCK {
@@ -721,9 +782,11 @@ impl Nlp for Transcription<'_> {
             let z = Self::gather(x, &self.impact_pre[m]);
             let xq = z.fixed_rows::<6>(0).into_owned();
             let xb = z.fixed_rows::<4>(6).into_owned();
-            let mu = SVector::<f64, 10>::from_column_slice(&lambda[row..row + 10]);
+            let mu = SVector::<f64, RESET_ROWS>::from_column_slice(&lambda[row..row + RESET_ROWS]);
             let hr = quad_ball_face_reset_hessian(q, b, &xq, &xb, &mu);
-            let mg = SVector::<f64, GUARDS>::from_column_slice(&lambda[row + 10..row + 13]);
+            let mg = SVector::<f64, GUARDS>::from_column_slice(
+                &lambda[row + RESET_ROWS..row + IMPACT_ROWS],
+            );
             let hg = guards_hessian(q, b, &z, &mg);
             let idx = &self.h_impact[m];
             let mut e = 0;
@@ -733,7 +796,7 @@ impl Nlp for Transcription<'_> {
                     e += 1;
                 }
             }
-            row += 13;
+            row += IMPACT_ROWS;
         }
         let mut gn = 0;
         for k in 1..=l.knots {
