@@ -369,23 +369,89 @@ impl Validator<'_> {
     fn plan(
         &self,
         raw: &RawPlan,
-        (duration_min, duration_max): (f64, f64),
-        (quads, balls): (usize, usize),
+        window: (f64, f64),
+        bodies: (usize, usize),
     ) -> Result<PlanSettings, ScenarioError> {
         let d = PlanSettings::default();
-        let int =
-            |field: &str, v: &Option<Integer>, default: usize, lo: usize, hi: usize, what: &str| {
-                v.as_ref()
-                    .map_or(Ok(default), |v| self.integer(field, v, lo, hi, what, ""))
-            };
-        let knots = int(
-            "plan.knots",
-            &raw.knots,
-            d.knots,
-            keys::KNOTS.min,
-            keys::KNOTS.max,
-            "an integer",
+        let (knots, h_min, h_max) = self.grid(raw, &d, window, bodies)?;
+        let max_impacts = self.plan_int(&raw.max_impacts, d.max_impacts, keys::MAX_IMPACTS)?;
+        let candidates = self.plan_int(&raw.candidates, d.candidates, keys::CANDIDATES)?;
+        let control_rate = self.control_rate(raw, &d, window.1)?;
+        let goal_margin = self.optional(
+            "plan.goal_margin",
+            raw.goal_margin,
+            d.goal_margin,
+            keys::GOAL_MARGIN.rule,
         )?;
+        let length = |key: keys::NumKey, v: Option<f64>, default: f64| {
+            self.optional(&format!("plan.{}", key.name), v, default, key.rule)
+        };
+        let (replan, contact) = self.modes(raw, &d)?;
+        let time_limit =
+            self.optional("plan.time_limit", raw.time_limit, d.time_limit, TIME_LIMIT)?;
+        Ok(PlanSettings {
+            knots,
+            h_min,
+            h_max,
+            max_impacts,
+            candidates,
+            control_rate,
+            replan,
+            goal_margin,
+            contact,
+            contact_margin: length(keys::CONTACT_MARGIN, raw.contact_margin, d.contact_margin)?,
+            quad_separation: length(
+                keys::QUAD_SEPARATION,
+                raw.quad_separation,
+                d.quad_separation,
+            )?,
+            clearance: length(keys::CLEARANCE, raw.clearance, d.clearance)?,
+            time_limit,
+            robustness_weight: self.optional(
+                "plan.robustness_weight",
+                raw.robustness_weight,
+                d.robustness_weight,
+                keys::ROBUSTNESS_WEIGHT.rule,
+            )?,
+            goal_weight: self.optional(
+                "plan.goal_weight",
+                raw.goal_weight,
+                d.goal_weight,
+                keys::GOAL_WEIGHT.rule,
+            )?,
+            steps: d.steps,
+        })
+    }
+
+    /// `[plan]` integer key `key`: `v` in its bounds, else its default.
+    fn plan_int(
+        &self,
+        v: &Option<Integer>,
+        default: usize,
+        key: keys::IntKey,
+    ) -> Result<usize, ScenarioError> {
+        v.as_ref().map_or(Ok(default), |v| {
+            self.integer(
+                &format!("plan.{}", key.name),
+                v,
+                key.min,
+                key.max,
+                "an integer",
+                "",
+            )
+        })
+    }
+
+    /// `(knots, h_min, h_max)`: each in its range, and a grid that can
+    /// reach the duration window and is not too large for the bodies.
+    fn grid(
+        &self,
+        raw: &RawPlan,
+        d: &PlanSettings,
+        (duration_min, duration_max): (f64, f64),
+        (quads, balls): (usize, usize),
+    ) -> Result<(usize, f64, f64), ScenarioError> {
+        let knots = self.plan_int(&raw.knots, d.knots, keys::KNOTS)?;
         let h_min = self.optional("plan.h_min", raw.h_min, d.h_min, keys::H_MIN.rule)?;
         let h_max = self.optional("plan.h_max", raw.h_max, d.h_max, keys::H_MAX.rule)?;
         if h_min > h_max {
@@ -434,22 +500,17 @@ impl Validator<'_> {
                 ),
             ));
         }
-        let max_impacts = int(
-            "plan.max_impacts",
-            &raw.max_impacts,
-            d.max_impacts,
-            keys::MAX_IMPACTS.min,
-            keys::MAX_IMPACTS.max,
-            "an integer",
-        )?;
-        let candidates = int(
-            "plan.candidates",
-            &raw.candidates,
-            d.candidates,
-            keys::CANDIDATES.min,
-            keys::CANDIDATES.max,
-            "an integer",
-        )?;
+        Ok((knots, h_min, h_max))
+    }
+
+    /// `plan.control_rate` in its range, with at most
+    /// [`MAX_CONTROL_SAMPLES`] samples over `duration_max`.
+    fn control_rate(
+        &self,
+        raw: &RawPlan,
+        d: &PlanSettings,
+        duration_max: f64,
+    ) -> Result<f64, ScenarioError> {
         let control_rate = self.optional(
             "plan.control_rate",
             raw.control_rate,
@@ -468,12 +529,15 @@ impl Validator<'_> {
                 ),
             ));
         }
-        let goal_margin = self.optional(
-            "plan.goal_margin",
-            raw.goal_margin,
-            d.goal_margin,
-            keys::GOAL_MARGIN.rule,
-        )?;
+        Ok(control_rate)
+    }
+
+    /// `(plan.replan, plan.contact)`, each one of its names.
+    fn modes(
+        &self,
+        raw: &RawPlan,
+        d: &PlanSettings,
+    ) -> Result<(ReplanRule, ContactMode), ScenarioError> {
         let replan = match raw.replan.as_deref() {
             None => d.replan,
             Some("round") => ReplanRule::Round,
@@ -499,43 +563,7 @@ impl Validator<'_> {
                 ))
             }
         };
-        let length = |key: keys::NumKey, v: Option<f64>, default: f64| {
-            self.optional(&format!("plan.{}", key.name), v, default, key.rule)
-        };
-        let time_limit =
-            self.optional("plan.time_limit", raw.time_limit, d.time_limit, TIME_LIMIT)?;
-        Ok(PlanSettings {
-            knots,
-            h_min,
-            h_max,
-            max_impacts,
-            candidates,
-            control_rate,
-            replan,
-            goal_margin,
-            contact,
-            contact_margin: length(keys::CONTACT_MARGIN, raw.contact_margin, d.contact_margin)?,
-            quad_separation: length(
-                keys::QUAD_SEPARATION,
-                raw.quad_separation,
-                d.quad_separation,
-            )?,
-            clearance: length(keys::CLEARANCE, raw.clearance, d.clearance)?,
-            time_limit,
-            robustness_weight: self.optional(
-                "plan.robustness_weight",
-                raw.robustness_weight,
-                d.robustness_weight,
-                keys::ROBUSTNESS_WEIGHT.rule,
-            )?,
-            goal_weight: self.optional(
-                "plan.goal_weight",
-                raw.goal_weight,
-                d.goal_weight,
-                keys::GOAL_WEIGHT.rule,
-            )?,
-            steps: d.steps,
-        })
+        Ok((replan, contact))
     }
 
     /// A free contact point must fit on every quad's top face.

@@ -482,8 +482,7 @@ fn quad_guess(
         let b = &task.model.balls[imp.ball];
         let (prev, next) = (&way[a - 1], &way[(a + 1).min(way.len() - 1)]);
         let secant = (next.p - prev.p) / (next.t - prev.t).max(1e-9);
-        let (s, c) = way[a].theta.sin_cos();
-        let (ex, normal) = (Vector2::new(c, s), Vector2::new(-s, c));
+        let (ex, normal) = sim::geometry::quad_axes(way[a].theta);
         let pre = layout.ball_x(imp.knot, imp.ball);
         let post = layout.post(m);
         let vb_pre = Vector2::new(x[pre + 2], x[pre + 3]);
@@ -544,7 +543,7 @@ fn quad_guess(
             (theta[k + 1] - theta[k - 1]) / (times[k + 1] - times[k - 1]).max(1e-9)
         };
         x[at + 5] = omega;
-        let normal = Vector2::new(-theta[k].sin(), theta[k].cos());
+        let (_, normal) = sim::geometry::quad_axes(theta[k]);
         let thrust = q.mass * accel[k].dot(&normal);
         let u = layout.quad_u(k, i);
         x[u] = (0.5 * thrust).clamp(0.0, q.thrust_max);
