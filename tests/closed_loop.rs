@@ -234,14 +234,23 @@ fn realtime_replanning_is_recorded_with_its_latency() {
         .arg(&out)
         .output()
         .expect("runs");
-    assert!(matches!(o.status.code(), Some(0) | Some(1)));
+    // Re-plans of this task take milliseconds: delayed by their solve
+    // time, they still arrive long before the next impact.
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).expect("written"))
             .expect("json");
+    assert_eq!(doc["achieved"], true);
     let replans = doc["simulation"]["replans"].as_array().expect("replans");
-    assert!(!replans.is_empty());
+    assert_eq!(replans.len(), 3, "one re-plan per round of the 3 impacts");
     for r in replans {
-        assert!(f(&r["seconds"]) > 0.0);
+        assert_eq!(r["status"], "solved", "{r}");
+        assert!(f(&r["seconds"]) > 0.0, "its latency is measured: {r}");
     }
 }
 

@@ -150,8 +150,12 @@ fn seeded_trials_are_reproducible_and_seeds_differ() {
         std::fs::write(&world, format!("{text}\n[robustness]\nseed = {seed}\n")).expect("write");
         let out = dir.join(tag);
         let (code, text) = evaluate(&plan, &world, &out, 6);
-        assert!(matches!(code, Some(0) | Some(1)), "{text}");
-        json(&out.join("evaluation.json"))
+        let doc = json(&out.join("evaluation.json"));
+        // The exit status is the document's verdict: 0 only when every
+        // trial achieved the task.
+        let all = doc["achieved"].as_u64() == Some(6);
+        assert_eq!(code, Some(if all { 0 } else { 1 }), "{text}");
+        doc
     };
     let (a, b, c) = (run(11, "a"), run(11, "b"), run(12, "c"));
     assert_eq!(a["trials"], b["trials"], "the same seed, the same outcomes");

@@ -1,9 +1,10 @@
 //! Every accepted input ends, within its time limit, with finite outputs:
 //! scenarios drawn across the whole accepted ranges of the format (their
 //! extremes included) go through `check`, a short `simulate` and a `plan`
-//! with a small budget. Each run must end in time with exit 0, 1 or 2,
-//! exit 2 must name a field, and whatever is written must be complete JSON
-//! with finite numbers and no temporary file left beside it.
+//! with a small budget. `check` exits 0 or 2 (naming the file); a scenario
+//! it loaded must then run to exit 0 or 1 in time, with its document
+//! written, complete JSON with finite numbers and no temporary file left
+//! beside it.
 //! These run the optimizer: use `--release`.
 
 use std::path::{Path, PathBuf};
@@ -158,11 +159,15 @@ fn run(args: &[&str], limit: Duration) -> (i32, String, Duration) {
     }
 }
 
-/// The outputs in `dir`: complete JSON (parsed), no temporary files.
-fn check_outputs(dir: &Path, what: &str) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
+/// The outputs in `dir`: the run's document `document` is there, every
+/// JSON file is complete (parsed), and no temporary file is left.
+fn check_outputs(dir: &Path, what: &str, document: &str) {
+    assert!(
+        dir.join(document).is_file(),
+        "{what}: {document} was not written in {}",
+        dir.display()
+    );
+    let entries = std::fs::read_dir(dir).expect("the output folder exists");
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().to_string();
         assert!(!name.ends_with(".tmp"), "{what}: {name} left behind");
@@ -204,19 +209,22 @@ fn exercise(seed: u64, cases: usize, plan: bool) {
             &["simulate", p, "--duration", "0.25", "--out", o],
             Duration::from_secs(60),
         );
-        assert!(matches!(code, 0..=2), "simulate exit {code}: {err}");
+        // The scenario loaded: 0 (achieved) or 1 (not), never bad input.
+        assert!(matches!(code, 0 | 1), "simulate exit {code}: {err}");
         assert!(!err.contains("panicked"), "{err}");
-        check_outputs(&out, "simulate");
+        check_outputs(&out, "simulate", "simulation.json");
         if plan {
             let out = dir.join("plan");
             let o = out.to_str().expect("utf-8 path");
             // time_limit = 5 s: the run ends by then, with a margin for the
             // last simulation step, the documents and the plots.
             let (code, err, took) = run(&["plan", p, "--out", o], Duration::from_secs(60));
-            assert!(matches!(code, 0..=2), "plan exit {code}: {err}");
+            // The scenario loaded: 0 (achieved) or 1 (not, the document
+            // still written), never bad input.
+            assert!(matches!(code, 0 | 1), "plan exit {code}: {err}");
             assert!(!err.contains("panicked"), "{err}");
             assert!(took < Duration::from_secs(20), "plan took {took:?}");
-            check_outputs(&out, "plan");
+            check_outputs(&out, "plan", "plan.json");
         }
         let _ = std::fs::remove_dir_all(&dir);
     }
