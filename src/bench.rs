@@ -346,7 +346,7 @@ fn sequencer_rows(two: &Scenario) -> Vec<Row> {
                 "{n} candidates, {achieved} achieved; chosen: {}",
                 run.candidates
                     .first()
-                    .map_or("none", |c| c.proposal.source.as_str())
+                    .map_or("none", |c| c.proposal.source.name())
             ),
         });
     }

@@ -351,14 +351,14 @@ fn load_for_plan(
 struct Bar(indicatif::ProgressBar);
 
 impl volley::pipeline::Progress for Bar {
-    fn finished(&self, _k: usize, c: &volley::pipeline::Candidate) {
+    fn finished(&self, _k: usize, c: &volley::pipeline::Ranked) {
         let what = if c.achieved() {
             "achieved"
         } else {
             "not achieved"
         };
         self.0
-            .set_message(format!("{} candidate {what}", c.proposal.source.as_str()));
+            .set_message(format!("{} candidate {what}", c.proposal.source.name()));
         self.0.inc(1);
     }
 }
@@ -387,9 +387,7 @@ fn plan(
     bar.0.finish_and_clear();
     create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
-    let best_run = candidates
-        .first()
-        .and_then(volley::pipeline::Candidate::run);
+    let best_run = candidates.first().and_then(volley::pipeline::Ranked::run);
     let plots = volley::plots::PlotInput::of_plan(&scenario.task, &doc, best_run);
     if plots.plan.is_some() || plots.run.is_some() {
         volley::plots::write_plots(&plots, out).context("writing the plots")?;
@@ -424,7 +422,7 @@ fn plan(
 }
 
 /// One line per ranked candidate: source, impacts, NLP, verdict, trials.
-fn candidate_line(rank: usize, c: &volley::pipeline::Candidate) -> String {
+fn candidate_line(rank: usize, c: &volley::pipeline::Ranked) -> String {
     let nlp = c.outcome().map_or("NLP not run".to_owned(), |o| {
         format!(
             "NLP {} ({} it, {:.3} s)",
@@ -450,7 +448,7 @@ fn candidate_line(rank: usize, c: &volley::pipeline::Candidate) -> String {
         .map_or(String::new(), |v| format!(", cost {v:.2}"));
     format!(
         "  {rank}. {} ({} impacts{cost}): {nlp}, {}{trials}",
-        c.proposal.source.as_str(),
+        c.proposal.source.name(),
         c.proposal.sequence.len(),
         if c.achieved() {
             "achieved"

@@ -50,32 +50,12 @@ use trajopt::{
     CollocationSettings, IpoptSettings, Outcome,
 };
 
-/// Where a sequence came from (plan-format.md, a candidate's `source`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Source {
-    /// The scenario's `[sequence]`.
-    Fixed,
-    /// The sequencer's MILP.
-    Milp,
-    /// The sequencer's graph search.
-    Graph,
-    /// The seed paper's round-robin rule (the baseline).
-    RoundRobin,
-}
+/// Where a sequence came from (the one source type, re-exported).
+pub use task::Source;
 
-impl Source {
-    /// plan-format.md's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Source::Fixed => "fixed",
-            Source::Milp => "milp",
-            Source::Graph => "graph",
-            Source::RoundRobin => "round-robin",
-        }
-    }
-}
-
-/// A sequence to evaluate.
+/// A sequence to evaluate: a scenario's fixed `[sequence]` or a
+/// sequencer's candidate ([`From<sequencer::Candidate>`]), with where it
+/// came from and, for the sequencer's, its abstract cost and solution.
 #[derive(Debug, Clone)]
 pub struct Proposal {
     /// Its impacts (knots on the collocation grid).
@@ -123,9 +103,21 @@ pub enum Stage {
     },
 }
 
-/// One evaluated candidate.
+impl From<sequencer::Candidate> for Proposal {
+    fn from(c: sequencer::Candidate) -> Self {
+        Proposal {
+            sequence: c.sequence,
+            source: c.source,
+            abstract_cost: Some(c.abstract_cost),
+            guess: Some(c.guess),
+        }
+    }
+}
+
+/// A proposal after the pipeline: how far it got, why it failed and its
+/// ranking key (plan.json's `candidates[]`).
 #[derive(Debug, Clone)]
-pub struct Candidate {
+pub struct Ranked {
     /// What was proposed.
     pub proposal: Proposal,
     /// How far it got.
@@ -138,7 +130,7 @@ pub struct Candidate {
     pub order: usize,
 }
 
-impl Candidate {
+impl Ranked {
     /// Whether its closed loop achieved the task.
     pub fn achieved(&self) -> bool {
         self.run().is_some_and(|r| r.verdict.achieved)
@@ -199,7 +191,7 @@ pub fn margin_mm(margin: f64) -> f64 {
 /// Told of the pipeline's progress (no-op by default), e.g. by a progress bar.
 pub trait Progress: Sync {
     /// Candidate `k` is done (evaluated, failed or cut off).
-    fn finished(&self, _k: usize, _candidate: &Candidate) {}
+    fn finished(&self, _k: usize, _candidate: &Ranked) {}
 }
 
 impl Progress for () {}
@@ -220,12 +212,12 @@ pub fn evaluate(
     settings: &PipelineSettings,
     started: Instant,
     progress: &dyn Progress,
-) -> Vec<Candidate> {
+) -> Vec<Ranked> {
     let deadline = started + Duration::from_secs_f64(settings.time_limit);
     let n = proposals.len().max(1);
     let threads = rayon::current_num_threads().max(1);
     let nlp_share = settings.time_limit * threads.min(n) as f64 / (2.0 * n as f64);
-    let mut candidates: Vec<(Candidate, Option<ActivePlan>)> = proposals
+    let mut candidates: Vec<(Ranked, Option<ActivePlan>)> = proposals
         .into_par_iter()
         .enumerate()
         .map(|(k, proposal)| nominal(task, proposal, k, settings, deadline, nlp_share))
@@ -244,13 +236,13 @@ pub fn evaluate(
         }
         progress.finished(k, c);
     }
-    let mut candidates: Vec<Candidate> = candidates.into_iter().map(|(c, _)| c).collect();
+    let mut candidates: Vec<Ranked> = candidates.into_iter().map(|(c, _)| c).collect();
     sort(&mut candidates, |c| c);
     candidates
 }
 
 /// Sorts by the ranking key (module documentation).
-fn sort<T>(items: &mut [T], candidate: impl Fn(&T) -> &Candidate) {
+fn sort<T>(items: &mut [T], candidate: impl Fn(&T) -> &Ranked) {
     items.sort_by(|a, b| {
         let (ka, kb) = (candidate(a).key(), candidate(b).key());
         ka.0.cmp(&kb.0)
@@ -282,7 +274,7 @@ fn loop_problem<'a>(
 /// and sets its robustness and score.
 fn add_trials(
     task: &Task,
-    c: &mut Candidate,
+    c: &mut Ranked,
     first: &ActivePlan,
     settings: &PipelineSettings,
     deadline: Instant,
@@ -303,14 +295,8 @@ fn add_trials(
 }
 
 /// A candidate that stopped before the end of its evaluation.
-fn stopped(
-    proposal: Proposal,
-    order: usize,
-    stage: Stage,
-    failure: String,
-    score: f64,
-) -> Candidate {
-    Candidate {
+fn stopped(proposal: Proposal, order: usize, stage: Stage, failure: String, score: f64) -> Ranked {
+    Ranked {
         proposal,
         stage,
         failure: Some(failure),
@@ -341,7 +327,7 @@ fn nominal(
     settings: &PipelineSettings,
     deadline: Instant,
     nlp_share: f64,
-) -> (Candidate, Option<ActivePlan>) {
+) -> (Ranked, Option<ActivePlan>) {
     let left = deadline.saturating_duration_since(Instant::now());
     if left.is_zero() {
         let why = format!(
@@ -407,7 +393,7 @@ fn nominal(
     } else {
         1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3)
     };
-    let c = Candidate {
+    let c = Ranked {
         failure: run
             .verdict
             .failure

@@ -7,7 +7,7 @@ use task::{Impact, Task};
 use trajopt::{CollocationSettings, IpoptSettings, Outcome, SolveStatus, Trajectory, WarmStart};
 
 use crate::output::SimulationDoc;
-use crate::pipeline::{evaluate, Candidate, PipelineSettings, Progress, Proposal, Source, Stage};
+use crate::pipeline::{evaluate, PipelineSettings, Progress, Proposal, Ranked, Source, Stage};
 
 /// The `format` key of a plan document.
 pub const PLAN_FORMAT: &str = "volley-plan/1";
@@ -199,12 +199,12 @@ pub fn fixed_plan_doc(
 /// rank order, the best chosen, its first trajectory, its closed-loop run
 /// and its primal–dual point. `failure` says why the task was not achieved
 /// (the best candidate's reason), or that no candidate was evaluated.
-pub fn ranked_plan_doc(name: &str, candidates: &[Candidate], planning: PlanningDoc) -> PlanDoc {
+pub fn ranked_plan_doc(name: &str, candidates: &[Ranked], planning: PlanningDoc) -> PlanDoc {
     let docs: Vec<CandidateDoc> = candidates.iter().map(candidate_doc).collect();
     let best = candidates.first();
-    let outcome = best.and_then(Candidate::outcome);
-    let run = best.and_then(Candidate::run);
-    let achieved = best.is_some_and(Candidate::achieved);
+    let outcome = best.and_then(Ranked::outcome);
+    let run = best.and_then(Ranked::run);
+    let achieved = best.is_some_and(Ranked::achieved);
     let failure = match best {
         None => Some("no candidate sequence was found".to_owned()),
         Some(b) if !achieved => b.failure.clone(),
@@ -225,11 +225,11 @@ pub fn ranked_plan_doc(name: &str, candidates: &[Candidate], planning: PlanningD
 }
 
 /// A candidate's entry in `candidates`.
-pub fn candidate_doc(c: &Candidate) -> CandidateDoc {
+pub fn candidate_doc(c: &Ranked) -> CandidateDoc {
     let ran = c.run().is_some();
     CandidateDoc {
         sequence: c.proposal.sequence.clone(),
-        source: c.proposal.source.as_str(),
+        source: c.proposal.source.name(),
         abstract_cost: c.proposal.abstract_cost,
         nlp: c.outcome().map(NlpDoc::of),
         achieved: Some(ran && c.achieved()),
@@ -245,7 +245,7 @@ pub struct PlanRun {
     /// The plan document.
     pub doc: PlanDoc,
     /// The candidates, best first.
-    pub candidates: Vec<Candidate>,
+    pub candidates: Vec<Ranked>,
 }
 
 /// What a scenario's `[plan]` and the command line give the pipeline, and
@@ -313,20 +313,6 @@ pub fn sequencer_settings(scenario: &crate::scenario::Scenario) -> sequencer::Se
     }
 }
 
-/// The pipeline's proposal of a sequencer candidate.
-pub fn proposal_of(c: sequencer::Candidate) -> Proposal {
-    Proposal {
-        sequence: c.sequence,
-        source: match c.source {
-            sequencer::Source::Milp => Source::Milp,
-            sequencer::Source::Graph => Source::Graph,
-            sequencer::Source::RoundRobin => Source::RoundRobin,
-        },
-        abstract_cost: Some(c.abstract_cost),
-        guess: Some(c.guess),
-    }
-}
-
 /// The proposals for a scenario: its fixed `[sequence]`, or the sequencer's
 /// candidates (MILP and graph search, then the round-robin baseline).
 ///
@@ -344,7 +330,7 @@ pub fn proposals(
         }]);
     }
     let found = sequencer::propose_all(&scenario.task, &sequencer_settings(scenario))?;
-    Ok(found.into_iter().map(proposal_of).collect())
+    Ok(found.into_iter().map(Proposal::from).collect())
 }
 
 /// A fixed sequence planned and, when its NLP solved, run in closed loop.

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use task::Impact;
 use trajopt::IpoptSettings;
-use volley::pipeline::{evaluate, Candidate, Proposal, Source};
+use volley::pipeline::{evaluate, Proposal, Ranked, Source};
 use volley::plan::pipeline_settings;
 use volley::scenario::{parse, Scenario};
 
@@ -71,7 +71,7 @@ fn carry() -> Proposal {
 /// The pipeline's candidates for the two proposals (lob first, so that
 /// the last tie-break, proposal order, would favour it), with `trials`
 /// perturbed runs each.
-fn ranked(trials: usize) -> Vec<Candidate> {
+fn ranked(trials: usize) -> Vec<Ranked> {
     let scenario = task();
     let (mut settings, _) = pipeline_settings(&scenario, &IpoptSettings::default(), false);
     settings.robustness.trials = trials;
@@ -84,17 +84,17 @@ fn ranked(trials: usize) -> Vec<Candidate> {
     )
 }
 
-fn objective(c: &Candidate) -> f64 {
+fn objective(c: &Ranked) -> f64 {
     c.outcome().map_or(f64::NAN, |o| o.solution.objective)
 }
 
-fn margin(c: &Candidate) -> f64 {
+fn margin(c: &Ranked) -> f64 {
     c.run().map_or(f64::NAN, |r| r.verdict.goal_margin)
 }
 
 /// The duration of the ball's final free flight in the plan, s: from its
 /// last planned impact to the final time.
-fn final_flight(c: &Candidate) -> f64 {
+fn final_flight(c: &Ranked) -> f64 {
     let Some(o) = c.outcome() else {
         return f64::NAN;
     };
@@ -104,7 +104,7 @@ fn final_flight(c: &Candidate) -> f64 {
 }
 
 /// The candidate of `n` impacts.
-fn with_impacts(candidates: &[Candidate], n: usize) -> &Candidate {
+fn with_impacts(candidates: &[Ranked], n: usize) -> &Ranked {
     match candidates.iter().find(|c| c.proposal.sequence.len() == n) {
         Some(c) => c,
         None => panic!("a candidate with {n} impacts"),
@@ -255,7 +255,7 @@ fn an_achieved_baseline_ranks_after_the_sequencers_candidates() {
         &(),
     );
     assert_eq!(candidates.len(), 2);
-    assert!(candidates.iter().all(Candidate::achieved));
+    assert!(candidates.iter().all(Ranked::achieved));
     assert_eq!(candidates[0].proposal.source, Source::Graph);
     assert_eq!(candidates[1].proposal.source, Source::RoundRobin);
     assert_eq!(objective(&candidates[0]), objective(&candidates[1]));

@@ -8,30 +8,14 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use task::{ContactMode, Impact, ImpactGuess, SequenceGuess};
 
-/// Where a candidate came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Source {
-    /// The MILP ([`crate::Milp`]).
-    Milp,
-    /// The graph search ([`crate::GraphSearch`]).
-    Graph,
-    /// The seed-style round-robin baseline ([`crate::round_robin`]).
-    RoundRobin,
-}
+/// Where a candidate came from (the workspace's one source type; the
+/// sequencer's candidates are never [`Source::Fixed`]).
+pub use task::Source;
 
-impl Source {
-    /// The name `plan.json` uses: `milp`, `graph`, `round-robin`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Source::Milp => "milp",
-            Source::Graph => "graph",
-            Source::RoundRobin => "round-robin",
-        }
-    }
-}
-
-/// A proposed impact sequence.
+/// A candidate impact sequence proposed by the sequencer (MILP, graph
+/// search or the round-robin baseline), with its abstract cost and its
+/// abstract solution as the NLP's initial guess; the pipeline's
+/// `volley::pipeline::Proposal` is made from it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     /// The impacts on the NLP's N-knot grid, sorted by knot (then quad,

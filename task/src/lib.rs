@@ -15,5 +15,5 @@ pub mod ranges;
 mod types;
 mod validate;
 
-pub use types::{BallGoal, ContactMode, Impact, ImpactGuess, SequenceGuess, Task};
+pub use types::{BallGoal, ContactMode, Impact, ImpactGuess, SequenceGuess, Source, Task};
 pub use validate::{validate_impacts, TaskError, MAX_BALLS, MAX_QUADS};

@@ -124,3 +124,31 @@ pub enum ContactMode {
     /// At the face's centre, offset 0 (the seed paper's central impacts).
     Center,
 }
+
+/// Where a candidate impact sequence came from (plan-format.md, a
+/// candidate's `source`): the one source type of the sequencer, the
+/// pipeline and the plan document.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Source {
+    /// The scenario's own `[sequence]` (never proposed by the sequencer).
+    Fixed,
+    /// The sequencer's MILP.
+    Milp,
+    /// The sequencer's graph search.
+    Graph,
+    /// The seed paper's round-robin rule (the baseline).
+    RoundRobin,
+}
+
+impl Source {
+    /// The name `plan.json` uses: `fixed`, `milp`, `graph`, `round-robin`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Source::Fixed => "fixed",
+            Source::Milp => "milp",
+            Source::Graph => "graph",
+            Source::RoundRobin => "round-robin",
+        }
+    }
+}

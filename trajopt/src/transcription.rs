@@ -103,7 +103,7 @@ impl Pattern {
         }
     }
 
-    /// 1. Interval defects: per interval, each quad's (6 rows) and each
+    /// Rows 1: Interval defects: per interval, each quad's (6 rows) and each
     /// ball's (4).
     fn defects(&mut self, layout: &Layout, n: usize, nq: usize, nb: usize) -> DefectBlocks {
         let mut out = DefectBlocks {
@@ -153,7 +153,7 @@ impl Pattern {
         out
     }
 
-    /// 2. Impacts: the reset ([`RESET_ROWS`], over the post-impact and the
+    /// Rows 2: Impacts: the reset ([`RESET_ROWS`], over the post-impact and the
     /// pre-impact states) and the guards ([`GUARDS`], over the pre-impact
     /// states; the first also over the offset `σ`).
     fn impacts(&mut self, layout: &Layout) -> ImpactBlocks {
@@ -195,7 +195,7 @@ impl Pattern {
         out
     }
 
-    /// 3. Ground clearance of both lower corners of every quad at every
+    /// Rows 3: Ground clearance of both lower corners of every quad at every
     /// knot `k ≥ 1` (over `y` and `θ`); returns the `θθ` Hessian entries.
     fn ground(&mut self, layout: &Layout, n: usize, nq: usize) -> Vec<usize> {
         let mut h_ground = Vec::new();
@@ -215,8 +215,8 @@ impl Pattern {
         h_ground
     }
 
-    /// 4. The duration row over every step, and 5. the step ties
-    /// `h_k − h_{k+1} = 0`.
+    /// Rows 4: the duration row over every step; and the step ties
+    /// `h_k − h_{k+1} = 0` (rows 5).
     fn duration_and_ties(&mut self, layout: &Layout, n: usize) {
         for k in 0..n {
             self.jr.push(self.row);
@@ -232,7 +232,7 @@ impl Pattern {
         }
     }
 
-    /// 6. Clearance groups: each sample's rows, dense over its variables.
+    /// Rows 6: Clearance groups: each sample's rows, dense over its variables.
     fn clearance(
         &mut self,
         task: &Task,
