@@ -294,17 +294,24 @@ fn knots_out_of_range() {
     bad(
         "knots_0",
         &base_with("knots = 80", "knots = 0"),
-        &["plan.knots = 0: expected an integer in 1..=2000"],
+        &["plan.knots = 0: expected an integer in 2..=2000"],
+    );
+    // One knot interval has no interior knot for an impact: the NLP and
+    // the sequencer refuse it, so the scenario does too.
+    bad(
+        "knots_1",
+        &base_with("knots = 80", "knots = 1"),
+        &["plan.knots = 1: expected an integer in 2..=2000"],
     );
     bad(
         "knots_5000",
         &base_with("knots = 80", "knots = 5000"),
-        &["plan.knots = 5000: expected an integer in 1..=2000"],
+        &["plan.knots = 5000: expected an integer in 2..=2000"],
     );
     bad(
         "knots_neg",
         &base_with("knots = 80", "knots = -3"),
-        &["plan.knots = -3: expected an integer in 1..=2000"],
+        &["plan.knots = -3: expected an integer in 2..=2000"],
     );
     bad(
         "knots_huge",

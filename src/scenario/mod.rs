@@ -87,7 +87,7 @@ pub struct Scenario {
 /// Solver knobs (`[plan]`), all optional in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PlanSettings {
-    /// N, the number of knot intervals of the collocation (default 80, 1..=2000).
+    /// N, the number of knot intervals of the collocation (default 80, 2..=2000: at least one interior knot for an impact).
     pub knots: usize,
     /// Lower bound on each time step, s (default 0.005).
     pub h_min: f64,
