@@ -81,6 +81,7 @@ pub mod nlp;
 pub mod objective;
 pub mod optimize;
 pub mod problem;
+pub mod sensitivity;
 pub mod transcription;
 
 pub use clearance::{Group, Pair};

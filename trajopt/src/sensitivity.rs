@@ -1,0 +1,577 @@
+//! Parametric sensitivity of a solved NLP: how its optimum moves when some
+//! of its fixed variables (the parameters: a re-plan's initial state) move.
+//!
+//! At a solution `(x*, λ*, z*)` that satisfies strict complementarity, the
+//! second-order sufficient conditions and linear independence of the
+//! active constraints, the optimum is a differentiable function of the
+//! parameters `p` (Fiacco's theorem), and its derivative solves the KKT
+//! system of the active set (sIPOPT's step, Pirnay, López-Negrete &
+//! Biegler 2012; the correction of advanced-step NMPC, Zavala & Biegler
+//! 2009):
+//!
+//! ```text
+//!   [ W_FF   J_AFᵀ ] [ dx_F ]     [ W_FP ]
+//!   [ J_AF     0   ] [ dλ_A ] = − [ J_AP ] dp
+//! ```
+//!
+//! `W` the Hessian of the Lagrangian `f + λᵀg` (IPOPT's sign convention),
+//! `J` the constraint Jacobian, `F` the free variables (no active or
+//! fixed bound), `P` the parameters, `A` the active rows (equalities, and
+//! inequalities at a bound with a multiplier that is not zero). Variables
+//! at an active bound keep their value; the bound multipliers move with the
+//! stationarity rows of those variables. One factorization of the matrix
+//! (Volley's own [`KktFactor`]) serves every `dp`: each correction is one
+//! back-solve.
+//!
+//! The corrected point `x* + dx` is the new problem's optimum to second
+//! order in `|dp|` while the active set holds. [`Sensitivity::correct`]
+//! checks that it does (no free variable crosses a bound, no inactive
+//! inequality is violated, no active multiplier changes sign) and that the
+//! corrected point's constraint violation is below
+//! [`SensitivitySettings::accept_violation`]; otherwise it says why, and
+//! the caller solves the problem again (warm-started from the corrected
+//! point).
+
+use crate::kkt::{KktError, KktFactor};
+use crate::nlp::Nlp;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the active-set identification and of the acceptance test.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensitivitySettings {
+    /// A variable bound or an inequality row counts as active when the
+    /// point is within this distance of it (default 1e-6).
+    pub active_distance: f64,
+    /// ... and its multiplier is larger than this (default 1e-6); a
+    /// bound or row at its limit with a smaller multiplier is weakly
+    /// active, left free, and a correction that crosses it is refused.
+    pub active_multiplier: f64,
+    /// The largest constraint violation (absolute, in the rows' units: m,
+    /// m/s, rad) that a corrected point may have (default 1e-5: the
+    /// re-plans' own feasibility tolerance is 1e-6, and the tracking error
+    /// of a 200 Hz loop is larger than either).
+    pub accept_violation: f64,
+    /// Threshold of the factorization's pivoting, in (0, 0.5] (default 1e-8,
+    /// as IPOPT asks of MA27).
+    pub pivot_threshold: f64,
+}
+
+impl Default for SensitivitySettings {
+    fn default() -> Self {
+        Self {
+            active_distance: 1e-6,
+            active_multiplier: 1e-6,
+            accept_violation: 1e-5,
+            pivot_threshold: 1e-8,
+        }
+    }
+}
+
+/// Why a sensitivity cannot be formed at a point.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SensitivityError {
+    /// The point's vectors do not have the problem's lengths.
+    #[error("a point of {x} variables and {lambda} multipliers for a problem of {n} and {m}")]
+    Dimensions {
+        /// Variables given.
+        x: usize,
+        /// Constraint multipliers given.
+        lambda: usize,
+        /// The problem's variables.
+        n: usize,
+        /// The problem's constraints.
+        m: usize,
+    },
+    /// A parameter index is not a fixed variable of the problem.
+    #[error("parameter {index} is not a fixed variable (its bounds are {lower} and {upper})")]
+    NotFixed {
+        /// The variable.
+        index: usize,
+        /// Its lower bound.
+        lower: f64,
+        /// Its upper bound.
+        upper: f64,
+    },
+    /// The KKT matrix could not be factored.
+    #[error("the KKT matrix of the active set could not be factored: {0}")]
+    Factor(#[from] KktError),
+    /// The KKT matrix has the wrong inertia: the active set is not a
+    /// strict local minimum's (second-order conditions fail, or the active
+    /// rows are dependent).
+    #[error(
+        "the KKT matrix of the active set has {negative} negative eigenvalues, not {expected} \
+         (no strict minimum on the active set)"
+    )]
+    Inertia {
+        /// Negative eigenvalues found.
+        negative: usize,
+        /// Active rows (the negative eigenvalues of a strict minimum).
+        expected: usize,
+    },
+}
+
+/// A primal–dual point of a problem (IPOPT's conventions).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// Variables.
+    pub x: Vec<f64>,
+    /// Constraint multipliers.
+    pub lambda: Vec<f64>,
+    /// Lower bound multipliers (≥ 0).
+    pub z_lower: Vec<f64>,
+    /// Upper bound multipliers (≥ 0).
+    pub z_upper: Vec<f64>,
+}
+
+/// A corrected point that kept the active set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Corrected {
+    /// The corrected primal–dual point.
+    pub point: Point,
+    /// Its worst constraint violation (absolute).
+    pub violation: f64,
+}
+
+/// Why a correction was not taken (the caller re-solves instead).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Rejection {
+    /// `dp` has the wrong length or is not finite.
+    BadStep,
+    /// A free variable crossed one of its bounds.
+    BoundCrossed {
+        /// The variable.
+        variable: usize,
+    },
+    /// An inactive inequality row was violated.
+    RowViolated {
+        /// The row.
+        row: usize,
+    },
+    /// An active row's or bound's multiplier changed sign.
+    MultiplierSign {
+        /// The row (`Some`) or the variable of a bound (`None` row).
+        row: Option<usize>,
+        /// The variable of a bound.
+        variable: Option<usize>,
+    },
+    /// The corrected point's violation is above the tolerance.
+    Infeasible {
+        /// Its worst violation.
+        violation: f64,
+    },
+}
+
+impl std::fmt::Display for Rejection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Rejection::BadStep => write!(f, "the parameter step is malformed"),
+            Rejection::BoundCrossed { variable } => {
+                write!(f, "variable {variable} crossed a bound")
+            }
+            Rejection::RowViolated { row } => write!(f, "inactive row {row} became violated"),
+            Rejection::MultiplierSign { row, variable } => match (row, variable) {
+                (Some(r), _) => write!(f, "the multiplier of active row {r} changed sign"),
+                (_, Some(v)) => write!(f, "the bound multiplier of variable {v} changed sign"),
+                _ => write!(f, "a multiplier changed sign"),
+            },
+            Rejection::Infeasible { violation } => {
+                write!(
+                    f,
+                    "the corrected point violates a constraint by {violation:.3e}"
+                )
+            }
+        }
+    }
+}
+
+/// Which bound of a variable is active at the base point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum BoundState {
+    /// Neither: the variable is free.
+    Free,
+    /// A parameter (index into the parameter list).
+    Parameter(usize),
+    /// Fixed by equal bounds (not a parameter): it does not move.
+    Fixed,
+    /// At its lower bound with a positive multiplier.
+    Lower,
+    /// At its upper bound with a positive multiplier.
+    Upper,
+}
+
+/// The factored sensitivity system at a solution.
+#[derive(Debug)]
+pub struct Sensitivity {
+    settings: SensitivitySettings,
+    base: Point,
+    state: Vec<BoundState>,
+    /// Free variables, in system order, and each variable's position.
+    free: Vec<usize>,
+    free_pos: Vec<Option<usize>>,
+    /// Active rows, in system order, and each row's position.
+    active: Vec<usize>,
+    active_pos: Vec<Option<usize>>,
+    /// The Hessian at the base point, both triangles: `(row, col, value)`.
+    hessian: Vec<(usize, usize, f64)>,
+    /// The Jacobian at the base point.
+    jacobian: Vec<(usize, usize, f64)>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    g_lower: Vec<f64>,
+    g_upper: Vec<f64>,
+    factor: KktFactor,
+}
+
+impl Sensitivity {
+    /// Forms and factors the sensitivity system of `nlp` at its solution
+    /// `point`, with respect to the fixed variables `parameters`.
+    ///
+    /// # Errors
+    /// [`SensitivityError`] when the point does not fit the problem, a
+    /// parameter is not a fixed variable, or the active set's KKT matrix is
+    /// singular or not a strict minimum's.
+    pub fn at(
+        nlp: &mut dyn Nlp,
+        point: &Point,
+        parameters: &[usize],
+        settings: &SensitivitySettings,
+    ) -> Result<Self, SensitivityError> {
+        let (n, m) = (nlp.num_variables(), nlp.num_constraints());
+        if point.x.len() != n
+            || point.lambda.len() != m
+            || point.z_lower.len() != n
+            || point.z_upper.len() != n
+        {
+            return Err(SensitivityError::Dimensions {
+                x: point.x.len(),
+                lambda: point.lambda.len(),
+                n,
+                m,
+            });
+        }
+        let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
+        nlp.variable_bounds(&mut lower, &mut upper);
+        let (mut g_lower, mut g_upper) = (vec![0.0; m], vec![0.0; m]);
+        nlp.constraint_bounds(&mut g_lower, &mut g_upper);
+        let state = bound_states(point, parameters, &lower, &upper, settings)?;
+        let mut g = vec![0.0; m];
+        nlp.constraints(&point.x, &mut g);
+        let active_rows: Vec<bool> = (0..m)
+            .map(|r| row_active(r, &g, &g_lower, &g_upper, &point.lambda, settings))
+            .collect();
+        let free: Vec<usize> = (0..n).filter(|&i| state[i] == BoundState::Free).collect();
+        let active: Vec<usize> = (0..m).filter(|&r| active_rows[r]).collect();
+        let free_pos = positions(n, &free);
+        let active_pos = positions(m, &active);
+        let hessian = hessian_at(nlp, &point.x, &point.lambda);
+        let jacobian = jacobian_at(nlp, &point.x);
+        let factor = factor_system(
+            &free_pos,
+            &active_pos,
+            free.len(),
+            active.len(),
+            &hessian,
+            &jacobian,
+            settings.pivot_threshold,
+        )?;
+        Ok(Self {
+            settings: settings.clone(),
+            base: point.clone(),
+            state,
+            free,
+            free_pos,
+            active,
+            active_pos,
+            hessian,
+            jacobian,
+            lower,
+            upper,
+            g_lower,
+            g_upper,
+            factor,
+        })
+    }
+
+    /// How many variables are free and how many rows active.
+    pub fn sizes(&self) -> (usize, usize) {
+        (self.free.len(), self.active.len())
+    }
+
+    /// The first-order step of the primal–dual point for a parameter step
+    /// `dp` (in the order of the `parameters` given to [`Sensitivity::at`]):
+    /// one back-solve. `None` when `dp` has the wrong length or the solve
+    /// fails.
+    pub fn step(&mut self, dp: &[f64]) -> Option<Point> {
+        let params = self
+            .state
+            .iter()
+            .filter(|s| matches!(s, BoundState::Parameter(_)))
+            .count();
+        if dp.len() != params || dp.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        let n = self.base.x.len();
+        // dx on the parameters, zero elsewhere (for now).
+        let mut dx = vec![0.0; n];
+        for (i, s) in self.state.iter().enumerate() {
+            if let BoundState::Parameter(k) = *s {
+                dx[i] = dp[k];
+            }
+        }
+        let (nf, na) = (self.free.len(), self.active.len());
+        let mut rhs = vec![0.0; nf + na];
+        for &(r, c, v) in &self.hessian {
+            if let (Some(p), BoundState::Parameter(_)) = (self.free_pos[r], self.state[c]) {
+                rhs[p] -= v * dx[c];
+            }
+        }
+        for &(r, c, v) in &self.jacobian {
+            if let (Some(a), BoundState::Parameter(_)) = (self.active_pos[r], self.state[c]) {
+                rhs[nf + a] -= v * dx[c];
+            }
+        }
+        if !self.factor.solve(&mut rhs) {
+            return None;
+        }
+        for (p, &i) in self.free.iter().enumerate() {
+            dx[i] = rhs[p];
+        }
+        let m = self.base.lambda.len();
+        let mut dlambda = vec![0.0; m];
+        for (a, &r) in self.active.iter().enumerate() {
+            dlambda[r] = rhs[nf + a];
+        }
+        // Bound multipliers of the active bounds: d(∇ᵢL) = (W dx + Jᵀ dλ)ᵢ,
+        // z_L = +∇ᵢL at a lower bound, z_U = −∇ᵢL at an upper one.
+        let mut dgrad = vec![0.0; n];
+        for &(r, c, v) in &self.hessian {
+            dgrad[r] += v * dx[c];
+        }
+        for &(r, c, v) in &self.jacobian {
+            dgrad[c] += v * dlambda[r];
+        }
+        let (mut dzl, mut dzu) = (vec![0.0; n], vec![0.0; n]);
+        for (i, s) in self.state.iter().enumerate() {
+            match s {
+                BoundState::Lower => dzl[i] = dgrad[i],
+                BoundState::Upper => dzu[i] = -dgrad[i],
+                _ => {}
+            }
+        }
+        Some(Point {
+            x: dx,
+            lambda: dlambda,
+            z_lower: dzl,
+            z_upper: dzu,
+        })
+    }
+
+    /// The corrected point for a parameter step `dp`, if it keeps the
+    /// active set and is feasible to [`SensitivitySettings::accept_violation`]
+    /// (the constraints of `nlp`, the problem with the new parameters, are
+    /// evaluated there); else why not.
+    pub fn correct(&mut self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
+        let step = self.step(dp).ok_or(Rejection::BadStep)?;
+        let add = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a + b).collect::<Vec<_>>();
+        let point = Point {
+            x: add(&self.base.x, &step.x),
+            lambda: add(&self.base.lambda, &step.lambda),
+            z_lower: add(&self.base.z_lower, &step.z_lower),
+            z_upper: add(&self.base.z_upper, &step.z_upper),
+        };
+        for (i, s) in self.state.iter().enumerate() {
+            let x = point.x[i];
+            match s {
+                BoundState::Free if x < self.lower[i] || x > self.upper[i] => {
+                    return Err(Rejection::BoundCrossed { variable: i })
+                }
+                BoundState::Lower if point.z_lower[i] < 0.0 => {
+                    return Err(Rejection::MultiplierSign {
+                        row: None,
+                        variable: Some(i),
+                    })
+                }
+                BoundState::Upper if point.z_upper[i] < 0.0 => {
+                    return Err(Rejection::MultiplierSign {
+                        row: None,
+                        variable: Some(i),
+                    })
+                }
+                _ => {}
+            }
+        }
+        for &r in &self.active {
+            let (before, after) = (self.base.lambda[r], point.lambda[r]);
+            let inequality = self.g_lower[r] < self.g_upper[r];
+            if inequality && before * after < 0.0 {
+                return Err(Rejection::MultiplierSign {
+                    row: Some(r),
+                    variable: None,
+                });
+            }
+        }
+        let m = self.base.lambda.len();
+        let mut g = vec![0.0; m];
+        nlp.constraints(&point.x, &mut g);
+        let mut violation: f64 = 0.0;
+        for r in 0..m {
+            let over = (self.g_lower[r] - g[r])
+                .max(g[r] - self.g_upper[r])
+                .max(0.0);
+            if !over.is_finite() {
+                return Err(Rejection::Infeasible {
+                    violation: f64::INFINITY,
+                });
+            }
+            if self.active_pos[r].is_none() && over > self.settings.accept_violation {
+                return Err(Rejection::RowViolated { row: r });
+            }
+            violation = violation.max(over);
+        }
+        if violation > self.settings.accept_violation {
+            return Err(Rejection::Infeasible { violation });
+        }
+        Ok(Corrected { point, violation })
+    }
+}
+
+/// Each variable's state at the base point.
+fn bound_states(
+    point: &Point,
+    parameters: &[usize],
+    lower: &[f64],
+    upper: &[f64],
+    settings: &SensitivitySettings,
+) -> Result<Vec<BoundState>, SensitivityError> {
+    let n = point.x.len();
+    let mut state = vec![BoundState::Free; n];
+    for i in 0..n {
+        let x = point.x[i];
+        state[i] = if lower[i] == upper[i] {
+            BoundState::Fixed
+        } else if x - lower[i] <= settings.active_distance
+            && point.z_lower[i] > settings.active_multiplier
+        {
+            BoundState::Lower
+        } else if upper[i] - x <= settings.active_distance
+            && point.z_upper[i] > settings.active_multiplier
+        {
+            BoundState::Upper
+        } else {
+            BoundState::Free
+        };
+    }
+    for (k, &i) in parameters.iter().enumerate() {
+        match state.get(i) {
+            Some(BoundState::Fixed) => state[i] = BoundState::Parameter(k),
+            _ => {
+                return Err(SensitivityError::NotFixed {
+                    index: i,
+                    lower: lower.get(i).copied().unwrap_or(f64::NAN),
+                    upper: upper.get(i).copied().unwrap_or(f64::NAN),
+                })
+            }
+        }
+    }
+    Ok(state)
+}
+
+/// Whether row `r` is active: an equality, or an inequality at a bound
+/// with a multiplier of the bound's sign above the threshold.
+fn row_active(
+    r: usize,
+    g: &[f64],
+    g_lower: &[f64],
+    g_upper: &[f64],
+    lambda: &[f64],
+    settings: &SensitivitySettings,
+) -> bool {
+    if g_lower[r] == g_upper[r] {
+        return true;
+    }
+    let near_lower = g[r] - g_lower[r] <= settings.active_distance;
+    let near_upper = g_upper[r] - g[r] <= settings.active_distance;
+    (near_lower && lambda[r] < -settings.active_multiplier)
+        || (near_upper && lambda[r] > settings.active_multiplier)
+}
+
+/// `pos[i]` = the position of `i` in `items`.
+fn positions(len: usize, items: &[usize]) -> Vec<Option<usize>> {
+    let mut pos = vec![None; len];
+    for (p, &i) in items.iter().enumerate() {
+        pos[i] = Some(p);
+    }
+    pos
+}
+
+/// The Hessian of the Lagrangian at `x`, both triangles.
+fn hessian_at(nlp: &mut dyn Nlp, x: &[f64], lambda: &[f64]) -> Vec<(usize, usize, f64)> {
+    let nh = nlp.hessian_nonzeros();
+    let (mut rows, mut cols, mut vals) = (vec![0; nh], vec![0; nh], vec![0.0; nh]);
+    nlp.hessian_structure(&mut rows, &mut cols);
+    nlp.hessian_values(x, 1.0, lambda, &mut vals);
+    let mut out = Vec::with_capacity(2 * nh);
+    for k in 0..nh {
+        out.push((rows[k], cols[k], vals[k]));
+        if rows[k] != cols[k] {
+            out.push((cols[k], rows[k], vals[k]));
+        }
+    }
+    out
+}
+
+/// The constraint Jacobian at `x`.
+fn jacobian_at(nlp: &mut dyn Nlp, x: &[f64]) -> Vec<(usize, usize, f64)> {
+    let nj = nlp.jacobian_nonzeros();
+    let (mut rows, mut cols, mut vals) = (vec![0; nj], vec![0; nj], vec![0.0; nj]);
+    nlp.jacobian_structure(&mut rows, &mut cols);
+    nlp.jacobian_values(x, &mut vals);
+    (0..nj).map(|k| (rows[k], cols[k], vals[k])).collect()
+}
+
+/// Analyses and factors the active set's KKT matrix, checking its inertia.
+fn factor_system(
+    free_pos: &[Option<usize>],
+    active_pos: &[Option<usize>],
+    nf: usize,
+    na: usize,
+    hessian: &[(usize, usize, f64)],
+    jacobian: &[(usize, usize, f64)],
+    pivot: f64,
+) -> Result<KktFactor, SensitivityError> {
+    let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+    // Every diagonal entry, so that the pattern has them (zero where the
+    // matrix has none: the constraint block).
+    for d in 0..nf + na {
+        rows.push(d);
+        cols.push(d);
+        vals.push(0.0);
+    }
+    for &(r, c, v) in hessian {
+        if let (Some(a), Some(b)) = (free_pos[r], free_pos[c]) {
+            if a >= b {
+                rows.push(a);
+                cols.push(b);
+                vals.push(v);
+            }
+        }
+    }
+    for &(r, c, v) in jacobian {
+        if let (Some(a), Some(b)) = (active_pos[r], free_pos[c]) {
+            rows.push(nf + a);
+            cols.push(b);
+            vals.push(v);
+        }
+    }
+    let mut factor = KktFactor::analyze(nf + na, &rows, &cols)?;
+    let negative = factor.factorize(&vals, pivot)?;
+    if negative != na {
+        return Err(SensitivityError::Inertia {
+            negative,
+            expected: na,
+        });
+    }
+    Ok(factor)
+}

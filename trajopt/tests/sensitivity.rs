@@ -1,0 +1,242 @@
+//! The parametric sensitivity of a solved collocation NLP
+//! (`trajopt::sensitivity`) against re-solves of the perturbed problem:
+//! the corrected point equals the re-solve to first order (its error
+//! shrinks quadratically with the parameter step), its derivative matches
+//! central differences of re-solves, and a step that changes the active
+//! set is refused. These run IPOPT: use `--release`.
+
+mod common;
+
+use common::{settings, single_ball};
+use trajopt::guess::initial_guess;
+use trajopt::ipopt::{solve, IpoptSettings, Solution};
+use trajopt::layout::Layout;
+use trajopt::sensitivity::{Point, Rejection, Sensitivity, SensitivitySettings};
+use trajopt::transcription::Transcription;
+use trajopt::{CollocationSettings, Impact, Task};
+
+/// Tight IPOPT settings: the re-solves must be exact well below the
+/// second-order error being measured.
+fn tight() -> IpoptSettings {
+    IpoptSettings {
+        ipopt_tol: 1e-11,
+        ipopt_constr_viol_tol: 1e-11,
+        ..IpoptSettings::default()
+    }
+}
+
+fn point(s: &Solution) -> Point {
+    Point {
+        x: s.x.clone(),
+        lambda: s.lambda.clone(),
+        z_lower: s.z_lower.clone(),
+        z_upper: s.z_upper.clone(),
+    }
+}
+
+/// The problem's parameters: the variables of every body's start (knot 0).
+fn parameters(layout: &Layout) -> Vec<usize> {
+    let mut p = Vec::new();
+    for i in 0..layout.quads {
+        p.extend((0..6).map(|a| layout.quad_x(0, i) + a));
+    }
+    for j in 0..layout.balls {
+        p.extend((0..4).map(|a| layout.ball_x(0, j) + a));
+    }
+    p
+}
+
+/// `task` with its start moved by `dp` (in the order of [`parameters`]).
+fn moved(task: &Task, dp: &[f64]) -> Task {
+    let mut t = task.clone();
+    let mut k = 0;
+    for q in &mut t.start.quads {
+        for a in 0..6 {
+            q[a] += dp[k];
+            k += 1;
+        }
+    }
+    for b in &mut t.start.balls {
+        for a in 0..4 {
+            b[a] += dp[k];
+            k += 1;
+        }
+    }
+    t
+}
+
+/// Solves `task`, from the physics guess or warm from `warm`.
+fn solved(
+    task: &Task,
+    impacts: &[Impact],
+    s: &CollocationSettings,
+    warm: Option<&Point>,
+) -> Solution {
+    let layout = Layout::new(s.knots, 1, 1, impacts);
+    let guess = warm.map_or_else(|| initial_guess(task, &layout, s), |w| w.x.clone());
+    let mut nlp = Transcription::new(task, impacts, s, guess);
+    if let Some(w) = warm {
+        nlp.set_warm_start(w.lambda.clone(), w.z_lower.clone(), w.z_upper.clone());
+    }
+    let sol = solve(&mut nlp, &tight()).expect("IPOPT runs");
+    assert!(sol.status.is_solved(), "{}", sol.status_name);
+    sol
+}
+
+struct Fixture {
+    task: Task,
+    impacts: Vec<Impact>,
+    settings: CollocationSettings,
+    base: Point,
+    params: Vec<usize>,
+    /// A direction in parameter space: the quad 2 cm right, the ball 1 cm
+    /// left and 2 cm up, and 5 cm/s faster to the right.
+    direction: Vec<f64>,
+}
+
+fn fixture() -> Fixture {
+    let (task, impacts) = single_ball(0.05);
+    let settings = settings(80, false);
+    let base = point(&solved(&task, &impacts, &settings, None));
+    let layout = Layout::new(settings.knots, 1, 1, &impacts);
+    let params = parameters(&layout);
+    let mut direction = vec![0.0; params.len()];
+    direction[0] = 0.02;
+    direction[6] = -0.01;
+    direction[7] = 0.02;
+    direction[8] = 0.05;
+    Fixture {
+        task,
+        impacts,
+        settings,
+        base,
+        params,
+        direction,
+    }
+}
+
+fn sensitivity(f: &Fixture) -> Sensitivity {
+    let guess = f.base.x.clone();
+    let mut nlp = Transcription::new(&f.task, &f.impacts, &f.settings, guess);
+    Sensitivity::at(
+        &mut nlp,
+        &f.base,
+        &f.params,
+        &SensitivitySettings::default(),
+    )
+    .expect("the sensitivity system factors at the paper task's optimum")
+}
+
+fn scaled(d: &[f64], e: f64) -> Vec<f64> {
+    d.iter().map(|v| v * e).collect()
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_corrected_point_matches_a_resolve_to_second_order() {
+    let f = fixture();
+    let mut sens = sensitivity(&f);
+    let mut errors = Vec::new();
+    for e in [0.2, 0.1, 0.05] {
+        let dp = scaled(&f.direction, e);
+        let step = sens.step(&dp).expect("a step");
+        let predicted: Vec<f64> = f.base.x.iter().zip(&step.x).map(|(a, b)| a + b).collect();
+        let resolved = solved(&moved(&f.task, &dp), &f.impacts, &f.settings, Some(&f.base));
+        let moved_by = max_diff(&resolved.x, &f.base.x);
+        let error = max_diff(&predicted, &resolved.x);
+        eprintln!(
+            "scale {e}: the optimum moved {moved_by:.3e}, the correction is off by {error:.3e}"
+        );
+        assert!(
+            error < 0.1 * moved_by,
+            "scale {e}: the correction ({error:.3e} off) is not first-order exact (moved {moved_by:.3e})"
+        );
+        errors.push(error);
+    }
+    // Quadratic: halving the step quarters the error (3 allows for the
+    // third-order term and the re-solves' tolerance).
+    for w in errors.windows(2) {
+        assert!(
+            w[0] / w[1] > 3.0,
+            "errors {errors:?} do not shrink quadratically"
+        );
+    }
+}
+
+#[test]
+fn the_sensitivity_is_the_central_difference_of_resolves() {
+    let f = fixture();
+    let mut sens = sensitivity(&f);
+    let e = 0.1;
+    let plus = solved(
+        &moved(&f.task, &scaled(&f.direction, e)),
+        &f.impacts,
+        &f.settings,
+        Some(&f.base),
+    );
+    let minus = solved(
+        &moved(&f.task, &scaled(&f.direction, -e)),
+        &f.impacts,
+        &f.settings,
+        Some(&f.base),
+    );
+    let step = sens.step(&f.direction).expect("a step");
+    let scale = step.x.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let worst = plus
+        .x
+        .iter()
+        .zip(&minus.x)
+        .zip(&step.x)
+        .map(|((p, m), d)| ((p - m) / (2.0 * e) - d).abs())
+        .fold(0.0, f64::max);
+    assert!(scale > 0.0, "the optimum moves with the start");
+    assert!(
+        worst < 1e-2 * scale,
+        "dx/dp off by {worst:.3e} against the central difference (largest component {scale:.3e})"
+    );
+}
+
+#[test]
+fn a_step_that_changes_the_active_set_falls_back() {
+    let f = fixture();
+    let mut sens = sensitivity(&f);
+    let step = sens.step(&f.direction).expect("a step");
+    // The free variable whose bound the linear step reaches first.
+    let guess = f.base.x.clone();
+    let mut nlp = Transcription::new(&f.task, &f.impacts, &f.settings, guess);
+    let n = f.base.x.len();
+    let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
+    trajopt::Nlp::variable_bounds(&nlp, &mut lower, &mut upper);
+    let first = (0..n)
+        .filter(|&i| lower[i] < upper[i] && step.x[i] != 0.0)
+        .filter_map(|i| {
+            let (x, d) = (f.base.x[i], step.x[i]);
+            let slack = if d > 0.0 { upper[i] - x } else { x - lower[i] };
+            (slack.is_finite() && slack > 1e-6).then_some(slack / d.abs())
+        })
+        .fold(f64::INFINITY, f64::min);
+    assert!(first.is_finite(), "some bound lies along the step");
+    let dp = scaled(&f.direction, 1.05 * first);
+    let refused = sens
+        .correct(&mut nlp, &dp)
+        .expect_err("a correction past a bound is refused");
+    assert!(
+        matches!(
+            refused,
+            Rejection::BoundCrossed { .. } | Rejection::Infeasible { .. }
+        ),
+        "{refused}"
+    );
+    // A small step keeps the active set and is taken.
+    let small = scaled(&f.direction, 0.01);
+    let taken = sens
+        .correct(&mut nlp, &small)
+        .expect("a small step is taken");
+    assert!(taken.violation <= SensitivitySettings::default().accept_violation);
+}
