@@ -416,10 +416,8 @@ impl Sensitivity {
         let mut g = vec![0.0; m];
         nlp.constraints(&point.x, &mut g);
         let mut violation: f64 = 0.0;
-        for r in 0..m {
-            let over = (self.g_lower[r] - g[r])
-                .max(g[r] - self.g_upper[r])
-                .max(0.0);
+        for (r, &gr) in g.iter().enumerate() {
+            let over = (self.g_lower[r] - gr).max(gr - self.g_upper[r]).max(0.0);
             if !over.is_finite() {
                 return Err(Rejection::Infeasible {
                     violation: f64::INFINITY,
