@@ -12,3 +12,4 @@ pub mod pipeline;
 pub mod plan;
 pub mod plots;
 pub mod scenario;
+pub mod sweep;

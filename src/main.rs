@@ -136,6 +136,14 @@ enum Command {
         #[arg(long, default_value_t = 5)]
         reps: usize,
     },
+    /// Run a sweep: the scenarios of a manifest × its grid of overrides,
+    /// one `plan` (or `evaluate`) per task, the shard's tasks at a time on
+    /// every core, each into DIR/tasks/KEY/ (a finished task is skipped);
+    /// or merge a sweep's tasks (shared/spec/sweep-format.md).
+    ///
+    /// Exit status: 0 when every task of the shard ran, 1 when one could
+    /// not (--merge: when one is missing), 2 for a bad manifest.
+    Sweep(volley::sweep::SweepArgs),
 }
 
 /// `--steps`: the collocation's time-step freedom.
@@ -216,6 +224,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             print!("{}", volley::bench::table(&rows));
             Ok(ExitCode::SUCCESS)
         }
+        Command::Sweep(args) => Ok(volley::sweep::main(&args)),
     }
 }
 

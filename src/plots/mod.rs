@@ -44,6 +44,7 @@ mod series;
 mod strobe;
 mod style;
 mod svg;
+pub mod sweep;
 mod tracking;
 mod world;
 
