@@ -40,10 +40,7 @@ pub fn wilson_interval(k: usize, n: usize) -> (f64, f64) {
         return (0.0, 1.0);
     }
     let k = k.min(n);
-    (
-        wilson_lower_bound(k, n),
-        1.0 - wilson_lower_bound(n - k, n),
-    )
+    (wilson_lower_bound(k, n), 1.0 - wilson_lower_bound(n - k, n))
 }
 
 const PANEL_W: f64 = 340.0;
@@ -93,14 +90,11 @@ pub fn sweep_svg(title: &str, panels: &[SweepPanel]) -> String {
         let top = TOP + ROW * row as f64 + 20.0;
         let (xs, x_title) = positions(panel);
         let (lo, hi) = padded(extent(xs.iter().copied()), 0.08, 1.0);
-        svg.open(&format!(r#"class="grid-key" data-key="{}""#, super::svg::escape(&panel.key)));
-        svg.text(
-            (LEFT, top - 8.0),
-            &panel.key,
-            13.0,
-            Anchor::Start,
-            INK,
-        );
+        svg.open(&format!(
+            r#"class="grid-key" data-key="{}""#,
+            super::svg::escape(&panel.key)
+        ));
+        svg.text((LEFT, top - 8.0), &panel.key, 13.0, Anchor::Start, INK);
         // Success rate with its interval.
         let rate = Frame {
             x: Scale {
@@ -132,17 +126,16 @@ pub fn sweep_svg(title: &str, panels: &[SweepPanel]) -> String {
             let c = rate.px((x, p.achieved as f64 / p.tasks as f64));
             svg.marker(Marker::Dot, c, BLUE, "rate");
             let label = format!("{}/{}", p.achieved, p.tasks);
-            svg.label(
-                (c.0 + 6.0, c.1 - 6.0),
-                &label,
-                10.0,
-                INK,
-            );
+            svg.label((c.0 + 6.0, c.1 - 6.0), &label, 10.0, INK);
         }
         svg.close();
         // Median seconds.
         let a = LEFT + PANEL_W + GAP;
-        let medians: Vec<f64> = panel.points.iter().filter_map(|p| p.median_seconds).collect();
+        let medians: Vec<f64> = panel
+            .points
+            .iter()
+            .filter_map(|p| p.median_seconds)
+            .collect();
         let top_s = extent(medians.iter().copied()).map_or(1.0, |(_, m)| m);
         let (_, s_hi) = padded(Some((0.0, top_s.max(1e-3))), 0.05, 1e-3);
         let secs = Frame {
@@ -167,7 +160,11 @@ pub fn sweep_svg(title: &str, panels: &[SweepPanel]) -> String {
             .zip(&xs)
             .map(|(p, &x)| (x, p.median_seconds.unwrap_or(f64::NAN)))
             .collect();
-        svg.polyline(&secs.map(pts.iter().copied()), &Stroke::solid(ORANGE, 1.2), "median");
+        svg.polyline(
+            &secs.map(pts.iter().copied()),
+            &Stroke::solid(ORANGE, 1.2),
+            "median",
+        );
         for &(x, s) in &pts {
             if s.is_finite() {
                 svg.marker(Marker::Dot, secs.px((x, s)), ORANGE, "median");
@@ -176,7 +173,10 @@ pub fn sweep_svg(title: &str, panels: &[SweepPanel]) -> String {
         svg.close();
         let note = "tasks achieved / finished per value";
         svg.text(
-            (LEFT + PANEL_W - text_width(note, 10.0), top + PANEL_H + 48.0),
+            (
+                LEFT + PANEL_W - text_width(note, 10.0),
+                top + PANEL_H + 48.0,
+            ),
             note,
             10.0,
             Anchor::Start,

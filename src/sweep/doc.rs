@@ -146,7 +146,8 @@ pub struct SweepEntry {
     pub seconds: Option<f64>,
     /// The shard that ran it.
     pub shard: Option<String>,
-    /// The summary figures (`null` when missing).
+    /// The summary figures (absent when missing).
+    #[serde(flatten)]
     pub figures: Option<Figures>,
 }
 

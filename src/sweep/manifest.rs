@@ -52,13 +52,13 @@ pub enum ManifestError {
         message: String,
     },
     /// A key is unknown, missing, of the wrong type or out of its range.
-    #[error("{}: {field}: {message}", .path.display())]
+    #[error("{}: {message}", .path.display())]
     Invalid {
         /// The manifest.
         path: PathBuf,
         /// The manifest's field, e.g. `scenarios[1]` or `grid."plan.knots"`.
         field: String,
-        /// What is wrong and what was expected.
+        /// What is wrong and what was expected (naming the field).
         message: String,
     },
     /// A scenario the manifest names does not load (the scenario's own
@@ -235,9 +235,7 @@ impl Reader<'_> {
 /// its relative paths.
 pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
     let doc = DeTable::parse(text).map_err(|e| {
-        let (line, column) = e
-            .span()
-            .map_or((1, 1), |s| line_column(text, s.start));
+        let (line, column) = e.span().map_or((1, 1), |s| line_column(text, s.start));
         let message = e
             .message()
             .lines()
@@ -273,14 +271,12 @@ pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
             None => Ok(None),
             Some(v) => match v.get_ref() {
                 DeValue::String(s) => Ok(Some(s.to_string())),
-                _ => Err(r.invalid(
-                    key,
-                    format!("{key} = {}: expected a string", r.written(v)),
-                )),
+                _ => Err(r.invalid(key, format!("{key} = {}: expected a string", r.written(v)))),
             },
         }
     };
-    let name = string("name")?.ok_or_else(|| r.invalid("name", "required key is missing"))?;
+    let name = string("name")?
+        .ok_or_else(|| r.invalid("name", "name: required key is missing at the top level"))?;
     if name.is_empty()
         || !name
             .chars()
@@ -288,9 +284,7 @@ pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
     {
         return Err(r.invalid(
             "name",
-            format!(
-                "name = {name:?}: expected a non-empty name of letters, digits, '-' and '_'"
-            ),
+            format!("name = {name:?}: expected a non-empty name of letters, digits, '-' and '_'"),
         ));
     }
     let command = match string("command")?.as_deref() {
@@ -306,16 +300,14 @@ pub fn parse(text: &str, path: &Path) -> Result<Manifest, ManifestError> {
     let base = path.parent().unwrap_or(Path::new(""));
     let plans = string("plans")?.map(|p| base.join(p));
     match (command, &plans) {
-        (SweepCommand::Evaluate, None) => {
-            return Err(r.invalid(
-                "plans",
-                "required key is missing: command = \"evaluate\" needs a folder of plan outputs",
-            ))
-        }
+        (SweepCommand::Evaluate, None) => return Err(r.invalid(
+            "plans",
+            "plans: required key is missing: command = \"evaluate\" needs a folder of plan outputs",
+        )),
         (SweepCommand::Plan, Some(_)) => {
             return Err(r.invalid(
                 "plans",
-                "expected no `plans` with command = \"plan\" (it is for \"evaluate\")",
+                "plans: expected no `plans` with command = \"plan\" (it is for \"evaluate\")",
             ))
         }
         _ => {}
@@ -345,7 +337,10 @@ fn scenario_files(
     base: &Path,
 ) -> Result<Vec<ScenarioFile>, ManifestError> {
     let Some(value) = top.get("scenarios") else {
-        return Err(r.invalid("scenarios", "required key is missing"));
+        return Err(r.invalid(
+            "scenarios",
+            "scenarios: required key is missing at the top level",
+        ));
     };
     let DeValue::Array(items) = value.get_ref() else {
         return Err(r.invalid(
@@ -439,7 +434,7 @@ fn scenario_files(
             return Err(r.invalid(
                 "scenarios",
                 format!(
-                    "{} and {} are both named `{}`: expected one scenario per name (the name \
+                    "scenarios: {} and {} are both named `{}`: expected one scenario per name (the name \
                      starts each task's key)",
                     pair[0].path.display(),
                     pair[1].path.display(),
@@ -460,8 +455,7 @@ fn key_text(value: &toml::Value) -> Result<String, &'static str> {
         toml::Value::Boolean(b) => Ok(b.to_string()),
         toml::Value::String(s)
             if !s.is_empty()
-                && s
-                    .chars()
+                && s.chars()
                     .all(|c| c.is_ascii_alphanumeric() || "-_.+".contains(c)) =>
         {
             Ok(s.clone())
@@ -493,7 +487,7 @@ fn grid(r: &Reader<'_>, top: &DeTable<'_>) -> Result<Vec<GridKey>, ManifestError
             return Err(r.invalid(
                 &field,
                 format!(
-                    "expected a scenario key \"table.key\" (e.g. \"plan.goal_weight\"), got {key:?}"
+                    "{field}: expected a scenario key \"table.key\" (e.g. \"plan.goal_weight\"), got {key:?}"
                 ),
             ));
         }
@@ -599,7 +593,7 @@ fn tasks(
     if total > MAX_TASKS {
         return Err(r.invalid(
             "grid",
-            format!("{total} tasks: expected at most {MAX_TASKS}"),
+            format!("grid: {total} tasks: expected at most {MAX_TASKS}"),
         ));
     }
     // Each override on its own first, so that a bad value is named alone.
@@ -608,13 +602,12 @@ fn tasks(
             for (i, v) in g.values.iter().enumerate() {
                 let field = format!("grid.{:?}[{i}]", g.key);
                 let text = apply(&f.text, &[(g.key.as_str(), &v.value)])
-                    .map_err(|why| r.invalid(&field, format!("{} = {}: {why}", g.key, v.text)))?;
+                    .map_err(|why| r.invalid(&field, format!("{field} = {}: {why}", v.text)))?;
                 scenario::parse(&text, &f.path).map_err(|e| {
                     r.invalid(
                         &field,
                         format!(
-                            "{} = {} in scenario {} ({}): {}",
-                            g.key,
+                            "{field} = {} in scenario {} ({}): {}",
                             v.text,
                             f.name,
                             f.path.display(),
@@ -648,7 +641,7 @@ fn tasks(
                 return Err(r.invalid(
                     "grid",
                     format!(
-                        "task key {key} is {} bytes long: expected at most {MAX_KEY_BYTES} (a \
+                        "grid: task key {key} is {} bytes long: expected at most {MAX_KEY_BYTES} (a \
                          folder name)",
                         key.len()
                     ),
@@ -659,12 +652,12 @@ fn tasks(
                 .map(|(k, v)| (k.as_str(), &v.value))
                 .collect();
             let text = apply(&f.text, &pairs)
-                .map_err(|why| r.invalid("grid", format!("task {key}: {why}")))?;
+                .map_err(|why| r.invalid("grid", format!("grid: task {key}: {why}")))?;
             let loaded = scenario::parse(&text, &f.path).map_err(|e| {
                 r.invalid(
                     "grid",
                     format!(
-                        "task {key} (scenario {}): {}",
+                        "grid: task {key} (scenario {}): {}",
                         f.path.display(),
                         clause(&e, &f.path)
                     ),
@@ -696,13 +689,17 @@ fn plan_of(r: &Reader<'_>, dir: &Path, name: &str) -> Result<PathBuf, ManifestEr
         return Err(r.invalid(
             "plans",
             format!(
-                "no plan for scenario `{name}`: expected {}",
+                "plans: no plan for scenario `{name}`: expected {}",
                 path.display()
             ),
         ));
     }
-    crate::evaluate::load_plan(&path)
-        .map_err(|e| r.invalid("plans", format!("the plan of scenario `{name}`: {e}")))?;
+    crate::evaluate::load_plan(&path).map_err(|e| {
+        r.invalid(
+            "plans",
+            format!("plans: the plan of scenario `{name}`: {e}"),
+        )
+    })?;
     Ok(path)
 }
 

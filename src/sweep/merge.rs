@@ -110,9 +110,16 @@ pub fn csv_header(doc: &SweepDoc) -> Vec<String> {
     let mut h = vec!["key".to_owned(), "scenario".to_owned()];
     h.extend(doc.grid.iter().map(|g| g.key.clone()));
     h.extend(
-        ["exit_status", "achieved", "trials", "rate", "lower_bound", "seconds"]
-            .iter()
-            .map(|s| (*s).to_owned()),
+        [
+            "exit_status",
+            "achieved",
+            "trials",
+            "rate",
+            "lower_bound",
+            "seconds",
+        ]
+        .iter()
+        .map(|s| (*s).to_owned()),
     );
     h
 }
@@ -252,7 +259,10 @@ pub fn markdown(doc: &SweepDoc) -> String {
 /// Writes `sweep.json`, `sweep.csv` and `sweep.svg` into `dir`.
 pub fn write(dir: &Path, merged: &Merged) -> Result<(), SweepError> {
     output::write_json(&dir.join(MERGED_FILES[0]), &merged.doc)?;
-    output::write_atomic(&dir.join(MERGED_FILES[1]), csv_text(&merged.doc)?.as_bytes())?;
+    output::write_atomic(
+        &dir.join(MERGED_FILES[1]),
+        csv_text(&merged.doc)?.as_bytes(),
+    )?;
     let svg = sweep_svg(&merged.doc.name, &panels(&merged.doc));
     output::write_atomic(&dir.join(MERGED_FILES[2]), svg.as_bytes())?;
     Ok(())

@@ -210,7 +210,11 @@ fn merge_dir(dir: &std::path::Path, markdown: bool) -> Result<u8, SweepError> {
     if doc.missing.is_empty() {
         return Ok(0);
     }
-    eprintln!("missing {} of {} tasks:", doc.missing.len(), doc.tasks.len());
+    eprintln!(
+        "missing {} of {} tasks:",
+        doc.missing.len(),
+        doc.tasks.len()
+    );
     for e in doc.tasks.iter().filter(|e| e.status == "missing") {
         eprintln!("  {} {}", e.task.number, e.task.key);
     }
@@ -234,9 +238,7 @@ fn merge_dir(dir: &std::path::Path, markdown: bool) -> Result<u8, SweepError> {
             shards.sort_unstable();
             shards.dedup();
             eprintln!(
-                "their shards of {n} (rerun with --shard I/{n}, or resubmit --array={} with \
-                 --shard-count {n}): {}",
-                doc::array_expression(&shards),
+                "their shards of {n} (--array, with --shard-count {n}): {}",
                 doc::array_expression(&shards)
             );
         }

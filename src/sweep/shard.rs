@@ -154,13 +154,19 @@ mod tests {
         );
         assert!(select(Some("3/3"), None, &none).is_err());
         assert!(select(Some("x"), None, &none).is_err());
-        let slurm = env_of(&[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")]);
+        let slurm = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ]);
         assert_eq!(
             select(None, None, &slurm).ok(),
             Some(Some(Shard { index: 1, count: 2 }))
         );
         // A resubmitted shard (--array=1) has a count of 1: --shard-count wins.
-        let resubmitted = env_of(&[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "1")]);
+        let resubmitted = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+        ]);
         assert!(select(None, None, &resubmitted).is_err());
         assert_eq!(
             select(None, Some(2), &resubmitted).ok(),
