@@ -96,7 +96,18 @@ pub fn prepare(manifest: &Manifest, out: &Path) -> Result<(), SweepError> {
         }
         return Ok(());
     }
-    output::write_json(&path, &doc)?;
+    // Shards start together: each writes its own temporary file (the
+    // same content) and renames it over the list.
+    output::check_finite(&doc)?;
+    let mut text = serde_json::to_string(&doc)
+        .map_err(|e| SweepError::Output(output::OutputError::Serialize(e.to_string())))?;
+    text.push('\n');
+    let tmp = out.join(format!(".{TASKS_FILE}.{}.tmp", std::process::id()));
+    let written = std::fs::write(&tmp, text).and_then(|()| std::fs::rename(&tmp, &path));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io_error(&path, e));
+    }
     Ok(())
 }
 
