@@ -68,7 +68,7 @@ pub enum ManifestError {
         /// The manifest.
         path: PathBuf,
         /// The scenario's error.
-        error: ScenarioError,
+        error: Box<ScenarioError>,
     },
 }
 
@@ -413,14 +413,14 @@ fn scenario_files(
     for p in paths {
         let loaded = scenario::load(&p).map_err(|error| ManifestError::Scenario {
             path: r.path.to_path_buf(),
-            error,
+            error: Box::new(error),
         })?;
         let text = std::fs::read_to_string(&p).map_err(|error| ManifestError::Scenario {
             path: r.path.to_path_buf(),
-            error: ScenarioError::Read {
+            error: Box::new(ScenarioError::Read {
                 path: p.clone(),
                 error,
-            },
+            }),
         })?;
         files.push(ScenarioFile {
             path: p,

@@ -166,10 +166,11 @@ fn sweep(args: &SweepArgs) -> Result<u8, SweepError> {
     let started = std::time::Instant::now();
     let summary = run::run(&manifest, out, shard, args.jobs)?;
     say(&format!(
-        "sweep {}{}: {} tasks: {} ran, {} done before, {} could not run, in {:.1} s; {}",
+        "sweep {}{}: {} task{}: {} ran, {} done before, {} could not run, in {:.1} s; {}",
         manifest.name,
         shard.map_or(String::new(), |s| format!(" shard {s}")),
         summary.selected,
+        if summary.selected == 1 { "" } else { "s" },
         summary.ran,
         summary.skipped,
         summary.failed.len(),
