@@ -410,3 +410,91 @@ fn a_folder_keeps_one_sweep() {
     assert!(text(&other.stderr).contains("holds another sweep's tasks"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_evaluate_sweep_runs_a_former_sweeps_plans() {
+    let dir = scratch("evaluate");
+    let psb = scenario("paper-single-ball");
+    let plans = write(
+        &dir,
+        "plans.toml",
+        &format!("name = \"plans\"\nscenarios = [{psb:?}]\n"),
+    );
+    let runs = dir.join("plans");
+    let r = runs.to_str().expect("utf-8");
+    let out = volley(&["sweep", plans.to_str().expect("utf-8"), "--out", r], &[]);
+    assert!(summary_line(&out).starts_with("sweep plans: 1 task: 1 ran"));
+    let eval = write(
+        &dir,
+        "eval.toml",
+        &format!(
+            "name = \"eval\"\ncommand = \"evaluate\"\nplans = \"plans/tasks\"\n\
+             scenarios = [{psb:?}]\n[grid]\n\"robustness.trials\" = [2]\n\
+             \"robustness.seed\" = [1, 2]\n"
+        ),
+    );
+    let e = dir.join("eval");
+    let eo = e.to_str().expect("utf-8");
+    let out = volley(&["sweep", eval.to_str().expect("utf-8"), "--out", eo], &[]);
+    assert!(summary_line(&out).starts_with("sweep eval: 2 tasks: 2 ran"));
+    let merged = volley(&["sweep", "--merge", eo, "--markdown"], &[]);
+    assert_eq!(merged.status.code(), Some(0), "{}", text(&merged.stderr));
+    let table = text(&merged.stdout);
+    assert!(
+        table.starts_with(
+            "| scenario | robustness.trials | robustness.seed | exit | achieved | trials achieved \
+             | lower bound | time |\n"
+        ),
+        "{table}"
+    );
+    assert_eq!(table.lines().count(), 4, "{table}");
+    let key = "paper-single-ball__robustness.trials=2__robustness.seed=2";
+    assert!(e.join("tasks").join(key).join("evaluation.json").is_file());
+    // A plan folder that is not there is a bad manifest.
+    let missing = write(
+        &dir,
+        "missing.toml",
+        &format!(
+            "name = \"m\"\ncommand = \"evaluate\"\nplans = \"nowhere\"\nscenarios = [{psb:?}]\n"
+        ),
+    );
+    let never = dir.join("never");
+    let out = volley(
+        &[
+            "sweep",
+            missing.to_str().expect("utf-8"),
+            "--out",
+            never.to_str().expect("utf-8"),
+        ],
+        &[],
+    );
+    assert_bad(
+        &out,
+        &format!(
+            "{}: plans: no plan for scenario `paper-single-ball`: expected {}/nowhere/paper-single-ball/plan.json",
+            missing.display(),
+            dir.display()
+        ),
+        &never,
+    );
+    // --out must be a directory.
+    let file = write(&dir, "a-file", "");
+    let out = volley(
+        &[
+            "sweep",
+            plans.to_str().expect("utf-8"),
+            "--out",
+            file.to_str().expect("utf-8"),
+        ],
+        &[],
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
+    assert_eq!(
+        text(&out.stderr),
+        format!(
+            "error: --out = {}: expected a directory (it exists and is not one)\n",
+            file.display()
+        )
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -77,6 +77,13 @@ fn io_error(path: &Path, error: std::io::Error) -> SweepError {
 /// Writes `DIR/sweep-tasks.json`, or checks that the one there is this
 /// manifest's (a folder holds one sweep).
 pub fn prepare(manifest: &Manifest, out: &Path) -> Result<(), SweepError> {
+    if out.exists() && !out.is_dir() {
+        return Err(SweepError::Usage {
+            flag: "--out".to_owned(),
+            value: out.display().to_string(),
+            expected: "a directory (it exists and is not one)".to_owned(),
+        });
+    }
     let tasks_dir = out.join(TASKS_DIR);
     std::fs::create_dir_all(&tasks_dir).map_err(|e| io_error(&tasks_dir, e))?;
     let doc = TasksDoc::of(manifest);
