@@ -137,9 +137,9 @@ enum Command {
         reps: usize,
     },
     /// Run a sweep: the scenarios of a manifest × its grid of overrides,
-    /// one `plan` (or `evaluate`) per task, the shard's tasks at a time on
-    /// every core, each into DIR/tasks/KEY/ (a finished task is skipped);
-    /// or merge a sweep's tasks (shared/spec/sweep-format.md).
+    /// one `plan` (or `evaluate`) per task, the shard's tasks concurrently
+    /// on every core, each into DIR/tasks/KEY/ (a finished task is
+    /// skipped); or merge a sweep's tasks (shared/spec/sweep-format.md).
     ///
     /// Exit status: 0 when every task of the shard ran, 1 when one could
     /// not (--merge: when one is missing), 2 for a bad manifest.
