@@ -1,11 +1,18 @@
 //! Sequencer time against quads, balls and impact budget (graph search),
-//! the MILP on small tasks, and the brute-force enumeration where it finishes.
+//! the MILP on small tasks, the brute-force enumeration where it finishes,
+//! and the whole of `propose_all` on the tests' 1×1×8, 2×2×8 and 3×3×12
+//! tasks (the target: 3 quads × 3 balls × 12 impacts, top 5, in
+//! ≤ 2 s).
 #![allow(missing_docs)]
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use sequencer::bench::transport_task;
 use sequencer::{
-    choice_cost, grid, is_valid, Choice, GraphSearch, Milp, SequencerSettings, SlotImpact,
+    choice_cost, grid, is_valid, propose_all, Choice, GraphSearch, Milp, SequencerSettings,
+    SlotImpact,
 };
 
 fn settings(imp: usize) -> SequencerSettings {
@@ -112,5 +119,21 @@ fn brute(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, graph, milp, brute);
+/// The whole sequencer (graph search, MILP where it runs, round robin) on
+/// the tests' tasks.
+fn propose(c: &mut Criterion) {
+    let mut g = c.benchmark_group("propose_all");
+    g.sample_size(10);
+    for (name, task, imp) in [
+        ("1x1x8", common::single_ball(), 8),
+        ("2x2x8", common::two_by_two(), 8),
+        ("3x3x12", common::rotation(), 12),
+    ] {
+        let set = settings(imp);
+        g.bench_function(name, |b| b.iter(|| propose_all(&task, &set)));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, graph, milp, brute, propose);
 criterion_main!(benches);

@@ -31,7 +31,12 @@ impl Source {
     }
 }
 
-/// A proposed impact sequence.
+/// A proposed impact sequence: what the sequencer hands the NLP. The
+/// impacts on the NLP's knot grid, where they came from ([`Source`]), their
+/// cost in the abstract model (the ranking), and the abstract solution as
+/// the NLP's initial guess. It is not yet a plan: the `volley` pipeline
+/// turns it into a `Proposal` (as it does a scenario's fixed `[sequence]`)
+/// and plans it with the NLP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Candidate {
     /// The impacts on the NLP's N-knot grid, sorted by knot (then quad,

@@ -2,8 +2,8 @@
 //! (issue 14, item 4).
 
 use crate::model::{build, AbstractSolution, Choice, Ctx, Layout, Mode};
-use crate::program::{Aff, NoSolution, Program};
-use std::time::Instant;
+use crate::program::{Aff, Ended, Limits, NoSolution, Program};
+use crate::watch::Watch;
 
 /// The other body of a keep-apart row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -176,33 +176,39 @@ pub(crate) fn violations(ctx: &Ctx, sol: &AbstractSolution) -> Vec<Apart> {
 pub(crate) const APART_ROUNDS: usize = 4;
 
 /// The LP of `choice`: its optimal continuous rest and cost, or `None`
-/// when the choice is infeasible (or invalid, or out of time). With
-/// `apart`, violated keep-apart rows are added (nearest side) and the LP
-/// re-solved, at most [`APART_ROUNDS`] times.
+/// when the choice is infeasible or invalid (or the safety net `watch`
+/// cut it, which the watch records). With `apart`, violated keep-apart
+/// rows are added (nearest side) and the LP re-solved, at most
+/// [`APART_ROUNDS`] times.
 pub(crate) fn evaluate(
     ctx: &Ctx,
     choice: &Choice,
-    deadline: Instant,
+    watch: &Watch,
     apart: bool,
 ) -> Option<AbstractSolution> {
     if !ctx.valid(choice) {
         return None;
     }
     let (mut p, lay) = build(ctx, &Mode::Fixed(choice));
-    let mut last = None;
     for _ in 0..=APART_ROUNDS {
-        let left = deadline
-            .saturating_duration_since(Instant::now())
-            .as_secs_f64();
-        if left <= 0.0 {
+        if watch.expired() {
             return None;
         }
-        let solved = match p.solve(left.max(0.05), None) {
-            Ok(s) => s,
-            Err(NoSolution::Infeasible | NoSolution::NoIncumbent | NoSolution::Failed(_)) => {
-                return None
-            }
+        let limits = Limits {
+            seconds: watch.left().max(0.05),
+            nodes: None,
         };
+        let solved = match p.solve(limits, None) {
+            Ok(s) => s,
+            Err(NoSolution::NoIncumbent(_)) => {
+                watch.mark();
+                return None;
+            }
+            Err(NoSolution::Infeasible | NoSolution::Failed(_)) => return None,
+        };
+        if solved.ended == Ended::TimeLimit {
+            watch.mark();
+        }
         let sol = AbstractSolution::decode(ctx, &lay, choice.clone(), &solved.x, solved.objective);
         if !apart || !ctx.set.keep_apart {
             return Some(sol);
@@ -214,9 +220,7 @@ pub(crate) fn evaluate(
         for a in &v {
             a.add_side(ctx, &mut p, &lay, &sol);
         }
-        last = Some(sol);
     }
     // Still violated after the rounds: not a clean solution.
-    let _ = last;
     None
 }

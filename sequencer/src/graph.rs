@@ -7,12 +7,13 @@
 use crate::candidate::{from_solution, Candidate, Source};
 use crate::eval::evaluate;
 use crate::model::{AbstractSolution, Choice, Ctx, SlotImpact, Structure};
+use crate::watch::Watch;
 use crate::{Sequencer, SequencerError, SequencerSettings};
 use petgraph::graph::{DiGraph, NodeIndex};
 use petgraph::visit::EdgeRef;
 use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashMap, HashSet};
-use std::time::{Duration, Instant};
+use std::collections::{BTreeMap, BinaryHeap, HashMap, HashSet};
+use std::time::Instant;
 use task::Task;
 
 /// The graph-search sequencer (see the crate docs).
@@ -36,6 +37,10 @@ pub struct GraphReport {
     pub feasible: usize,
     /// Total wall-clock time, s.
     pub seconds: f64,
+    /// Whether the wall clock (`time_limit`, the safety net) cut the
+    /// search before its work bounds did: then its candidates depend on
+    /// the machine's speed and load.
+    pub cut_by_time: bool,
 }
 
 /// The choice of `c` on `ctx`'s slot grid (times matched to slots).
@@ -82,6 +87,17 @@ struct Label {
     hits: Vec<(usize, usize, f64)>,
 }
 
+/// The layered graph of one ball and one end slot, with what its
+/// dynamic programme needs.
+struct Layered {
+    graph: DiGraph<Node, ()>,
+    start: NodeIndex,
+    ball: usize,
+    end: usize,
+    t_end: f64,
+    start_label: Label,
+}
+
 /// A complete path of one ball to the end slot.
 #[derive(Debug, Clone)]
 struct BallPath {
@@ -110,9 +126,11 @@ struct Search<'a> {
 }
 
 impl Search<'_> {
+    /// The ball's height at an impact of quad `q` at its starting height
+    /// (within its height bounds): the top face plus the radius.
     fn contact_height(&self, q: usize, b: usize) -> f64 {
         let qc = &self.ctx.quads[q];
-        let hr = qc.h + self.ctx.balls[b].r;
+        let hr = self.ctx.gap[q][b];
         (qc.start[1] + hr).clamp(qc.y_min + hr, qc.y_max + hr)
     }
 
@@ -148,6 +166,40 @@ impl Search<'_> {
     /// The balls' complete paths to end slot `end`, best first (at most
     /// `keep`, at most two per structure).
     fn ball_paths(&self, b: usize, end: usize, keep: usize) -> Vec<BallPath> {
+        let lay = self.layered_graph(b, end);
+        let mut done = self.dynamic_programme(&lay);
+        done.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        let mut per: HashMap<Vec<usize>, usize> = HashMap::new();
+        done.retain(|p| {
+            let k = per.entry(p.hits.iter().map(|h| h.1).collect()).or_default();
+            *k += 1;
+            *k <= 2
+        });
+        done.truncate(keep);
+        done
+    }
+
+    /// Nominal straight-line x of ball `b` at time `t` towards its goal at `t_end`, for the quads' reach.
+    fn x_nominal(&self, b: usize, t: f64, t_end: f64) -> f64 {
+        let bc = &self.ctx.balls[b];
+        bc.start[0] + (bc.goal[0] - bc.start[0]) * (t / t_end).min(1.0)
+    }
+
+    /// Ball `b`'s free flight from its start, `(y, v)` at time `t`.
+    fn free_flight(&self, b: usize, t: f64) -> (f64, f64) {
+        let bc = &self.ctx.balls[b];
+        let g = self.ctx.g;
+        (
+            bc.start[1] + bc.start[3] * t - 0.5 * g * t * t,
+            bc.start[3] - g * t,
+        )
+    }
+
+    /// The layered DAG of ball `b`'s feasible impacts up to end slot `end`:
+    /// a node per (quad, slot) within the quad's reach of the ball's
+    /// nominal x, edges from the start where the free fall meets the quad's
+    /// vertical reach, between impacts `impact_gap` apart, and to the end.
+    fn layered_graph(&self, b: usize, end: usize) -> Layered {
         let ctx = self.ctx;
         let bc = &ctx.balls[b];
         let g = ctx.g;
@@ -155,14 +207,12 @@ impl Search<'_> {
         let mut graph: DiGraph<Node, ()> = DiGraph::new();
         let start = graph.add_node(Node::Start);
         let mut nodes: Vec<(NodeIndex, usize, usize)> = Vec::new();
-        // Nominal straight-line x of the ball, for the quads' reach.
-        let x_nom = |t: f64| bc.start[0] + (bc.goal[0] - bc.start[0]) * (t / t_end).min(1.0);
         for s in 1..end {
             for q in 0..ctx.nq {
                 let qc = &ctx.quads[q];
                 let t = ctx.t(s);
                 let ax = qc.tan_acc * g;
-                let dx = (x_nom(t) - qc.start[0]).abs();
+                let dx = (self.x_nominal(b, t, t_end) - qc.start[0]).abs();
                 if dx > reach(t, ax, qc.v_max) + qc.w + 0.5 {
                     continue;
                 }
@@ -175,12 +225,11 @@ impl Search<'_> {
         for &(n, q, s) in &nodes {
             let qc = &ctx.quads[q];
             // First impact: the ball's free fall, the quad's vertical reach.
-            let t = ctx.t(s);
-            let y = bc.start[1] + bc.start[3] * t - 0.5 * g * t * t;
-            let hr = qc.h + bc.r;
+            let (y, _) = self.free_flight(b, ctx.t(s));
+            let hr = ctx.gap[q][b];
             if y - hr >= qc.y_min
                 && y - hr <= qc.y_max
-                && (y - hr - qc.start[1]).abs() <= reach(t, qc.a_up(g), qc.v_max)
+                && (y - hr - qc.start[1]).abs() <= reach(ctx.t(s), qc.a_up(g), qc.v_max)
             {
                 graph.add_edge(start, n, ());
             }
@@ -191,18 +240,29 @@ impl Search<'_> {
                 }
             }
         }
-        // DP in node order (a topological order by construction).
-        let m = ctx.set.graph_paths;
-        let mut labels: HashMap<NodeIndex, Vec<Label>> = HashMap::new();
-        labels.insert(
+        Layered {
+            graph,
             start,
-            vec![Label {
+            ball: b,
+            end,
+            t_end,
+            start_label: Label {
                 cost: 0.0,
                 y: bc.start[1],
                 v: bc.start[3],
                 hits: Vec::new(),
-            }],
-        );
+            },
+        }
+    }
+
+    /// The dynamic programme over the layered graph in node order (a
+    /// topological order by construction), keeping the best `graph_paths`
+    /// labels per node: the complete paths that reach the end.
+    fn dynamic_programme(&self, lay: &Layered) -> Vec<BallPath> {
+        let ctx = self.ctx;
+        let graph = &lay.graph;
+        let mut labels: HashMap<NodeIndex, Vec<Label>> = HashMap::new();
+        labels.insert(lay.start, vec![lay.start_label.clone()]);
         let mut done: Vec<BallPath> = Vec::new();
         let order: Vec<NodeIndex> = graph.node_indices().collect();
         for u in order {
@@ -210,10 +270,10 @@ impl Search<'_> {
                 continue;
             };
             here.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-            here.truncate(m);
-            let (uq, us) = match graph[u] {
-                Node::Impact { quad, slot } => (Some(quad), slot),
-                Node::Start => (None, 0),
+            here.truncate(ctx.set.graph_paths);
+            let from = match graph[u] {
+                Node::Impact { quad, slot } => Some((quad, slot)),
+                Node::Start => None,
                 Node::End => continue,
             };
             for e in graph.edges(u) {
@@ -222,87 +282,105 @@ impl Search<'_> {
                     if l.hits.len() >= ctx.ranks && !matches!(graph[v], Node::End) {
                         continue;
                     }
-                    match (graph[u], graph[v]) {
-                        (Node::Start, Node::Impact { quad, slot }) => {
-                            let t = ctx.t(slot);
-                            let y = bc.start[1] + bc.start[3] * t - 0.5 * g * t * t;
-                            let vv = bc.start[3] - g * t;
-                            labels.entry(v).or_default().push(Label {
-                                cost: ctx.set.cost_travel
-                                    * (x_nom(t) - ctx.quads[quad].start[0]).abs(),
-                                y,
-                                v: vv,
-                                hits: Vec::new(),
-                            });
+                    match (from, graph[v]) {
+                        (None, Node::Impact { quad, slot }) => {
+                            labels
+                                .entry(v)
+                                .or_default()
+                                .push(self.first_impact(lay, quad, slot));
                         }
-                        (Node::Impact { .. }, Node::Impact { quad, slot }) => {
-                            let (Some(q), tau) = (uq, ctx.t(slot) - ctx.t(us)) else {
-                                continue;
-                            };
-                            let y2 = self.contact_height(quad, b);
-                            let vp = (y2 - l.y) / tau + 0.5 * g * tau;
-                            let (Some(kc), Some(fc)) =
-                                (self.kick(q, b, l.v, vp), self.flight(l.y, vp))
-                            else {
-                                continue;
-                            };
-                            let mut hits = l.hits.clone();
-                            hits.push((us, q, vp - l.v));
-                            let travel = ctx.set.cost_travel
-                                * (x_nom(ctx.t(slot)) - ctx.quads[quad].start[0]).abs();
-                            labels.entry(v).or_default().push(Label {
-                                cost: l.cost + kc + fc + travel,
-                                y: y2,
-                                v: vp - g * tau,
-                                hits,
-                            });
-                        }
-                        (_, Node::End) => {
-                            let tau = t_end - ctx.t(us);
-                            let (hits, fc, vend) = match uq {
-                                None => {
-                                    // No impact: the free flight itself.
-                                    let y = bc.start[1] + bc.start[3] * tau - 0.5 * g * tau * tau;
-                                    if (y - bc.goal[1]).abs() > bc.tol {
-                                        continue;
-                                    }
-                                    (Vec::new(), 0.0, bc.start[3] - g * tau)
-                                }
-                                Some(q) => {
-                                    let vp = (bc.goal[1] - l.y) / tau + 0.5 * g * tau;
-                                    let (Some(kc), Some(fc)) =
-                                        (self.kick(q, b, l.v, vp), self.flight(l.y, vp))
-                                    else {
-                                        continue;
-                                    };
-                                    let mut hits = l.hits.clone();
-                                    hits.push((us, q, vp - l.v));
-                                    (hits, kc + fc, vp - g * tau)
-                                }
-                            };
-                            if let Some((gv, tol)) = bc.goal_vel {
-                                if (vend - gv[1]).abs() > tol {
-                                    continue;
-                                }
-                            }
-                            if let Some(p) = self.horizontal(b, end, &hits, l.cost + fc, vend) {
-                                done.push(p);
+                        (Some(u), Node::Impact { quad, slot }) => {
+                            if let Some(next) = self.next_impact(lay, l, u, (quad, slot)) {
+                                labels.entry(v).or_default().push(next);
                             }
                         }
+                        (_, Node::End) => done.extend(self.to_end(lay, l, from)),
                         _ => {}
                     }
                 }
             }
         }
-        done.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        let mut per: HashMap<Vec<usize>, usize> = HashMap::new();
-        done.retain(|p| {
-            let k = per.entry(p.hits.iter().map(|h| h.1).collect()).or_default();
-            *k += 1;
-            *k <= 2
-        });
-        done.truncate(keep);
         done
+    }
+
+    /// The label at a first impact of quad `quad` at `slot`: the free fall
+    /// there, costing the quad's travel to the ball's nominal x.
+    fn first_impact(&self, lay: &Layered, quad: usize, slot: usize) -> Label {
+        let ctx = self.ctx;
+        let t = ctx.t(slot);
+        let (y, v) = self.free_flight(lay.ball, t);
+        Label {
+            cost: ctx.set.cost_travel
+                * (self.x_nominal(lay.ball, t, lay.t_end) - ctx.quads[quad].start[0]).abs(),
+            y,
+            v,
+            hits: Vec::new(),
+        }
+    }
+
+    /// Label `l` at the impact of `(quad, slot)` = `from` carried on to the
+    /// impact `to`: the exact vertical flight between the contact heights,
+    /// or `None` when the kick or the flight is out of bounds.
+    fn next_impact(
+        &self,
+        lay: &Layered,
+        l: &Label,
+        from: (usize, usize),
+        to: (usize, usize),
+    ) -> Option<Label> {
+        let ctx = self.ctx;
+        let g = ctx.g;
+        let ((q, us), (quad, slot)) = (from, to);
+        let tau = ctx.t(slot) - ctx.t(us);
+        let y2 = self.contact_height(quad, lay.ball);
+        let vp = (y2 - l.y) / tau + 0.5 * g * tau;
+        let kc = self.kick(q, lay.ball, l.v, vp)?;
+        let fc = self.flight(l.y, vp)?;
+        let mut hits = l.hits.clone();
+        hits.push((us, q, vp - l.v));
+        let travel = ctx.set.cost_travel
+            * (self.x_nominal(lay.ball, ctx.t(slot), lay.t_end) - ctx.quads[quad].start[0]).abs();
+        Some(Label {
+            cost: l.cost + kc + fc + travel,
+            y: y2,
+            v: vp - g * tau,
+            hits,
+        })
+    }
+
+    /// The complete path of label `l` (at the start, or at the impact
+    /// `from`) flown on to the goal at the end slot, with its horizontal
+    /// channel; `None` when the goal's height or speed is missed.
+    fn to_end(&self, lay: &Layered, l: &Label, from: Option<(usize, usize)>) -> Option<BallPath> {
+        let ctx = self.ctx;
+        let g = ctx.g;
+        let bc = &ctx.balls[lay.ball];
+        let us = from.map_or(0, |f| f.1);
+        let tau = lay.t_end - ctx.t(us);
+        let (hits, fc, vend) = match from {
+            None => {
+                // No impact: the free flight itself.
+                let (y, v) = self.free_flight(lay.ball, tau);
+                if (y - bc.goal[1]).abs() > bc.tol {
+                    return None;
+                }
+                (Vec::new(), 0.0, v)
+            }
+            Some((q, _)) => {
+                let vp = (bc.goal[1] - l.y) / tau + 0.5 * g * tau;
+                let kc = self.kick(q, lay.ball, l.v, vp)?;
+                let fc = self.flight(l.y, vp)?;
+                let mut hits = l.hits.clone();
+                hits.push((us, q, vp - l.v));
+                (hits, kc + fc, vp - g * tau)
+            }
+        };
+        if let Some((gv, tol)) = bc.goal_vel {
+            if (vend - gv[1]).abs() > tol {
+                return None;
+            }
+        }
+        self.horizontal(lay.ball, lay.end, &hits, l.cost + fc, vend)
     }
 
     /// The horizontal channel of a complete path: the kicks that carry the
@@ -434,44 +512,118 @@ impl GraphSearch {
         task: &Task,
         settings: &SequencerSettings,
     ) -> Result<(Vec<Candidate>, GraphReport), SequencerError> {
-        let t0 = Instant::now();
-        let deadline = t0 + Duration::from_secs_f64(settings.time_limit);
+        let watch = Watch::new(settings.time_limit);
         let Some(ctx) = Ctx::new(task, settings)? else {
             return Ok((Vec::new(), GraphReport::default()));
         };
-        let mut report = GraphReport::default();
-        let sols = self.solutions(&ctx, deadline, &mut report)?;
-        report.seconds = t0.elapsed().as_secs_f64();
-        let out = sols
-            .iter()
-            .filter_map(|s| from_solution(&ctx, s, Source::Graph))
-            .collect();
-        Ok((out, report))
+        Ok(self.run_in(&ctx, &watch))
     }
 
-    pub(crate) fn solutions(
-        &self,
-        ctx: &Ctx,
-        deadline: Instant,
-        report: &mut GraphReport,
-    ) -> Result<Vec<AbstractSolution>, SequencerError> {
-        let set = &ctx.set;
-        let search = Search { ctx };
-        // End slots: at most `graph_end_slots`, evenly spread, the last always included.
+    /// [`GraphSearch::run`] on a built model under the safety net `watch`.
+    pub(crate) fn run_in(&self, ctx: &Ctx, watch: &Watch) -> (Vec<Candidate>, GraphReport) {
+        let t0 = Instant::now();
+        let mut report = GraphReport::default();
+        let sols = self.solutions(ctx, watch, &mut report);
+        report.seconds = t0.elapsed().as_secs_f64();
+        report.cut_by_time = watch.cut();
+        let out = sols
+            .iter()
+            .filter_map(|s| from_solution(ctx, s, Source::Graph))
+            .collect();
+        (out, report)
+    }
+
+    /// The end slots searched: at most `graph_end_slots`, evenly spread,
+    /// the last always included.
+    fn end_slots(ctx: &Ctx) -> Vec<usize> {
         let span = ctx.end_max + 1 - ctx.end_min;
-        let count = span.min(set.graph_end_slots);
+        let count = span.min(ctx.set.graph_end_slots);
         let mut ends: Vec<usize> = (0..count)
             .map(|i| ctx.end_max - (i * (span - 1)) / count.max(2).saturating_sub(1).max(1))
             .filter(|&s| s >= ctx.end_min)
             .collect();
         ends.sort_unstable();
         ends.dedup();
+        ends
+    }
+
+    /// The best-first merge of the balls' path lists for end slot `end`
+    /// (a heap over index tuples, at most `budget` pops, at most
+    /// `graph_evaluations` conflict-free finds): the valid choices found,
+    /// with their estimated costs, and the pops spent.
+    fn merge(
+        ctx: &Ctx,
+        lists: &[Vec<BallPath>],
+        end: usize,
+        budget: usize,
+    ) -> (Vec<(f64, Choice)>, usize) {
+        let mut combos = Vec::new();
+        let mut heap = BinaryHeap::new();
+        let mut seen: HashSet<Vec<usize>> = HashSet::new();
+        let first = vec![0usize; ctx.nb];
+        heap.push(Combo {
+            cost: lists.iter().map(|l| l[0].cost).sum(),
+            idx: first.clone(),
+        });
+        seen.insert(first);
+        let mut pops = 0;
+        let mut found = 0;
+        while let Some(c) = heap.pop() {
+            pops += 1;
+            if pops > budget || found >= ctx.set.graph_evaluations {
+                break;
+            }
+            let paths: Vec<&BallPath> = c
+                .idx
+                .iter()
+                .enumerate()
+                .map(|(b, &i)| &lists[b][i])
+                .collect();
+            if compatible(ctx, &paths) {
+                found += 1;
+                let impacts = paths
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(b, p)| {
+                        p.hits.iter().map(move |h| SlotImpact {
+                            slot: h.0,
+                            quad: h.1,
+                            ball: b,
+                        })
+                    })
+                    .collect();
+                let ch = Choice { impacts, end }.normalized();
+                if ctx.valid(&ch) {
+                    combos.push((c.cost, ch));
+                }
+            }
+            for b in 0..ctx.nb {
+                let mut idx = c.idx.clone();
+                idx[b] += 1;
+                if idx[b] < lists[b].len() && seen.insert(idx.clone()) {
+                    let cost = c.cost - lists[b][idx[b] - 1].cost + lists[b][idx[b]].cost;
+                    heap.push(Combo { cost, idx });
+                }
+            }
+        }
+        (combos, pops)
+    }
+
+    pub(crate) fn solutions(
+        &self,
+        ctx: &Ctx,
+        watch: &Watch,
+        report: &mut GraphReport,
+    ) -> Vec<AbstractSolution> {
+        let set = &ctx.set;
+        let search = Search { ctx };
+        let ends = Self::end_slots(ctx);
         report.end_slots = ends.len();
         let keep = set.graph_paths * 2;
         let mut combos: Vec<(f64, Choice)> = Vec::new();
         let per_end_budget = (set.graph_expansions / ends.len().max(1)).max(1);
         for &end in &ends {
-            if Instant::now() >= deadline {
+            if watch.expired() {
                 break;
             }
             let lists: Vec<Vec<BallPath>> = (0..ctx.nb)
@@ -481,66 +633,19 @@ impl GraphSearch {
             if lists.iter().any(Vec::is_empty) {
                 continue;
             }
-            // Best-first merge of index tuples.
-            let mut heap = BinaryHeap::new();
-            let mut seen: HashSet<Vec<usize>> = HashSet::new();
-            let first = vec![0usize; ctx.nb];
-            heap.push(Combo {
-                cost: lists.iter().map(|l| l[0].cost).sum(),
-                idx: first.clone(),
-            });
-            seen.insert(first);
-            let mut pops = 0;
-            let mut found = 0;
-            while let Some(c) = heap.pop() {
-                pops += 1;
-                if pops > per_end_budget || found >= set.graph_evaluations {
-                    break;
-                }
-                let paths: Vec<&BallPath> = c
-                    .idx
-                    .iter()
-                    .enumerate()
-                    .map(|(b, &i)| &lists[b][i])
-                    .collect();
-                if compatible(ctx, &paths) {
-                    found += 1;
-                    let impacts = paths
-                        .iter()
-                        .enumerate()
-                        .flat_map(|(b, p)| {
-                            p.hits.iter().map(move |h| SlotImpact {
-                                slot: h.0,
-                                quad: h.1,
-                                ball: b,
-                            })
-                        })
-                        .collect();
-                    let ch = Choice { impacts, end }.normalized();
-                    if ctx.valid(&ch) {
-                        combos.push((c.cost, ch));
-                    }
-                }
-                for b in 0..ctx.nb {
-                    let mut idx = c.idx.clone();
-                    idx[b] += 1;
-                    if idx[b] < lists[b].len() && seen.insert(idx.clone()) {
-                        let cost = c.cost - lists[b][idx[b] - 1].cost + lists[b][idx[b]].cost;
-                        heap.push(Combo { cost, idx });
-                    }
-                }
-            }
+            let (found, pops) = Self::merge(ctx, &lists, end, per_end_budget);
+            combos.extend(found);
             report.expansions += pops;
         }
         report.combinations = combos.len();
         combos.sort_by(|a, b| a.0.total_cmp(&b.0));
         // Exact LPs, best estimate first, one feasible solution per structure.
-        let mut best: HashMap<Structure, AbstractSolution> = HashMap::new();
+        let mut best: BTreeMap<Structure, AbstractSolution> = BTreeMap::new();
         let mut tried_per: HashMap<Structure, usize> = HashMap::new();
         for (_, ch) in combos {
             if report.evaluations >= set.graph_evaluations
-                || Instant::now() >= deadline
                 || best.len() >= set.candidates + 3
+                || watch.expired()
             {
                 break;
             }
@@ -554,7 +659,7 @@ impl GraphSearch {
             }
             *tries += 1;
             report.evaluations += 1;
-            if let Some(sol) = evaluate(ctx, &ch, deadline, true) {
+            if let Some(sol) = evaluate(ctx, &ch, watch, true) {
                 report.feasible += 1;
                 best.insert(st, sol);
             }
@@ -562,7 +667,7 @@ impl GraphSearch {
         let mut out: Vec<AbstractSolution> = best.into_values().collect();
         out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         out.truncate(set.candidates);
-        Ok(out)
+        out
     }
 }
 

@@ -4,7 +4,11 @@
 //! `O((quads·balls)^impacts)`. This crate proposes ranked, structurally
 //! distinct candidate sequences for the collocation NLP of `trajopt`, each
 //! with an abstract solution (ball flights, quad positions, impact times,
-//! offsets) as the NLP's initial guess. One trait, [`Sequencer`], two
+//! offsets) as the NLP's initial guess: a [`Candidate`] is one such
+//! proposal (an impact sequence on the NLP's knot grid, where it came
+//! from, its abstract cost and the guess). The `volley` pipeline turns each
+//! into its own `Proposal` (which a fixed `[sequence]` can also be); its
+//! `pipeline::Candidate` is something else, a proposal planned by the NLP. One trait, [`Sequencer`], two
 //! implementations: [`Milp`] (good_lp + CBC) and [`GraphSearch`]
 //! (petgraph); [`round_robin`] is the seed-style baseline, and
 //! [`propose_all`] merges them.
@@ -143,8 +147,9 @@
 //! structure (every timing of it) and nothing else — unlike cuts on impact
 //! counts, which remove every order of the same counts. The next solve is
 //! offered the best remaining graph-search solution as a MIP start (warm
-//! start); the one time budget is shared by all K solves. Each solution
-//! found is polished by the LP of its choice.
+//! start). Each CBC solve may spend `milp_nodes` branch-and-bound nodes;
+//! one that spends them all (rather than proving its optimum) ends the
+//! loop. Each solution found is polished by the LP of its choice.
 //!
 //! # The graph search ([`GraphSearch`])
 //!
@@ -187,14 +192,27 @@
 //! is given, and its preprocessing off when a MIP start is given (CBC
 //! 2.10's preprocessing segfaults on some starts of the 3×3 rotation).
 //!
+//! # Work bounds, not the wall clock
+//!
+//! Every search is bounded by work: the graph search by `graph_expansions`
+//! heap pops and `graph_evaluations` LPs, the MILP by `milp_nodes`
+//! branch-and-bound nodes per CBC solve (CBC's `maxNodes`; CBC is
+//! deterministic for a given model and limits), an LP by nothing but its
+//! own simplex. So the same task and settings give the same candidates on
+//! an idle machine and on a busy one, alone or beside other searches.
+//! `time_limit` is only a safety net: a search still running when it
+//! passes stops, and [`propose`]'s [`Proposals::cut_by_time`] (and the
+//! reports' `cut_by_time`) say so, for the caller to report; only then do
+//! the candidates depend on the machine.
+//!
 //! # Solver and threads
 //!
 //! CBC through good_lp (`coin_cbc`) with the `singlethread-cbc` feature:
 //! Debian's libcbc is not built thread-safe, and the feature puts every CBC
 //! call behind one global lock (coin_cbc's docs), so the sequencer may be
 //! called from several threads (rayon workers) at once: their CBC solves
-//! queue, everything else runs in parallel. A solve's time limit counts
-//! from when it holds the lock.
+//! queue, everything else runs in parallel. Waiting for the lock counts
+//! against the safety net only.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
@@ -208,6 +226,7 @@ mod model;
 mod program;
 mod round_robin;
 mod settings;
+mod watch;
 
 pub use candidate::{knots_for_times, Candidate, Source};
 pub use error::SequencerError;
@@ -221,8 +240,8 @@ pub use round_robin::{
 pub use settings::SequencerSettings;
 
 use std::collections::HashSet;
-use std::time::Instant;
 use task::Task;
+use watch::Watch;
 
 /// The slot grid of the abstract model for a task: slot times, the range
 /// of end slots, and the most impacts per ball.
@@ -261,7 +280,7 @@ pub fn is_valid(
 }
 
 /// The abstract cost of a fixed choice (its LP), or `None` when the choice
-/// is invalid or infeasible.
+/// is invalid or infeasible (or its LP ran past `time_limit`, at least 1 s).
 pub fn choice_cost(
     task: &Task,
     settings: &SequencerSettings,
@@ -270,9 +289,8 @@ pub fn choice_cost(
     let Some(ctx) = model::Ctx::new(task, settings)? else {
         return Ok(None);
     };
-    let deadline =
-        Instant::now() + std::time::Duration::from_secs_f64(settings.time_limit.max(1.0));
-    Ok(eval::evaluate(&ctx, &choice.clone().normalized(), deadline, true).map(|s| s.cost))
+    let watch = Watch::new(settings.time_limit.max(1.0));
+    Ok(eval::evaluate(&ctx, &choice.clone().normalized(), &watch, true).map(|s| s.cost))
 }
 
 /// A sequencer: proposes candidate impact sequences for a task.
@@ -286,35 +304,69 @@ pub trait Sequencer {
     ) -> Result<Vec<Candidate>, SequencerError>;
 }
 
-/// Everything the sequencer proposes: the graph search's and (when its
-/// model has at most `milp_max_binaries` binaries) the MILP's candidates,
-/// warm-started from the graph's, within `time_limit` together; merged,
-/// one per structure (the cheaper), the best `candidates` by abstract
-/// cost; then the round-robin baseline, last.
-pub fn propose_all(
-    task: &Task,
-    settings: &SequencerSettings,
-) -> Result<Vec<Candidate>, SequencerError> {
-    let t0 = Instant::now();
+/// What [`propose`] found, and whether the wall clock cut it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Proposals {
+    /// The candidates, as [`propose_all`] returns them.
+    pub candidates: Vec<Candidate>,
+    /// Whether the wall clock (`time_limit`, the safety net) cut any part
+    /// of the run before its work bounds did (the graph search, the MILP,
+    /// or the round-robin baseline's LP, or the MILP was skipped for want
+    /// of time): then the candidates depend on the machine's speed and
+    /// load, and a caller should say so. `false`: the candidates are those
+    /// of the work bounds alone, the same on any machine.
+    pub cut_by_time: bool,
+    /// What the graph search did.
+    pub graph: GraphReport,
+    /// What the MILP did (`None` when it did not run: too many binaries,
+    /// no time left, or no room for a plan).
+    pub milp: Option<MilpReport>,
+}
+
+/// Everything the sequencer proposes, with what it did: the graph
+/// search's and (when its model has at most `milp_max_binaries` binaries)
+/// the MILP's candidates, warm-started from the graph's, within the safety
+/// net `time_limit` together; merged, one per structure (the cheaper), the
+/// best `candidates` by abstract cost; then the round-robin baseline, last.
+pub fn propose(task: &Task, settings: &SequencerSettings) -> Result<Proposals, SequencerError> {
     settings.validate()?;
-    let (graph, _) = GraphSearch.run(task, settings)?;
-    let mut all = graph.clone();
-    let left = settings.time_limit - t0.elapsed().as_secs_f64();
-    if left > 0.05 && Milp::binaries(task, settings)? <= settings.milp_max_binaries {
-        let mut s = settings.clone();
-        s.time_limit = left;
-        all.extend(Milp.run(task, &s, &graph)?.0);
+    let watch = Watch::new(settings.time_limit);
+    let mut out = Proposals::default();
+    let mut all = Vec::new();
+    if let Some(ctx) = model::Ctx::new(task, settings)? {
+        let (graph, report) = GraphSearch.run_in(&ctx, &watch);
+        out.graph = report;
+        all.clone_from(&graph);
+        if Milp::binaries_of(&ctx) <= settings.milp_max_binaries {
+            if watch.left() > 0.05 {
+                let (milp, report) = Milp.run_in(&ctx, &graph, &watch)?;
+                all.extend(milp);
+                out.milp = Some(report);
+            } else {
+                watch.mark();
+            }
+        }
     }
     all.sort_by(|a, b| a.abstract_cost.total_cmp(&b.abstract_cost));
     let nb = task.model.balls.len();
     let mut seen = HashSet::new();
-    let mut out: Vec<Candidate> = all
+    out.candidates = all
         .into_iter()
         .filter(|c| seen.insert(c.structure(nb)))
         .take(settings.candidates)
         .collect();
-    if let Some(rr) = round_robin(task, settings)? {
-        out.push(rr);
+    let rr_watch = Watch::new(settings.time_limit);
+    if let Some(rr) = round_robin::round_robin_in(task, settings, &rr_watch)? {
+        out.candidates.push(rr);
     }
+    out.cut_by_time = watch.cut() || rr_watch.cut();
     Ok(out)
+}
+
+/// The candidates of [`propose`] alone.
+pub fn propose_all(
+    task: &Task,
+    settings: &SequencerSettings,
+) -> Result<Vec<Candidate>, SequencerError> {
+    Ok(propose(task, settings)?.candidates)
 }

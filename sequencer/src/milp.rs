@@ -1,14 +1,16 @@
 //! The MILP sequencer: the abstract model with rank binaries, solved by
-//! CBC (good_lp) under a time limit; the top K structurally distinct
-//! solutions by no-good cuts on the structure.
+//! CBC (good_lp) within a node bound (`milp_nodes`; the wall clock only as
+//! a safety net); the top K structurally distinct solutions by no-good
+//! cuts on the structure.
 
 use crate::candidate::{from_solution, Candidate, Source};
 use crate::eval::{evaluate, violations, APART_ROUNDS};
 use crate::model::{build, AbstractSolution, Choice, Ctx, Layout, Mode, SlotImpact, Structure};
-use crate::program::{Aff, Ended, NoSolution, Program};
+use crate::program::{Aff, Ended, Limits, NoSolution, Program};
+use crate::watch::Watch;
 use crate::{Sequencer, SequencerError, SequencerSettings};
 use std::collections::HashSet;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use task::Task;
 
 /// The MILP sequencer (see the crate docs for the formulation).
@@ -24,8 +26,14 @@ pub struct MilpSolve {
     pub objective: f64,
     /// CBC's best bound.
     pub bound: f64,
-    /// Whether CBC proved it optimal (else it stopped at the time limit).
+    /// Whether CBC proved it optimal (else it stopped at the node or the time limit).
     pub optimal: bool,
+    /// Whether CBC stopped at its node bound (`milp_nodes`).
+    pub node_limit: bool,
+    /// Whether CBC stopped at the wall clock (the safety net).
+    pub time_limit: bool,
+    /// Simplex iterations of the solve (all nodes).
+    pub iterations: usize,
     /// Whether it only added keep-apart disjunctions (no candidate).
     pub lazy: bool,
 }
@@ -52,6 +60,10 @@ pub struct MilpReport {
     pub solves: Vec<MilpSolve>,
     /// Total wall-clock time, s.
     pub seconds: f64,
+    /// Whether the wall clock (`time_limit`, the safety net) cut the run
+    /// before its work bounds did: then its candidates depend on the
+    /// machine's speed and load.
+    pub cut_by_time: bool,
 }
 
 impl Sequencer for Milp {
@@ -125,7 +137,13 @@ fn decode_choice(ctx: &Ctx, lay: &Layout, x: &[f64]) -> Choice {
 
 /// A MIP start holding `choice`: the MILP with its rank and end binaries
 /// fixed to the choice, solved (an LP but for any lazy disjunctions).
-fn milp_start(p: &Program, lay: &Layout, choice: &Choice, deadline: Instant) -> Option<Vec<f64>> {
+fn milp_start(
+    p: &Program,
+    lay: &Layout,
+    choice: &Choice,
+    watch: &Watch,
+    nodes: usize,
+) -> Option<Vec<f64>> {
     let mut fixed = p.clone();
     for rb in &lay.rank {
         for rk in rb {
@@ -152,10 +170,21 @@ fn milp_start(p: &Program, lay: &Layout, choice: &Choice, deadline: Instant) -> 
     let c = (*lay.end.get(choice.end)?)?;
     fixed.cols[c].lo = 1.0;
     fixed.cols[c].hi = 1.0;
-    let left = deadline
-        .saturating_duration_since(Instant::now())
-        .as_secs_f64();
-    let s = fixed.solve(left.min(0.5), None).ok()?;
+    let limits = Limits {
+        seconds: watch.left(),
+        nodes: Some(nodes),
+    };
+    let s = match fixed.solve(limits, None) {
+        Ok(s) => s,
+        Err(NoSolution::NoIncumbent(Ended::TimeLimit)) => {
+            watch.mark();
+            return None;
+        }
+        Err(_) => return None,
+    };
+    if s.ended == Ended::TimeLimit {
+        watch.mark();
+    }
     (p.violation(&s.x) < 1e-6).then_some(s.x)
 }
 
@@ -163,15 +192,17 @@ impl Milp {
     /// The number of binaries of the MILP of `task` (before lazy rows), or 0
     /// when the time grid has no room for a plan.
     pub fn binaries(task: &Task, settings: &SequencerSettings) -> Result<usize, SequencerError> {
-        let Some(ctx) = Ctx::new(task, settings)? else {
-            return Ok(0);
-        };
+        Ok(Ctx::new(task, settings)?.map_or(0, |ctx| Self::binaries_of(&ctx)))
+    }
+
+    /// The number of binaries of the MILP of `ctx` (before lazy rows).
+    pub(crate) fn binaries_of(ctx: &Ctx) -> usize {
         let per_rank: usize = ctx
             .earliest
             .iter()
             .map(|&e| ctx.slots.saturating_sub(e))
             .sum();
-        Ok(ctx.nb * ctx.nq * per_rank + (ctx.end_max + 1 - ctx.end_min))
+        ctx.nb * ctx.nq * per_rank + (ctx.end_max + 1 - ctx.end_min)
     }
 
     /// Runs the top-K loop; `warm` candidates (e.g. the graph search's) are
@@ -182,12 +213,27 @@ impl Milp {
         settings: &SequencerSettings,
         warm: &[Candidate],
     ) -> Result<(Vec<Candidate>, MilpReport), SequencerError> {
-        let t0 = Instant::now();
-        let deadline = t0 + Duration::from_secs_f64(settings.time_limit);
+        let watch = Watch::new(settings.time_limit);
         let Some(ctx) = Ctx::new(task, settings)? else {
             return Ok((Vec::new(), MilpReport::default()));
         };
-        let (mut p, lay) = build(&ctx, &Mode::Milp);
+        self.run_in(&ctx, warm, &watch)
+    }
+
+    /// [`Milp::run`] on a built model under the safety net `watch`.
+    ///
+    /// Each CBC solve may use `milp_nodes` branch-and-bound nodes; a solve
+    /// that spends them all ends the loop (the budget is spent), as one that
+    /// proves its optimum lets the next structure be searched.
+    pub(crate) fn run_in(
+        &self,
+        ctx: &Ctx,
+        warm: &[Candidate],
+        watch: &Watch,
+    ) -> Result<(Vec<Candidate>, MilpReport), SequencerError> {
+        let t0 = Instant::now();
+        let settings = &ctx.set;
+        let (mut p, lay) = build(ctx, &Mode::Milp);
         let mut report = MilpReport {
             binaries: p.binaries(),
             columns: p.cols.len(),
@@ -198,8 +244,8 @@ impl Milp {
         // Warm starts: the warm candidates' choices, solved as LPs of this grid.
         let mut starts: Vec<AbstractSolution> = warm
             .iter()
-            .filter_map(|c| crate::graph::choice_of(&ctx, c))
-            .filter_map(|ch| evaluate(&ctx, &ch, deadline, false))
+            .filter_map(|c| crate::graph::choice_of(ctx, c))
+            .filter_map(|ch| evaluate(ctx, &ch, watch, false))
             .collect();
         starts.sort_by(|a, b| a.cost.total_cmp(&b.cost));
 
@@ -212,22 +258,28 @@ impl Milp {
             if found.len() >= k_wanted {
                 break;
             }
-            // CBC overshoots its limit by a root-node LP or so: keep 5 % aside.
-            let left = deadline
-                .saturating_duration_since(Instant::now())
-                .as_secs_f64()
-                - 0.05 * settings.time_limit;
-            if left <= 0.01 {
+            if watch.left() <= 0.01 {
+                watch.mark();
                 break;
             }
             let start = starts
                 .iter()
                 .find(|s| !cut.contains(&s.choice.structure(ctx.nb)))
-                .and_then(|s| milp_start(&p, &lay, &s.choice, deadline));
+                .and_then(|s| milp_start(&p, &lay, &s.choice, watch, settings.milp_nodes));
             let ts = Instant::now();
-            let solved = match p.solve(left, start.as_deref()) {
+            let limits = Limits {
+                seconds: watch.left(),
+                nodes: Some(settings.milp_nodes),
+            };
+            let solved = match p.solve(limits, start.as_deref()) {
                 Ok(s) => s,
-                Err(NoSolution::Infeasible) | Err(NoSolution::NoIncumbent) => break,
+                Err(NoSolution::Infeasible) | Err(NoSolution::NoIncumbent(Ended::NodeLimit)) => {
+                    break
+                }
+                Err(NoSolution::NoIncumbent(_)) => {
+                    watch.mark();
+                    break;
+                }
                 Err(NoSolution::Failed(e)) => {
                     if found.is_empty() {
                         return Err(SequencerError::Milp(e));
@@ -235,43 +287,55 @@ impl Milp {
                     break;
                 }
             };
-            let choice = decode_choice(&ctx, &lay, &solved.x);
+            if solved.ended == Ended::TimeLimit {
+                watch.mark();
+            }
+            let choice = decode_choice(ctx, &lay, &solved.x);
             let mut sol =
-                AbstractSolution::decode(&ctx, &lay, choice.clone(), &solved.x, solved.objective);
-            let v = violations(&ctx, &sol);
+                AbstractSolution::decode(ctx, &lay, choice.clone(), &solved.x, solved.objective);
+            let v = violations(ctx, &sol);
             let lazy = !v.is_empty() && lazy_rounds < APART_ROUNDS * k_wanted;
             report.solves.push(MilpSolve {
                 seconds: ts.elapsed().as_secs_f64(),
                 objective: solved.objective,
                 bound: solved.bound,
                 optimal: solved.ended == Ended::Optimal,
+                node_limit: solved.ended == Ended::NodeLimit,
+                time_limit: solved.ended == Ended::TimeLimit,
+                iterations: solved.iterations,
                 lazy,
             });
             if lazy {
                 lazy_rounds += 1;
                 for a in &v {
-                    a.add_disjunction(&ctx, &mut p, &lay);
+                    a.add_disjunction(ctx, &mut p, &lay);
                 }
-                continue;
+            } else {
+                let st = choice.structure(ctx.nb);
+                // Polish: the exact LP of the choice (the same rows with the
+                // binaries fixed) gives the continuous rest and the cost.
+                let grace = watch.with_grace(1.0);
+                if let Some(polished) = evaluate(ctx, &choice, &grace, true) {
+                    sol = polished;
+                }
+                watch.absorb(&grace);
+                no_good(&mut p, &lay, &st);
+                if cut.insert(st) && violations(ctx, &sol).is_empty() {
+                    found.push(sol);
+                }
             }
-            let st = choice.structure(ctx.nb);
-            // Polish: the exact LP of the choice (the same rows with the
-            // binaries fixed) gives the continuous rest and the cost.
-            if let Some(polished) = evaluate(&ctx, &choice, deadline + Duration::from_secs(1), true)
-            {
-                sol = polished;
-            }
-            no_good(&mut p, &lay, &st);
-            if cut.insert(st) && violations(&ctx, &sol).is_empty() {
-                found.push(sol);
+            if solved.ended != Ended::Optimal {
+                // The node bound (or the safety net) is spent.
+                break;
             }
         }
         found.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         let out = found
             .iter()
-            .filter_map(|s| from_solution(&ctx, s, Source::Milp))
+            .filter_map(|s| from_solution(ctx, s, Source::Milp))
             .collect();
         report.seconds = t0.elapsed().as_secs_f64();
+        report.cut_by_time = watch.cut();
         Ok((out, report))
     }
 }

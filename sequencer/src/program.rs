@@ -9,7 +9,7 @@
 //! agree exactly on every fixed choice — the property the oracle test checks.
 
 use good_lp::solvers::coin_cbc::coin_cbc;
-use good_lp::{variable, Expression, ProblemVariables, ResolutionError, Solution, SolverModel};
+use good_lp::{variable, Expression, ProblemVariables, SolverModel};
 
 /// An affine expression `Σ a_i x_i + c` over the program's columns.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -88,8 +88,20 @@ pub(crate) struct Program {
 pub(crate) enum Ended {
     /// Proven optimal.
     Optimal,
-    /// Stopped by the time limit with an incumbent.
+    /// Stopped by the node limit (the work bound).
+    NodeLimit,
+    /// Stopped by the time limit (the wall-clock safety net).
     TimeLimit,
+}
+
+/// The limits of one solve: work (branch-and-bound nodes, for a MILP) and
+/// wall clock (the safety net).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Limits {
+    /// Wall-clock seconds (CBC's `sec`, elapsed time).
+    pub seconds: f64,
+    /// Branch-and-bound nodes at most (CBC's `maxNodes`); `None`: no bound.
+    pub nodes: Option<usize>,
 }
 
 /// A solution: column values, objective, and (MILP) the best bound.
@@ -99,15 +111,28 @@ pub(crate) struct Solved {
     pub objective: f64,
     pub bound: f64,
     pub ended: Ended,
+    /// Simplex iterations CBC spent (all nodes).
+    pub iterations: usize,
 }
 
-/// Why a solve gave no solution (not an error of the search: the choice is infeasible,
-/// or the time ran out before an incumbent).
+/// Why a solve gave no solution (not an error of the search: the choice is
+/// infeasible, or a limit stopped it before an incumbent).
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum NoSolution {
     Infeasible,
-    NoIncumbent,
+    /// A limit ([`Ended::NodeLimit`] or [`Ended::TimeLimit`]) stopped it first.
+    NoIncumbent(Ended),
     Failed(String),
+}
+
+/// CBC's status codes (`Cbc_status`, `Cbc_secondaryStatus`; coin_cbc's
+/// `raw::Status` and `raw::SecondaryStatus`).
+mod cbc_status {
+    pub const STOPPED: i32 = 1;
+    pub const ABANDONED: i32 = 2;
+    pub const USER_EVENT: i32 = 5;
+    pub const ON_NODES: i32 = 3;
+    pub const ON_TIME: i32 = 4;
 }
 
 impl Program {
@@ -219,9 +244,9 @@ impl Program {
                 .sum::<f64>()
     }
 
-    /// Solves with CBC through good_lp within `seconds` (wall clock), from
-    /// the optional MIP start `start`.
-    pub fn solve(&self, seconds: f64, start: Option<&[f64]>) -> Result<Solved, NoSolution> {
+    /// Solves with CBC through good_lp within `limits`, from the optional
+    /// MIP start `start`.
+    pub fn solve(&self, limits: Limits, start: Option<&[f64]>) -> Result<Solved, NoSolution> {
         let mut vars = ProblemVariables::new();
         let cols: Vec<good_lp::Variable> = self
             .cols
@@ -243,7 +268,10 @@ impl Program {
         let mut problem = vars.minimise(obj).using(coin_cbc);
         problem.set_parameter("log", "0");
         problem.set_parameter("timeMode", "elapsed");
-        problem.set_parameter("sec", &format!("{:.3}", seconds.max(0.01)));
+        problem.set_parameter("sec", &format!("{:.3}", limits.seconds.max(0.01)));
+        if let Some(n) = limits.nodes {
+            problem.set_parameter("maxNodes", &n.to_string());
+        }
         problem.set_parameter("ratioGap", "0");
         problem.set_parameter("allowableGap", "1e-7");
         // Measured on the abstract model: CBC's cut generators cost more
@@ -276,51 +304,77 @@ impl Program {
             use good_lp::WithInitialSolution;
             problem = problem.with_initial_solution(cols.iter().copied().zip(s.iter().copied()));
         }
+        // CBC's own model, solved directly: good_lp's `solve` reports a
+        // stop on the node limit as an error and drops the incumbent.
+        let solution = problem.as_inner().solve();
+        let raw = solution.raw();
+        let status = raw.status() as i32;
+        let ended = Self::ended(status, raw.secondary_status() as i32)?;
+        if status != cbc_status::STOPPED
+            && (raw.is_continuous_unbounded() || raw.is_proven_infeasible())
+        {
+            return Err(NoSolution::Infeasible);
+        }
+        let iterations = usize::try_from(raw.iteration_count()).unwrap_or(0);
+        let x: Vec<f64> = raw
+            .col_solution()
+            .iter()
+            .take(cols.len())
+            .copied()
+            .collect();
         let integer = self.cols.iter().any(|c| c.integer);
-        match problem.solve() {
-            Ok(sol) => {
-                let x: Vec<f64> = cols.iter().map(|v| sol.value(*v)).collect();
-                let raw = sol.model();
-                let timed = matches!(sol.status(), good_lp::solvers::SolutionStatus::TimeLimit);
-                let fractional = self
-                    .cols
-                    .iter()
-                    .zip(&x)
-                    .any(|(c, v)| c.integer && (v - v.round()).abs() > 1e-5);
-                if x.iter().any(|v| !v.is_finite()) || fractional || self.violation(&x) > 1e-4 {
-                    // A time-limited stop without an incumbent hands back an infeasible point.
-                    return Err(if timed {
-                        NoSolution::NoIncumbent
-                    } else {
-                        NoSolution::Infeasible
-                    });
-                }
-                let objective = self.objective(&x);
-                let bound = if integer {
-                    let b = raw.best_possible_value() + self.obj_c;
-                    if b.is_finite() {
-                        b.min(objective)
-                    } else {
-                        objective
-                    }
-                } else {
-                    objective
-                };
-                Ok(Solved {
-                    x,
-                    objective,
-                    bound: if timed { bound } else { objective },
-                    ended: if timed {
-                        Ended::TimeLimit
-                    } else {
-                        Ended::Optimal
-                    },
-                })
+        let stopped = ended != Ended::Optimal;
+        let fractional = self
+            .cols
+            .iter()
+            .zip(&x)
+            .any(|(c, v)| c.integer && (v - v.round()).abs() > 1e-5);
+        if x.len() != cols.len()
+            || x.iter().any(|v| !v.is_finite())
+            || fractional
+            || self.violation(&x) > 1e-4
+        {
+            // A stop without an incumbent hands back an infeasible point.
+            return Err(if stopped {
+                NoSolution::NoIncumbent(ended)
+            } else {
+                NoSolution::Infeasible
+            });
+        }
+        let objective = self.objective(&x);
+        let bound = if integer && stopped {
+            let b = raw.best_possible_value() + self.obj_c;
+            if b.is_finite() {
+                b.min(objective)
+            } else {
+                objective
             }
-            Err(ResolutionError::Infeasible) | Err(ResolutionError::Unbounded) => {
-                Err(NoSolution::Infeasible)
-            }
-            Err(e) => Err(NoSolution::Failed(e.to_string())),
+        } else {
+            objective
+        };
+        Ok(Solved {
+            x,
+            objective,
+            bound,
+            ended,
+            iterations,
+        })
+    }
+
+    /// How CBC ended, from its status and secondary status (the mapping of
+    /// good_lp's `coin_cbc` backend, plus the node limit).
+    fn ended(status: i32, secondary: i32) -> Result<Ended, NoSolution> {
+        use cbc_status::*;
+        match (status, secondary) {
+            (ABANDONED, _) => Err(NoSolution::Failed("CBC abandoned the problem".into())),
+            (USER_EVENT, _) => Err(NoSolution::Failed("CBC stopped on a user event".into())),
+            (_, ON_TIME) => Ok(Ended::TimeLimit),
+            (_, ON_NODES) => Ok(Ended::NodeLimit),
+            (STOPPED, s) => Err(NoSolution::Failed(format!(
+                "CBC stopped (secondary status {s})"
+            ))),
+            // A stop on the gap (`ratioGap`, `allowableGap`) is optimal here.
+            _ => Ok(Ended::Optimal),
         }
     }
 }

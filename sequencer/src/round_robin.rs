@@ -3,9 +3,11 @@
 use crate::candidate::{place, Candidate, Source};
 use crate::eval::evaluate;
 use crate::model::{Choice, Ctx, SlotImpact};
+use crate::watch::Watch;
 use crate::{SequencerError, SequencerSettings};
 use nalgebra::Vector2;
-use std::time::{Duration, Instant};
+use sim::dynamics::ball_time_to_height;
+use sim::geometry::{contact_gap, contact_height};
 use task::{ImpactGuess, Task};
 
 /// Time between a ball's impacts after its first, s.
@@ -47,31 +49,30 @@ pub fn round_robin_servers(nq: usize, nb: usize, j: usize) -> Vec<usize> {
 /// the ball flies exactly ballistic from its start to each impact, at the
 /// server's contact height and at x spaced evenly towards the goal, and on
 /// to its goal at the final time. `None` when the rule gives no impact
-/// that fits the knot grid.
+/// that fits the knot grid. The LP of its cost runs under the safety net
+/// `time_limit` (cut by it, the cost is [`ROUND_ROBIN_INFEASIBLE_COST`]).
 pub fn round_robin(
     task: &Task,
     settings: &SequencerSettings,
 ) -> Result<Option<Candidate>, SequencerError> {
-    let ctx = Ctx::new(task, settings)?;
+    round_robin_in(task, settings, &Watch::new(settings.time_limit))
+}
+
+/// The rule's impacts `(time, quad, ball)`, sorted by time, the earliest
+/// `max_impacts` (see [`round_robin`]).
+fn rule_impacts(task: &Task, settings: &SequencerSettings, t_end: f64) -> Vec<(f64, usize, usize)> {
     let model = &task.model;
     let (nq, nb) = (model.quads.len(), model.balls.len());
-    let g = model.world.gravity;
-    let t_end = task
-        .duration_max
-        .min(settings.knots as f64 * settings.h_max);
     let last = task.duration_max - ROUND_ROBIN_TAIL;
-    // (time, quad, ball)
     let mut imps: Vec<(f64, usize, usize)> = Vec::new();
     for j in 0..nb {
         let servers = round_robin_servers(nq, nb, j);
         let Some(&q0) = servers.first() else { continue };
         let b = task.start.balls[j];
-        let y = task.start.quads[q0][1] + model.quads[q0].half_height + model.balls[j].radius;
-        let disc = b[3] * b[3] + 2.0 * g * (b[1] - y);
-        if disc < 0.0 {
+        let y = contact_height(&model.quads[q0], task.start.quads[q0][1], &model.balls[j]);
+        let Some(t1) = ball_time_to_height(&model.world, &b, y) else {
             continue;
-        }
-        let t1 = (b[3] + disc.sqrt()) / g;
+        };
         let mut k = 0usize;
         let mut t = t1;
         while t <= last + 1e-9 && t < t_end && k < 1000 {
@@ -84,6 +85,23 @@ pub fn round_robin(
     }
     imps.sort_by(|a, b| a.0.total_cmp(&b.0));
     imps.truncate(settings.max_impacts);
+    imps
+}
+
+/// [`round_robin`] under the safety net `watch`, which records a cut.
+pub(crate) fn round_robin_in(
+    task: &Task,
+    settings: &SequencerSettings,
+    watch: &Watch,
+) -> Result<Option<Candidate>, SequencerError> {
+    let ctx = Ctx::new(task, settings)?;
+    let model = &task.model;
+    let nb = model.balls.len();
+    let g = model.world.gravity;
+    let t_end = task
+        .duration_max
+        .min(settings.knots as f64 * settings.h_max);
+    let imps = rule_impacts(task, settings, t_end);
     if imps.is_empty() {
         return Ok(None);
     }
@@ -104,8 +122,7 @@ pub fn round_robin(
             end: ctx.slot_of(t_end),
         }
         .normalized();
-        let deadline = Instant::now() + Duration::from_secs_f64(settings.time_limit.min(1.0));
-        if let Some(sol) = evaluate(ctx, &ch, deadline, true) {
+        if let Some(sol) = evaluate(ctx, &ch, watch, true) {
             cost = sol.cost;
         }
     }
@@ -123,12 +140,11 @@ pub fn round_robin(
         }
         let b = task.start.balls[j];
         let goal = task.ball_goals[j].position;
-        let r = model.balls[j].radius;
         let pos: Vec<Vector2<f64>> = mine
             .iter()
             .enumerate()
             .map(|(k, &(t, q))| {
-                let y = task.start.quads[q][1] + model.quads[q].half_height + r;
+                let y = contact_height(&model.quads[q], task.start.quads[q][1], &model.balls[j]);
                 let x = if k == 0 {
                     b[0] + b[2] * t
                 } else {
@@ -160,7 +176,7 @@ pub fn round_robin(
             } else {
                 0.0
             };
-            let hr = model.quads[q].half_height + r;
+            let hr = contact_gap(&model.quads[q], &model.balls[j]);
             items.push((
                 t,
                 q,

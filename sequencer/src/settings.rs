@@ -40,8 +40,13 @@ pub struct SequencerSettings {
     /// LP of a fixed choice the nearest side is taken (a heuristic), in the MILP the
     /// disjunction is exact; the oracle test switches them off to compare the two exactly.
     pub keep_apart: bool,
-    /// Wall-clock budget of one search (the MILP's top-K solves together;
-    /// the graph search's), s (default 2.0).
+    /// Wall-clock safety net of one search, s (default 10.0; the whole of
+    /// [`crate::propose_all`]: the graph search and the MILP together, the
+    /// round-robin baseline's LP on its own). The searches are bounded by
+    /// work (`graph_expansions`, `graph_evaluations`, `milp_nodes`), so the
+    /// same input gives the same candidates on an idle or a busy machine;
+    /// a search still running at `time_limit` stops, and its report says
+    /// `cut_by_time` (its candidates then depend on the machine).
     pub time_limit: f64,
     /// Slot length, s (default 0.2): the time resolution of impacts (the NLP re-times them).
     pub slot: f64,
@@ -92,6 +97,11 @@ pub struct SequencerSettings {
     /// the 1×1 tasks; beyond, CBC's gap stays above 90 % within seconds and the graph
     /// search carries the budget).
     pub milp_max_binaries: usize,
+    /// MILP: branch-and-bound nodes per CBC solve (CBC's `maxNodes`, default 60); a
+    /// solve that spends them ends the top-K loop. 60 nodes is what the 1×1 scenarios
+    /// reached in the former 2 s wall-clock budget (28 to 163, CPU time), and the last
+    /// incumbent any of them found came at node 52.
+    pub milp_nodes: usize,
     /// Graph search: best partial paths kept per node of a ball's layered graph (default 12).
     pub graph_paths: usize,
     /// Graph search: bound on the combinations of per-ball paths examined, shared out among the
@@ -121,7 +131,7 @@ impl Default for SequencerSettings {
             quad_separation: keys::QUAD_SEPARATION.default,
             clearance: keys::CLEARANCE.default,
             keep_apart: true,
-            time_limit: 2.0,
+            time_limit: 10.0,
             slot: 0.2,
             max_slots: 30,
             impact_gap: 0.3,
@@ -143,6 +153,7 @@ impl Default for SequencerSettings {
             cost_travel: 0.1,
             cost_hit: 0.1,
             milp_max_binaries: 300,
+            milp_nodes: 60,
             graph_paths: 12,
             graph_expansions: 60_000,
             graph_evaluations: 30,
@@ -181,6 +192,7 @@ impl SequencerSettings {
             ("max_slots", self.max_slots, 2, 400),
             ("knots_per_segment_min", self.knots_per_segment_min, 1, 100),
             ("milp_max_binaries", self.milp_max_binaries, 0, 1_000_000),
+            ("milp_nodes", self.milp_nodes, 1, 100_000_000),
             ("graph_paths", self.graph_paths, 1, 1000),
             ("graph_expansions", self.graph_expansions, 1, 10_000_000),
             ("graph_evaluations", self.graph_evaluations, 1, 10_000),

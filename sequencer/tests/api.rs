@@ -5,8 +5,9 @@ mod common;
 
 use proptest::prelude::*;
 use sequencer::{
-    knots_for_times, propose_all, round_robin, round_robin_servers, Candidate, GraphSearch, Milp,
-    Sequencer, SequencerError, SequencerSettings, Source, ROUND_ROBIN_PERIOD,
+    knots_for_times, propose, propose_all, round_robin, round_robin_servers, Candidate,
+    GraphSearch, Milp, Proposals, Sequencer, SequencerError, SequencerSettings, Source,
+    ROUND_ROBIN_PERIOD,
 };
 
 #[test]
@@ -172,10 +173,11 @@ fn knots_share_the_grid_in_proportion() {
 fn concurrent_sequencing_is_safe() {
     // CBC sits behind coin_cbc's global lock (singlethread-cbc): several
     // scenarios sequenced at once from rayon workers give the same answers
-    // as one at a time.
+    // as one at a time. The searches are bounded by work, not by the wall
+    // clock, so waiting for the lock changes nothing (it used to: a graph
+    // search beside others returned 4 impacts instead of 2).
     use rayon::prelude::*;
     let set = SequencerSettings {
-        time_limit: 1.0,
         candidates: 2,
         ..Default::default()
     };
@@ -185,37 +187,94 @@ fn concurrent_sequencing_is_safe() {
         common::single_ball(),
         common::two_by_two(),
     ];
-    let alone: Vec<Vec<Candidate>> = tasks
-        .iter()
-        .map(|t| GraphSearch.propose(t, &set).expect("runs"))
-        .collect();
-    let together: Vec<Vec<Candidate>> = tasks
-        .par_iter()
-        .map(|t| GraphSearch.propose(t, &set).expect("runs"))
-        .collect();
-    assert_eq!(alone.len(), together.len());
-    for (a, b) in alone.iter().zip(&together) {
-        assert_eq!(a.len(), b.len());
-        for (x, y) in a.iter().zip(b) {
-            assert_eq!(x.sequence, y.sequence);
-            assert!((x.abstract_cost - y.abstract_cost).abs() < 1e-6);
-        }
-    }
-    let milps: Vec<usize> = tasks
-        .par_iter()
-        .map(|t| {
-            Milp.propose(
-                t,
-                &SequencerSettings {
-                    time_limit: 0.5,
-                    ..set.clone()
-                },
-            )
-            .map(|c| c.len())
-            .expect("runs")
+    let graph = |t: &task::Task| {
+        let (c, r) = GraphSearch.run(t, &set).expect("runs");
+        assert!(!r.cut_by_time, "the safety net cut a graph search: {r:?}");
+        c
+    };
+    let alone: Vec<Vec<Candidate>> = tasks.iter().map(graph).collect();
+    let together: Vec<Vec<Candidate>> = tasks.par_iter().map(graph).collect();
+    assert_eq!(alone, together);
+    assert!(alone.iter().all(|c| !c.is_empty()));
+    // The MILP (the 1×1 task; the 2×2's model is beyond milp_max_binaries).
+    let milp = |t: &task::Task| {
+        let (c, r) = Milp.run(t, &set, &[]).expect("runs");
+        assert!(!r.cut_by_time, "the safety net cut a MILP: {r:?}");
+        c
+    };
+    let one = vec![common::single_ball(); 3];
+    let alone: Vec<Vec<Candidate>> = one.iter().map(milp).collect();
+    let together: Vec<Vec<Candidate>> = one.par_iter().map(milp).collect();
+    assert_eq!(alone, together);
+    assert!(alone.iter().all(|c| !c.is_empty()));
+}
+
+#[test]
+fn busy_threads_beside_the_sequencer_change_no_candidate() {
+    // Issue 22 item 5: the same task sequenced on an idle machine and
+    // beside two spinning threads gives identical candidates (the graph
+    // search, the MILP warm-started from it, the round-robin baseline),
+    // and the wall clock cuts neither run.
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let set = SequencerSettings {
+        candidates: 3,
+        ..Default::default()
+    };
+    let tasks = [common::single_ball(), common::two_by_two()];
+    let run = || -> Vec<Proposals> {
+        tasks
+            .iter()
+            .map(|t| propose(t, &set).expect("runs"))
+            .collect()
+    };
+    let idle = run();
+    let stop = Arc::new(AtomicBool::new(false));
+    let spinners: Vec<_> = (0..2)
+        .map(|_| {
+            let stop = Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(Ordering::Relaxed) {
+                    x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+                }
+                x
+            })
         })
         .collect();
-    assert_eq!(milps.len(), 4);
+    let busy = run();
+    stop.store(true, Ordering::Relaxed);
+    for s in spinners {
+        s.join().expect("a spinner");
+    }
+    for (i, b) in idle.iter().zip(&busy) {
+        assert!(!i.cut_by_time && !b.cut_by_time, "the safety net cut a run");
+        assert!(i.candidates.len() >= 2, "{:?}", i.candidates);
+        assert_eq!(i.candidates, b.candidates);
+        assert_eq!(i.graph.expansions, b.graph.expansions);
+        assert_eq!(i.graph.evaluations, b.graph.evaluations);
+    }
+    // The MILP ran on the 1×1 task, within its node bound.
+    let milp = idle[0].milp.as_ref().expect("the MILP ran on 1×1");
+    assert!(!milp.solves.is_empty());
+    assert!(milp.solves.iter().all(|s| !s.time_limit));
+}
+
+#[test]
+fn a_safety_net_that_cuts_says_so() {
+    // A time limit far below the work bounds' needs: the run stops and
+    // says so, in the graph search's report and in the proposals.
+    let set = SequencerSettings {
+        time_limit: 1e-6,
+        ..Default::default()
+    };
+    let task = common::two_by_two();
+    let (_, report) = GraphSearch.run(&task, &set).expect("runs");
+    assert!(report.cut_by_time);
+    let all = propose(&task, &set).expect("runs");
+    assert!(all.cut_by_time);
+    let ok = propose(&task, &SequencerSettings::default()).expect("runs");
+    assert!(!ok.cut_by_time);
 }
 
 #[test]

@@ -63,6 +63,8 @@ fn instance(seed: u64) -> (Task, SequencerSettings) {
         max_impacts_per_ball: 3,
         candidates: 3,
         time_limit: 60.0,
+        // The oracle needs proofs: no node bound to speak of.
+        milp_nodes: 10_000_000,
         keep_apart: false,
         ..Default::default()
     };
@@ -161,7 +163,7 @@ fn milp_matches_brute_force_on_small_instances() {
         );
         assert!(
             report.solves.iter().all(|s| s.optimal),
-            "seed {seed}: a solve hit its time limit"
+            "seed {seed}: a solve hit its node or time limit"
         );
         let k = set.candidates.min(ranked.len());
         assert_eq!(

@@ -147,6 +147,28 @@ pub fn quad_lower_corners(p: &QuadParams, y: f64, theta: f64) -> [CornerHeight; 
     ]
 }
 
+/// The centre height at which a quad at pitch `θ` has its lowest corner
+/// at `corner_y`: `corner_y + h cos θ + w |sin θ|` (for `|θ| ≤ π/2`), the
+/// inverse of the lowest of [`quad_lower_corners`]. The sequencer's floor
+/// for a quad's centre at its tilt bound.
+pub fn quad_height_above_lowest_corner(p: &QuadParams, corner_y: f64, theta: f64) -> f64 {
+    corner_y + p.half_height * theta.cos() + p.half_width * theta.sin().abs()
+}
+
+/// The distance `h + R` from a quad's centre to the centre of a ball
+/// resting on its untilted top face.
+#[inline]
+pub fn contact_gap(quad: &QuadParams, ball: &BallParams) -> f64 {
+    quad.half_height + ball.radius
+}
+
+/// The height of a ball's centre resting on the top face of an untilted
+/// quad whose centre is at height `quad_y`: `quad_y + h + R`.
+#[inline]
+pub fn contact_height(quad: &QuadParams, quad_y: f64, ball: &BallParams) -> f64 {
+    quad_y + quad.half_height + ball.radius
+}
+
 /// Exact signed distance between a quad's rectangle (first body) and a ball's
 /// disc (second body).
 pub fn quad_ball(q: &QuadParams, xq: &QuadState, b: &BallParams, xb: &BallState) -> Contact {
@@ -537,6 +559,34 @@ pub fn overlaps(model: &Model, state: &SceneState) -> Vec<Overlap> {
 mod tests {
     use super::*;
     use nalgebra::{Vector4, Vector6};
+
+    /// At the height `quad_height_above_lowest_corner` gives, the lowest
+    /// corner of `quad_corners` is at the asked height, for either sign of
+    /// the pitch; and a ball at `contact_height` touches the untilted top face.
+    #[test]
+    fn lowest_corner_height_and_contact_height() {
+        let p = QuadParams::default();
+        for theta in [-0.6, -0.1, 0.0, 0.3, 0.6] {
+            let y = quad_height_above_lowest_corner(&p, 0.25, theta);
+            let x = Vector6::new(0.4, y, theta, 0.0, 0.0, 0.0);
+            let low = quad_corners(&p, &x)
+                .iter()
+                .map(|c| c[1])
+                .fold(f64::INFINITY, f64::min);
+            assert!((low - 0.25).abs() < 1e-12, "θ = {theta}: {low}");
+        }
+        let b = BallParams::default();
+        let yq = 0.7;
+        let yb = contact_height(&p, yq, &b);
+        assert!((yb - yq - contact_gap(&p, &b)).abs() < 1e-12);
+        let c = quad_ball(
+            &p,
+            &Vector6::new(0.0, yq, 0.0, 0.0, 0.0, 0.0),
+            &b,
+            &Vector4::new(0.0, yb, 0.0, 0.0),
+        );
+        assert!(c.distance.abs() < 1e-12, "{}", c.distance);
+    }
 
     /// The lower corners are corners 0 and 1 of `quad_corners`, and their
     /// θ-derivatives match central differences.

@@ -52,13 +52,24 @@ fn tie_copies(p: &mut Program, z: &Aff, cols: [usize; 3], parts: &[Aff; 3]) {
     }
 }
 
-/// Builds the abstract model (the crate docs state it).
-pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
-    let mut p = Program::default();
-    let (nq, nb, n) = (ctx.nq, ctx.nb, ctx.slots);
-    let g = ctx.g;
+/// The discrete part: the impact indicators `z[q][b][s]` and end
+/// indicators `e[s]` (constants for a fixed choice, sums of the MILP's
+/// rank and end binaries otherwise), and `ended[s] = Σ_{s' ≤ s} e[s']`.
+struct Discrete {
+    rank: Vec<Vec<Vec<Vec<Option<usize>>>>>,
+    end_cols: Vec<Option<usize>>,
+    z: Vec<Vec<Vec<Aff>>>,
+    e: Vec<Aff>,
+    ended: Vec<Aff>,
+}
 
-    // Discrete part: z[q][b][s], e[s].
+/// Whether an indicator can be 1 (it is not the constant 0).
+fn possible(zi: &Aff) -> bool {
+    !(zi.is_const() && zi.c < 0.5)
+}
+
+fn discrete(p: &mut Program, ctx: &Ctx, mode: &Mode) -> Discrete {
+    let (nq, nb, n) = (ctx.nq, ctx.nb, ctx.slots);
     let mut rank = vec![vec![vec![vec![None; n + 1]; nq]; ctx.ranks]; nb];
     let mut end_cols = vec![None; n + 1];
     let mut z = vec![vec![vec![Aff::default(); n + 1]; nb]; nq];
@@ -89,21 +100,28 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
         }
     }
-    let possible = |zi: &Aff| !(zi.is_const() && zi.c < 0.5);
     // A[s] = Σ_{s' ≤ s} e[s'] (the end is at or before s).
     let mut ended = vec![Aff::default(); n + 1];
-    {
-        let mut acc = Aff::default();
-        for s in 0..=n {
-            acc.add_aff(&e[s], 1.0);
-            ended[s] = acc.clone();
-        }
+    let mut acc = Aff::default();
+    for s in 0..=n {
+        acc.add_aff(&e[s], 1.0);
+        ended[s] = acc.clone();
     }
+    Discrete {
+        rank,
+        end_cols,
+        z,
+        e,
+        ended,
+    }
+}
 
-    // Continuous states, with bounds valid over the whole horizon: impacts
-    // only raise a ball's vertical speed, so `v(s) ≥ v0 − g t` and
-    // `y(s) ≥ y0 + v0 t − g t²/2`.
-    let mut ball = Vec::with_capacity(nb);
+/// The balls' state columns `[b][s]` `[x, y, u, v]`, with bounds valid over
+/// the whole horizon: impacts only raise a ball's vertical speed, so
+/// `v(s) ≥ v0 − g t` and `y(s) ≥ y0 + v0 t − g t²/2`.
+fn ball_states(p: &mut Program, ctx: &Ctx) -> Vec<Vec<[usize; 4]>> {
+    let (n, g) = (ctx.slots, ctx.g);
+    let mut ball = Vec::with_capacity(ctx.nb);
     for bc in &ctx.balls {
         let st = bc.start;
         let mut v = Vec::with_capacity(n + 1);
@@ -131,8 +149,18 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
         }
         ball.push(v);
     }
-    let mut quad = Vec::with_capacity(nq);
-    let mut acc = Vec::with_capacity(nq);
+    ball
+}
+
+/// A quad's two accelerations per slot interval `[[a_x, a_y]; 2]` (one per half).
+type Accelerations = Vec<Vec<[[usize; 2]; 2]>>;
+
+/// The quads' state columns `[q][s]` `[x, y, ẋ, ẏ]` and their
+/// accelerations `[q][s]`, interleaved per slot.
+fn quad_states(p: &mut Program, ctx: &Ctx) -> (Vec<Vec<[usize; 4]>>, Accelerations) {
+    let (n, g) = (ctx.slots, ctx.g);
+    let mut quad = Vec::with_capacity(ctx.nq);
+    let mut acc = Vec::with_capacity(ctx.nq);
     for qc in &ctx.quads {
         let mut v = Vec::with_capacity(n + 1);
         let mut a = Vec::with_capacity(n);
@@ -162,11 +190,115 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
         quad.push(v);
         acc.push(a);
     }
+    (quad, acc)
+}
 
-    // Impacts, in convex-hull form: each possible impact (q, b, s) has its
-    // own copies of the ball's and the quad's states at s, scaled by z, on
-    // which the impact's rows are homogeneous; the states are the sum of the
-    // copies and of a "no impact" copy scaled by 1 − Σ z.
+/// The copies of one possible impact's states: the ball's `(x, y, v)` and
+/// the quad's `(x, y, ẏ)`.
+struct Copies {
+    ball: [usize; 3],
+    quad: [usize; 3],
+}
+
+/// One possible impact `(q, b)` with indicator `zi`: its copies of the
+/// ball's and the quad's states, scaled by `zi`, and its columns
+/// `[Δv_x, Δv_y, ξ, w]` with every impact row (homogeneous in the copies)
+/// and its costs.
+fn impact(p: &mut Program, ctx: &Ctx, q: usize, b: usize, zi: &Aff) -> (Copies, [usize; 4]) {
+    let g = ctx.g;
+    let qc = &ctx.quads[q];
+    let bc = &ctx.balls[b];
+    let (c, _) = ctx.law[q][b];
+    let w_max = qc.v_max + bc.v_fall;
+    let dy_max = c * w_max;
+    let tc = qc.tan_cone;
+    let hr = ctx.gap[q][b];
+    let bx = scaled_col(p, zi, ctx.x_lo, ctx.x_hi);
+    let by = scaled_col(p, zi, qc.y_min + hr, qc.y_max + hr);
+    let bv = scaled_col(p, zi, -bc.v_fall, bc.v_up);
+    let qx = scaled_col(p, zi, ctx.x_lo, ctx.x_hi);
+    let qy = scaled_col(p, zi, qc.y_min, qc.y_max);
+    let qv = scaled_col(p, zi, -qc.v_max, qc.v_max);
+    let dx = scaled_col(p, zi, -tc * dy_max, tc * dy_max);
+    let dy = scaled_col(p, zi, 0.0, dy_max);
+    let xi = scaled_col(p, zi, 0.0, tc * tc * dy_max);
+    let w = scaled_col(p, zi, ctx.w_min, w_max);
+    // Geometry: the ball on the top face.
+    let mut r = Aff::var(by);
+    r.add(qy, -1.0).add_aff(zi, -hr);
+    p.eq0(&r);
+    for sg in [1.0, -1.0] {
+        let mut r = Aff::default();
+        r.add(bx, sg).add(qx, -sg).add_aff(zi, -ctx.offset_max);
+        p.le0(&r);
+    }
+    // Approach speed w = ẏ_q − v_b ≥ w_min (in the bounds).
+    let mut r = Aff::var(w);
+    r.add(qv, -1.0).add(bv, 1.0);
+    p.eq0(&r);
+    // Vertical law dy + ξ = c w; cone |dx| ≤ tc dy; tilt loss
+    // tangents ξ ≥ ±2 r dx − r² dy and ξ ≤ tc² dy.
+    let mut r = Aff::default();
+    r.add(dy, 1.0).add(xi, 1.0).add(w, -c);
+    p.eq0(&r);
+    p.le0(Aff::var(dx).add(dy, -tc));
+    p.le0(Aff::default().add(dx, -1.0).add(dy, -tc));
+    p.le0(Aff::var(xi).add(dy, -tc * tc));
+    for k in 1..=4 {
+        let rr = tc * k as f64 / 4.0;
+        for sg in [1.0, -1.0] {
+            let mut t = Aff::default();
+            t.add(dx, 2.0 * rr * sg).add(dy, -rr * rr).add(xi, -1.0);
+            p.le0(&t);
+        }
+    }
+    // Flight cost φ ≥ (2/3) v⁺³ / g, v⁺ = v_b + dy the launch
+    // speed (perspective tangents).
+    let phi = scaled_col(p, zi, 0.0, f64::INFINITY);
+    let up = bc.v_up.max(1e-3);
+    for f in TANGENTS {
+        let vi = f * up;
+        let mut t = Aff::default();
+        t.add(bv, 2.0 * vi * vi / g)
+            .add(dy, 2.0 * vi * vi / g)
+            .add_aff(zi, -4.0 / 3.0 * vi * vi * vi / g)
+            .add(phi, -1.0);
+        p.le0(&t);
+    }
+    // Apex below y_cap: y + (v⁺)²/(2g) ≤ y_cap (tangents of the
+    // parabola's height, in perspective form).
+    for f in [0.25, 0.5, 0.75, 1.0] {
+        let vi = f * up;
+        let mut t = Aff::var(by);
+        t.add(bv, vi / g)
+            .add(dy, vi / g)
+            .add_aff(zi, -vi * vi / (2.0 * g) - ctx.y_cap);
+        p.le0(&t);
+    }
+    p.cost(&Aff::var(phi), ctx.set.cost_flight);
+    p.cost(&Aff::var(xi), ctx.set.cost_tilt);
+    p.cost(&Aff::var(w), ctx.set.cost_hit);
+    p.cost(zi, ctx.set.cost_impact);
+    let copies = Copies {
+        ball: [bx, by, bv],
+        quad: [qx, qy, qv],
+    };
+    (copies, [dx, dy, xi, w])
+}
+
+/// The impact columns `triple[q][b][s]`, in convex-hull form: each
+/// possible impact (q, b, s) has its own copies of the ball's and the
+/// quad's states at s, scaled by z, on which the impact's rows are
+/// homogeneous; the states are the sum of the copies and of a "no impact"
+/// copy scaled by 1 − Σ z.
+fn impacts(
+    p: &mut Program,
+    ctx: &Ctx,
+    z: &[Vec<Vec<Aff>>],
+    ball: &[Vec<[usize; 4]>],
+    quad: &[Vec<[usize; 4]>],
+) -> Vec<Vec<Vec<Option<[usize; 4]>>>> {
+    let (nq, nb, n) = (ctx.nq, ctx.nb, ctx.slots);
     let mut triple = vec![vec![vec![None; n + 1]; nb]; nq];
     // Per ball and slot: Σ_q copies of (x, y, v); per quad and slot: Σ_b copies of (x, y, ẏ).
     let mut ball_parts = vec![vec![[Aff::default(), Aff::default(), Aff::default()]; n + 1]; nb];
@@ -174,13 +306,7 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
     let mut ball_z = vec![vec![Aff::default(); n + 1]; nb];
     let mut quad_z = vec![vec![Aff::default(); n + 1]; nq];
     for q in 0..nq {
-        let qc = &ctx.quads[q];
         for b in 0..nb {
-            let bc = &ctx.balls[b];
-            let (c, _) = ctx.law[q][b];
-            let w_max = qc.v_max + bc.v_fall;
-            let dy_max = c * w_max;
-            let tc = qc.tan_cone;
             for s in 1..n {
                 let zi = z[q][b][s].clone();
                 if !possible(&zi) {
@@ -188,80 +314,14 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
                 }
                 ball_z[b][s].add_aff(&zi, 1.0);
                 quad_z[q][s].add_aff(&zi, 1.0);
-                let hr = qc.h + bc.r;
-                let bx = scaled_col(&mut p, &zi, ctx.x_lo, ctx.x_hi);
-                let by = scaled_col(&mut p, &zi, qc.y_min + hr, qc.y_max + hr);
-                let bv = scaled_col(&mut p, &zi, -bc.v_fall, bc.v_up);
-                let qx = scaled_col(&mut p, &zi, ctx.x_lo, ctx.x_hi);
-                let qy = scaled_col(&mut p, &zi, qc.y_min, qc.y_max);
-                let qv = scaled_col(&mut p, &zi, -qc.v_max, qc.v_max);
-                for (k, col) in [bx, by, bv].into_iter().enumerate() {
+                let (copies, cols) = impact(p, ctx, q, b, &zi);
+                for (k, col) in copies.ball.into_iter().enumerate() {
                     ball_parts[b][s][k].add(col, 1.0);
                 }
-                for (k, col) in [qx, qy, qv].into_iter().enumerate() {
+                for (k, col) in copies.quad.into_iter().enumerate() {
                     quad_parts[q][s][k].add(col, 1.0);
                 }
-                let dx = scaled_col(&mut p, &zi, -tc * dy_max, tc * dy_max);
-                let dy = scaled_col(&mut p, &zi, 0.0, dy_max);
-                let xi = scaled_col(&mut p, &zi, 0.0, tc * tc * dy_max);
-                let w = scaled_col(&mut p, &zi, ctx.w_min, w_max);
-                triple[q][b][s] = Some([dx, dy, xi, w]);
-                // Geometry: the ball on the top face.
-                let mut r = Aff::var(by);
-                r.add(qy, -1.0).add_aff(&zi, -hr);
-                p.eq0(&r);
-                for sg in [1.0, -1.0] {
-                    let mut r = Aff::default();
-                    r.add(bx, sg).add(qx, -sg).add_aff(&zi, -ctx.offset_max);
-                    p.le0(&r);
-                }
-                // Approach speed w = ẏ_q − v_b ≥ w_min (in the bounds).
-                let mut r = Aff::var(w);
-                r.add(qv, -1.0).add(bv, 1.0);
-                p.eq0(&r);
-                // Vertical law dy + ξ = c w; cone |dx| ≤ tc dy; tilt loss
-                // tangents ξ ≥ ±2 r dx − r² dy and ξ ≤ tc² dy.
-                let mut r = Aff::default();
-                r.add(dy, 1.0).add(xi, 1.0).add(w, -c);
-                p.eq0(&r);
-                p.le0(Aff::var(dx).add(dy, -tc));
-                p.le0(Aff::default().add(dx, -1.0).add(dy, -tc));
-                p.le0(Aff::var(xi).add(dy, -tc * tc));
-                for k in 1..=4 {
-                    let rr = tc * k as f64 / 4.0;
-                    for sg in [1.0, -1.0] {
-                        let mut t = Aff::default();
-                        t.add(dx, 2.0 * rr * sg).add(dy, -rr * rr).add(xi, -1.0);
-                        p.le0(&t);
-                    }
-                }
-                // Flight cost φ ≥ (2/3) v⁺³ / g, v⁺ = v_b + dy the launch
-                // speed (perspective tangents).
-                let phi = scaled_col(&mut p, &zi, 0.0, f64::INFINITY);
-                let up = bc.v_up.max(1e-3);
-                for f in TANGENTS {
-                    let vi = f * up;
-                    let mut t = Aff::default();
-                    t.add(bv, 2.0 * vi * vi / g)
-                        .add(dy, 2.0 * vi * vi / g)
-                        .add_aff(&zi, -4.0 / 3.0 * vi * vi * vi / g)
-                        .add(phi, -1.0);
-                    p.le0(&t);
-                }
-                // Apex below y_cap: y + (v⁺)²/(2g) ≤ y_cap (tangents of the
-                // parabola's height, in perspective form).
-                for f in [0.25, 0.5, 0.75, 1.0] {
-                    let vi = f * up;
-                    let mut t = Aff::var(by);
-                    t.add(bv, vi / g)
-                        .add(dy, vi / g)
-                        .add_aff(&zi, -vi * vi / (2.0 * g) - ctx.y_cap);
-                    p.le0(&t);
-                }
-                p.cost(&Aff::var(phi), ctx.set.cost_flight);
-                p.cost(&Aff::var(xi), ctx.set.cost_tilt);
-                p.cost(&Aff::var(w), ctx.set.cost_hit);
-                p.cost(&zi, ctx.set.cost_impact);
+                triple[q][b][s] = Some(cols);
             }
         }
     }
@@ -269,25 +329,29 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
     for b in 0..nb {
         for s in 1..n {
             let cols = [ball[b][s][0], ball[b][s][1], ball[b][s][3]];
-            tie_copies(&mut p, &ball_z[b][s], cols, &ball_parts[b][s]);
+            tie_copies(p, &ball_z[b][s], cols, &ball_parts[b][s]);
         }
     }
     for q in 0..nq {
         for s in 1..n {
             let cols = [quad[q][s][0], quad[q][s][1], quad[q][s][3]];
-            tie_copies(&mut p, &quad_z[q][s], cols, &quad_parts[q][s]);
+            tie_copies(p, &quad_z[q][s], cols, &quad_parts[q][s]);
         }
     }
+    triple
+}
 
-    // Ball flights: exactly ballistic between slots, over the whole horizon.
-    for b in 0..nb {
-        for s in 0..n {
+/// Ball flights: exactly ballistic between slots, over the whole horizon.
+fn ball_flights(p: &mut Program, ctx: &Ctx, lay: &Layout) {
+    let g = ctx.g;
+    for b in 0..ctx.nb {
+        for s in 0..ctx.slots {
             let dt = ctx.dt(s);
-            let [x0, y0, u0, v0] = ball[b][s];
-            let [x1, y1, u1, v1] = ball[b][s + 1];
+            let [x0, y0, u0, v0] = lay.ball[b][s];
+            let [x1, y1, u1, v1] = lay.ball[b][s + 1];
             let mut up = Aff::var(u0);
             let mut vp = Aff::var(v0);
-            for tq in triple.iter() {
+            for tq in lay.triple.iter() {
                 if let Some([dx, dy, _, _]) = tq[b][s] {
                     up.add(dx, 1.0);
                     vp.add(dy, 1.0);
@@ -307,20 +371,25 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             p.eq0(&r);
         }
     }
-    // Quads: double integrators with recoil at impacts.
-    for q in 0..nq {
+}
+
+/// Quads: double integrators with recoil at impacts, and the thrust
+/// sector's inner polygon on each acceleration.
+fn quad_flights(p: &mut Program, ctx: &Ctx, lay: &Layout, acc: &Accelerations) {
+    let g = ctx.g;
+    for q in 0..ctx.nq {
         let qc = &ctx.quads[q];
-        for s in 0..n {
+        for s in 0..ctx.slots {
             let dt = ctx.dt(s);
-            let [x0, y0, u0, v0] = quad[q][s];
-            let [x1, y1, u1, v1] = quad[q][s + 1];
+            let [x0, y0, u0, v0] = lay.quad[q][s];
+            let [x1, y1, u1, v1] = lay.quad[q][s + 1];
             // Two accelerations per slot interval, one per half:
             // x(s+1) = x + δ ẋ⁺ + (3 a₁ + a₂) δ²/8, ẋ(s+1) = ẋ⁺ + (a₁ + a₂) δ/2.
             let [[ax1, ay1], [ax2, ay2]] = acc[q][s];
             let mut up = Aff::var(u0);
             let mut vp = Aff::var(v0);
-            for b in 0..nb {
-                if let Some([dx, dy, _, _]) = triple[q][b][s] {
+            for b in 0..ctx.nb {
+                if let Some([dx, dy, _, _]) = lay.triple[q][b][s] {
                     let (_, rec) = ctx.law[q][b];
                     up.add(dx, -rec);
                     vp.add(dy, -rec);
@@ -361,16 +430,12 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
         }
     }
-    // Quads keep their left-to-right order.
-    for &(a, b, d) in &ctx.order {
-        for s in 1..=n {
-            let mut r = Aff::var(quad[a][s][0]);
-            r.add(quad[b][s][0], -1.0).add_c(d);
-            p.le0(&r);
-        }
-    }
-    // Goals at the end slot, in hull form: the state at s is the sum of a
-    // copy in e_s·(goal box) and a copy in (1 − e_s)·(its bounds).
+}
+
+/// Goals at the end slot, in hull form: the state at s is the sum of a
+/// copy in e_s·(goal box) and a copy in (1 − e_s)·(its bounds); the balls'
+/// final speed is charged.
+fn goals(p: &mut Program, ctx: &Ctx, lay: &Layout, e: &[Aff]) {
     for s in ctx.end_min..=ctx.end_max {
         let es = e[s].clone();
         if !possible(&es) {
@@ -381,7 +446,7 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
         for (b, bc) in ctx.balls.iter().enumerate() {
             let mut fin = [0usize; 4];
             for k in 0..4 {
-                let col = ball[b][s][k];
+                let col = lay.ball[b][s][k];
                 let (lo, hi) = (p.cols[col].lo, p.cols[col].hi);
                 let (glo, ghi) = match k {
                     0 | 1 => (bc.goal[k] - bc.tol, bc.goal[k] + bc.tol),
@@ -390,18 +455,18 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
                         None => (lo, hi),
                     },
                 };
-                let f = scaled_col(&mut p, &es, glo.max(lo), ghi.min(hi));
+                let f = scaled_col(p, &es, glo.max(lo), ghi.min(hi));
                 fin[k] = f;
                 let mut r = Aff::var(col);
                 r.add(f, -1.0);
                 if !not_e.is_const() || not_e.c > 0.5 {
-                    let o = scaled_col(&mut p, &not_e, lo, hi);
+                    let o = scaled_col(p, &not_e, lo, hi);
                     r.add(o, -1.0);
                 }
                 p.eq0(&r);
             }
             // Final speed |u| + |v| (perspective: on the final copy).
-            let sigma = scaled_col(&mut p, &es, 0.0, bc.u_max + bc.v_fall.max(bc.v_up) + 100.0);
+            let sigma = scaled_col(p, &es, 0.0, bc.u_max + bc.v_fall.max(bc.v_up) + 100.0);
             for su in [1.0, -1.0] {
                 for sv in [1.0, -1.0] {
                     let mut r = Aff::default();
@@ -415,7 +480,7 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             if let Some(goal) = qc.goal {
                 for k in 0..4 {
                     // x(s) − e_s goal ∈ (1 − e_s)·bounds.
-                    let col = quad[q][s][k];
+                    let col = lay.quad[q][s][k];
                     let (lo, hi) = (p.cols[col].lo, p.cols[col].hi);
                     let mut r = Aff::var(col);
                     r.add_aff(&es, -goal[k]);
@@ -429,84 +494,97 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
         }
     }
+}
 
-    // Combinatorial rows of the MILP (a fixed choice obeys them by Ctx::valid).
-    if let Mode::Milp = mode {
-        let mut all = Aff::default();
-        for q in 0..nq {
-            for s in 1..n {
-                // One ball per quad per slot, none at or after the end.
-                let mut r = Aff::default();
-                for zb in &z[q] {
-                    r.add_aff(&zb[s], 1.0);
-                }
-                all.add_aff(&r, 1.0);
-                r.add_aff(&ended[s], 1.0).add_c(-1.0);
-                p.le0(&r);
-                // A quad's impacts `quad_gap` apart.
-                let mut w = Aff::default();
-                for s2 in (s..n).take_while(|&s2| ctx.back_quad[s2].is_none_or(|b| b < s)) {
-                    for zb in &z[q] {
-                        w.add_aff(&zb[s2], 1.0);
-                    }
-                }
-                if w.terms.len() > 1 {
-                    w.add_c(-1.0);
-                    p.le0(&w);
+/// Combinatorial rows of the MILP (a fixed choice obeys them by
+/// `Ctx::valid`): one ball per quad per slot and none at or after the end,
+/// a quad's impacts `quad_gap` apart, the impact budget, one end slot, and
+/// the rank rows.
+fn combinatorial(p: &mut Program, ctx: &Ctx, d: &Discrete) {
+    let n = ctx.slots;
+    let mut all = Aff::default();
+    for q in 0..ctx.nq {
+        for s in 1..n {
+            // One ball per quad per slot, none at or after the end.
+            let mut r = Aff::default();
+            for zb in &d.z[q] {
+                r.add_aff(&zb[s], 1.0);
+            }
+            all.add_aff(&r, 1.0);
+            r.add_aff(&d.ended[s], 1.0).add_c(-1.0);
+            p.le0(&r);
+            // A quad's impacts `quad_gap` apart.
+            let mut w = Aff::default();
+            for s2 in (s..n).take_while(|&s2| ctx.back_quad[s2].is_none_or(|b| b < s)) {
+                for zb in &d.z[q] {
+                    w.add_aff(&zb[s2], 1.0);
                 }
             }
-        }
-        all.add_c(-(ctx.max_impacts as f64));
-        p.le0(&all);
-        let mut one = Aff::default();
-        for s in ctx.end_min..=ctx.end_max {
-            one.add_aff(&e[s], 1.0);
-        }
-        one.add_c(-1.0);
-        p.eq0(&one);
-        for rb in &rank {
-            // Rank 0 at most once.
-            if let Some(r0) = rb.first() {
-                let mut r = Aff::default();
-                for rq in r0 {
-                    for c in rq.iter().flatten() {
-                        r.add(*c, 1.0);
-                    }
-                }
-                r.add_c(-1.0);
-                p.le0(&r);
-            }
-            // Rank k by slot s only if rank k−1 by slot back[s].
-            for k in 1..rb.len() {
-                for s in 1..n {
-                    let mut r = Aff::default();
-                    for rq in &rb[k] {
-                        for c in rq.iter().take(s + 1).flatten() {
-                            r.add(*c, 1.0);
-                        }
-                    }
-                    if r.terms.is_empty() {
-                        continue;
-                    }
-                    if let Some(bk) = ctx.back[s] {
-                        for rq in &rb[k - 1] {
-                            for c in rq.iter().take(bk + 1).flatten() {
-                                r.add(*c, -1.0);
-                            }
-                        }
-                    }
-                    p.le0(&r);
-                }
+            if w.terms.len() > 1 {
+                w.add_c(-1.0);
+                p.le0(&w);
             }
         }
     }
+    all.add_c(-(ctx.max_impacts as f64));
+    p.le0(&all);
+    let mut one = Aff::default();
+    for s in ctx.end_min..=ctx.end_max {
+        one.add_aff(&d.e[s], 1.0);
+    }
+    one.add_c(-1.0);
+    p.eq0(&one);
+    for rb in &d.rank {
+        rank_rows(p, ctx, rb);
+    }
+}
 
-    // Quad travel Σ |ẋ| + |ẏ| dt over the horizon.
+/// The rank rows of one ball's binaries `rb[k][q][s]`: rank 0 at most
+/// once; rank k by slot s only if rank k−1 by slot `back[s]`.
+fn rank_rows(p: &mut Program, ctx: &Ctx, rb: &[Vec<Vec<Option<usize>>>]) {
+    // Rank 0 at most once.
+    if let Some(r0) = rb.first() {
+        let mut r = Aff::default();
+        for rq in r0 {
+            for c in rq.iter().flatten() {
+                r.add(*c, 1.0);
+            }
+        }
+        r.add_c(-1.0);
+        p.le0(&r);
+    }
+    // Rank k by slot s only if rank k−1 by slot back[s].
+    for k in 1..rb.len() {
+        for s in 1..ctx.slots {
+            let mut r = Aff::default();
+            for rq in &rb[k] {
+                for c in rq.iter().take(s + 1).flatten() {
+                    r.add(*c, 1.0);
+                }
+            }
+            if r.terms.is_empty() {
+                continue;
+            }
+            if let Some(bk) = ctx.back[s] {
+                for rq in &rb[k - 1] {
+                    for c in rq.iter().take(bk + 1).flatten() {
+                        r.add(*c, -1.0);
+                    }
+                }
+            }
+            p.le0(&r);
+        }
+    }
+}
+
+/// Quad travel `Σ |ẋ| + |ẏ| dt` over the horizon (trapezoid weights).
+fn travel_cost(p: &mut Program, ctx: &Ctx, lay: &Layout) {
+    let n = ctx.slots;
     for (q, qc) in ctx.quads.iter().enumerate() {
         for s in 1..=n {
             for k in 2..4 {
                 let t = p.col(0.0, qc.v_max);
-                let x = quad[q][s][k];
+                let x = lay.quad[q][s][k];
                 p.le0(Aff::var(x).add(t, -1.0));
                 p.le0(Aff::default().add(x, -1.0).add(t, -1.0));
                 // Trapezoid weight of slot s.
@@ -515,14 +593,45 @@ pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
             }
         }
     }
+}
 
-    let layout = Layout {
+/// Builds the abstract model (the crate docs state it): the MILP for
+/// [`Mode::Milp`], the LP of one choice for [`Mode::Fixed`]. The columns
+/// and rows come in one fixed order (CBC's path depends on it).
+pub(crate) fn build(ctx: &Ctx, mode: &Mode) -> (Program, Layout) {
+    let mut p = Program::default();
+    let d = discrete(&mut p, ctx, mode);
+    let ball = ball_states(&mut p, ctx);
+    let (quad, acc) = quad_states(&mut p, ctx);
+    let triple = impacts(&mut p, ctx, &d.z, &ball, &quad);
+    let lay = Layout {
         ball,
         quad,
         triple,
-        rank,
-        end: end_cols,
-        z,
+        rank: Vec::new(),
+        end: Vec::new(),
+        z: Vec::new(),
+    };
+    ball_flights(&mut p, ctx, &lay);
+    quad_flights(&mut p, ctx, &lay, &acc);
+    // Quads keep their left-to-right order.
+    for &(a, b, dist) in &ctx.order {
+        for s in 1..=ctx.slots {
+            let mut r = Aff::var(lay.quad[a][s][0]);
+            r.add(lay.quad[b][s][0], -1.0).add_c(dist);
+            p.le0(&r);
+        }
+    }
+    goals(&mut p, ctx, &lay, &d.e);
+    if let Mode::Milp = mode {
+        combinatorial(&mut p, ctx, &d);
+    }
+    travel_cost(&mut p, ctx, &lay);
+    let layout = Layout {
+        rank: d.rank,
+        end: d.end_cols,
+        z: d.z,
+        ..lay
     };
     (p, layout)
 }

@@ -3,6 +3,8 @@
 
 use super::Choice;
 use crate::{SequencerError, SequencerSettings};
+use sim::dynamics::ball_time_to_height;
+use sim::geometry::{contact_gap, contact_height, quad_height_above_lowest_corner};
 use task::{ContactMode, Task};
 
 #[derive(Debug, Clone)]
@@ -69,6 +71,9 @@ pub(crate) struct Ctx {
     pub balls: Vec<BallC>,
     /// `[q][b]`: `(c, recoil)`: `Δv_y + ξ = c (v_qy − v_by)`, `Δv_q = −recoil Δv_b`.
     pub law: Vec<Vec<(f64, f64)>>,
+    /// `[q][b]`: `h + R`, from the quad's centre to the ball's on its top
+    /// face ([`sim::geometry::contact_gap`]).
+    pub gap: Vec<Vec<f64>>,
     pub x_lo: f64,
     pub x_hi: f64,
     pub y_cap: f64,
@@ -113,6 +118,194 @@ fn sector_chords(a_n: f64, pitch_max: f64) -> Vec<(f64, f64, f64)> {
 /// Chords of the thrust sector's arc (see [`sector_chords`]).
 pub(crate) const SECTOR_CHORDS: usize = 4;
 
+/// The slot times (see the crate docs): a uniform grid of
+/// `δ = max(slot, duration_max / max_slots)` up to
+/// `min(duration_max, N·h_max)`, plus each ball's free-fall time to each
+/// quad's starting contact height, points closer than `δ/4` merged (the
+/// free-fall times win over the uniform points, never over 0).
+fn slot_times(task: &Task, set: &SequencerSettings) -> Vec<f64> {
+    let model = &task.model;
+    let t_max = task.duration_max.min(set.knots as f64 * set.h_max);
+    let delta = set.slot.max(task.duration_max / set.max_slots as f64);
+    // (time, priority): 10 the start, 5 the horizon, 3 a first contact, 1 uniform.
+    let mut pts: Vec<(f64, u8)> = vec![(0.0, 10)];
+    for k in 1..=set.max_slots.max(1) * 2 {
+        let t = k as f64 * delta;
+        if t > t_max + 1e-9 {
+            break;
+        }
+        pts.push((t.min(t_max), 1));
+    }
+    pts.push((t_max, 5));
+    for (b, bs) in task.start.balls.iter().enumerate() {
+        for (q, qs) in task.start.quads.iter().enumerate() {
+            let y = contact_height(&model.quads[q], qs[1], &model.balls[b]);
+            if let Some(t) = ball_time_to_height(&model.world, bs, y) {
+                if t > 1e-6 && t < t_max {
+                    pts.push((t, 3));
+                }
+            }
+        }
+    }
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut times_p: Vec<(f64, u8)> = Vec::with_capacity(pts.len());
+    for pt in pts {
+        match times_p.last_mut() {
+            Some(last) if pt.0 - last.0 < 0.25 * delta => {
+                if pt.1 > last.1 && last.1 != 10 {
+                    *last = pt;
+                }
+            }
+            _ => times_p.push(pt),
+        }
+    }
+    times_p.iter().map(|p| p.0).collect()
+}
+
+/// The earliest slot of each rank of a ball's impacts (impacts at slots
+/// `1..S−1`, consecutive ranks `impact_gap` apart by `back`), at most
+/// `min(max_impacts_per_ball, max_impacts)` ranks.
+fn rank_slots(back: &[Option<usize>], slots: usize, set: &SequencerSettings) -> Vec<usize> {
+    let mut earliest = Vec::new();
+    let mut s_k = 1;
+    while s_k < slots && earliest.len() < set.max_impacts_per_ball.min(set.max_impacts) {
+        earliest.push(s_k);
+        let next = (s_k + 1..slots).find(|&s| back[s].is_some_and(|b| b >= s_k));
+        match next {
+            Some(n) => s_k = n,
+            None => break,
+        }
+    }
+    earliest
+}
+
+/// The arena: x within the starts' and goals' range ± `arena_margin`
+/// (`x_lo`, `x_hi`), apexes below the highest start or goal plus
+/// `apex_margin` (`y_cap`).
+fn arena(task: &Task, set: &SequencerSettings) -> (f64, f64, f64) {
+    let xs = task
+        .start
+        .quads
+        .iter()
+        .map(|q| q[0])
+        .chain(task.start.balls.iter().map(|b| b[0]))
+        .chain(task.ball_goals.iter().map(|b| b.position[0]))
+        .chain(task.quad_goals.iter().flatten().map(|q| q[0]));
+    let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for x in xs {
+        x_lo = x_lo.min(x);
+        x_hi = x_hi.max(x);
+    }
+    x_lo -= set.arena_margin;
+    x_hi += set.arena_margin;
+    let ys = task
+        .start
+        .quads
+        .iter()
+        .map(|q| q[1])
+        .chain(task.start.balls.iter().map(|b| b[1]))
+        .chain(task.ball_goals.iter().map(|b| b.position[1]))
+        .chain(task.quad_goals.iter().flatten().map(|q| q[1]));
+    let y_cap = ys.fold(f64::NEG_INFINITY, f64::max) + set.apex_margin;
+    (x_lo, x_hi, y_cap)
+}
+
+/// The quads' constants: heights between the lowest corner's floor at the
+/// tilt bound and `y_cap`, speed and thrust bounds, cones, start and goal.
+fn quad_consts(task: &Task, set: &SequencerSettings, y_cap: f64) -> Vec<QuadC> {
+    let model = &task.model;
+    let g = model.world.gravity;
+    let ground = model.world.ground;
+    let max_radius = model.balls.iter().map(|b| b.radius).fold(0.0, f64::max);
+    model
+        .quads
+        .iter()
+        .zip(&task.start.quads)
+        .zip(&task.quad_goals)
+        .map(|((p, s), goal)| {
+            let tan_acc = p.pitch_max.tan();
+            let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass).max(g * 1.05);
+            // The lowest corner at the tilt bound above ground + ground_clearance.
+            let y_min = (quad_height_above_lowest_corner(p, ground, p.pitch_max)
+                + set.ground_clearance)
+                .min(s[1]);
+            QuadC {
+                h: p.half_height,
+                w: p.half_width,
+                y_min,
+                y_max: (y_cap - p.half_height - max_radius).max(s[1]),
+                v_max: set.quad_speed_max.max(s[3].abs()).max(s[4].abs()),
+                a_n,
+                tan_acc,
+                chords: sector_chords(a_n, p.pitch_max),
+                tan_cone: (set.cone_fraction * p.pitch_max).tan(),
+                start: [s[0], s[1], s[3], s[4]],
+                goal: goal.map(|q| [q[0], q[1], q[3], q[4]]),
+            }
+        })
+        .collect()
+}
+
+/// The balls' constants: height and speed bounds (apexes below `y_cap`),
+/// start, and the goal boxes shrunk by `1 − goal_margin`.
+fn ball_consts(task: &Task, set: &SequencerSettings, y_cap: f64) -> Vec<BallC> {
+    let model = &task.model;
+    let g = model.world.gravity;
+    let ground = model.world.ground;
+    let shrink = 1.0 - set.goal_margin;
+    model
+        .balls
+        .iter()
+        .zip(&task.start.balls)
+        .zip(&task.ball_goals)
+        .map(|((p, s), goal)| {
+            let y_min = (ground + p.radius + set.ground_clearance).min(s[1]);
+            // Apexes stay below y_cap: launch and impact speeds are bounded by a
+            // flight from y_cap to the lowest contact height.
+            let y_hi = (s[1] + s[3].max(0.0).powi(2) / (2.0 * g)).max(y_cap);
+            let v_fall = (2.0 * g * (y_hi - y_min).max(0.0)).sqrt();
+            let v_up = (2.0 * g * (y_cap - y_min).max(0.0)).sqrt();
+            BallC {
+                r: p.radius,
+                y_min,
+                y_hi,
+                u_max: set.ball_speed_max.max(s[2].abs()),
+                v_fall,
+                v_up,
+                start: [s[0], s[1], s[2], s[3]],
+                goal: [goal.position[0], goal.position[1]],
+                tol: goal.tolerance * shrink,
+                goal_vel: goal
+                    .velocity
+                    .map(|v| ([v[0], v[1]], goal.velocity_tolerance * shrink)),
+            }
+        })
+        .collect()
+}
+
+/// The fixed left-to-right order for pairs of quads that start (and, where
+/// both have goals, end) apart in x by their widths and the separation:
+/// `(left, right, min centre distance)`.
+fn quad_order(quads: &[QuadC], set: &SequencerSettings) -> Vec<(usize, usize, f64)> {
+    let mut idx: Vec<usize> = (0..quads.len()).collect();
+    idx.sort_by(|&a, &b| quads[a].start[0].total_cmp(&quads[b].start[0]));
+    let mut order = Vec::new();
+    for (ia, &a) in idx.iter().enumerate() {
+        for &b in &idx[ia + 1..] {
+            let d = quads[a].w + quads[b].w + set.quad_separation;
+            let starts_apart = quads[b].start[0] - quads[a].start[0] >= d - 1e-9;
+            let ends_ok = match (quads[a].goal, quads[b].goal) {
+                (Some(ga), Some(gb)) => gb[0] - ga[0] >= d - 1e-9,
+                _ => true,
+            };
+            if starts_apart && ends_ok {
+                order.push((a, b, d));
+            }
+        }
+    }
+    order
+}
+
 impl Ctx {
     /// The constants of `task` under `set`; `Ok(None)` when the time grid
     /// has no room for a plan (then nothing is feasible).
@@ -122,49 +315,7 @@ impl Ctx {
         let bodies = task.model.quads.len() + task.model.balls.len();
         task::keys::check_grid_size(set.knots, bodies)?;
         let model = &task.model;
-        let (nq, nb) = (model.quads.len(), model.balls.len());
-        let g = model.world.gravity;
-        let ground = model.world.ground;
-
-        // Time grid (see the crate docs): uniform, plus each ball's free-fall
-        // time to each quad's starting contact height.
-        let t_max = task.duration_max.min(set.knots as f64 * set.h_max);
-        let delta = set.slot.max(task.duration_max / set.max_slots as f64);
-        let mut pts: Vec<(f64, u8)> = vec![(0.0, 10)];
-        for k in 1..=set.max_slots.max(1) * 2 {
-            let t = k as f64 * delta;
-            if t > t_max + 1e-9 {
-                break;
-            }
-            pts.push((t.min(t_max), 1));
-        }
-        pts.push((t_max, 5));
-        for (b, bs) in task.start.balls.iter().enumerate() {
-            for (q, qs) in task.start.quads.iter().enumerate() {
-                let y = qs[1] + model.quads[q].half_height + model.balls[b].radius;
-                // y0 + v0 t − g t²/2 = y, the later (descending) root.
-                let disc = bs[3] * bs[3] + 2.0 * g * (bs[1] - y);
-                if disc >= 0.0 {
-                    let t = (bs[3] + disc.sqrt()) / g;
-                    if t > 1e-6 && t < t_max {
-                        pts.push((t, 3));
-                    }
-                }
-            }
-        }
-        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut times_p: Vec<(f64, u8)> = Vec::with_capacity(pts.len());
-        for pt in pts {
-            match times_p.last_mut() {
-                Some(last) if pt.0 - last.0 < 0.25 * delta => {
-                    if pt.1 > last.1 && last.1 != 10 {
-                        *last = pt;
-                    }
-                }
-                _ => times_p.push(pt),
-            }
-        }
-        let times: Vec<f64> = times_p.iter().map(|p| p.0).collect();
+        let times = slot_times(task, set);
         let slots = times.len() - 1;
         let end_min = (1..=slots)
             .find(|&s| times[s] >= task.duration_min - 1e-9)
@@ -181,103 +332,11 @@ impl Ctx {
         };
         let back = back_by(set.impact_gap);
         let back_quad = back_by(set.quad_gap);
-        // Earliest slot of each rank (impacts at slots 1..S−1).
-        let mut earliest = Vec::new();
-        let mut s_k = 1;
-        while s_k < slots && earliest.len() < set.max_impacts_per_ball.min(set.max_impacts) {
-            earliest.push(s_k);
-            let next = (s_k + 1..slots).find(|&s| back[s].is_some_and(|b| b >= s_k));
-            match next {
-                Some(n) => s_k = n,
-                None => break,
-            }
-        }
+        let earliest = rank_slots(&back, slots, set);
         let ranks = earliest.len();
-
-        // Space.
-        let xs = task
-            .start
-            .quads
-            .iter()
-            .map(|q| q[0])
-            .chain(task.start.balls.iter().map(|b| b[0]))
-            .chain(task.ball_goals.iter().map(|b| b.position[0]))
-            .chain(task.quad_goals.iter().flatten().map(|q| q[0]));
-        let (mut x_lo, mut x_hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for x in xs {
-            x_lo = x_lo.min(x);
-            x_hi = x_hi.max(x);
-        }
-        x_lo -= set.arena_margin;
-        x_hi += set.arena_margin;
-        let ys = task
-            .start
-            .quads
-            .iter()
-            .map(|q| q[1])
-            .chain(task.start.balls.iter().map(|b| b[1]))
-            .chain(task.ball_goals.iter().map(|b| b.position[1]))
-            .chain(task.quad_goals.iter().flatten().map(|q| q[1]));
-        let y_cap = ys.fold(f64::NEG_INFINITY, f64::max) + set.apex_margin;
-
-        let max_radius = model.balls.iter().map(|b| b.radius).fold(0.0, f64::max);
-        let quads: Vec<QuadC> = model
-            .quads
-            .iter()
-            .zip(&task.start.quads)
-            .zip(&task.quad_goals)
-            .map(|((p, s), goal)| {
-                let tan_acc = p.pitch_max.tan();
-                let a_n = (2.0 * p.thrust_max * set.thrust_fraction / p.mass).max(g * 1.05);
-                let y_min = (ground
-                    + p.half_height * p.pitch_max.cos()
-                    + p.half_width * p.pitch_max.sin()
-                    + set.ground_clearance)
-                    .min(s[1]);
-                QuadC {
-                    h: p.half_height,
-                    w: p.half_width,
-                    y_min,
-                    y_max: (y_cap - p.half_height - max_radius).max(s[1]),
-                    v_max: set.quad_speed_max.max(s[3].abs()).max(s[4].abs()),
-                    a_n,
-                    tan_acc,
-                    chords: sector_chords(a_n, p.pitch_max),
-                    tan_cone: (set.cone_fraction * p.pitch_max).tan(),
-                    start: [s[0], s[1], s[3], s[4]],
-                    goal: goal.map(|q| [q[0], q[1], q[3], q[4]]),
-                }
-            })
-            .collect();
-        let shrink = 1.0 - set.goal_margin;
-        let balls: Vec<BallC> = model
-            .balls
-            .iter()
-            .zip(&task.start.balls)
-            .zip(&task.ball_goals)
-            .map(|((p, s), goal)| {
-                let y_min = (ground + p.radius + set.ground_clearance).min(s[1]);
-                // Apexes stay below y_cap: launch and impact speeds are bounded by a
-                // flight from y_cap to the lowest contact height.
-                let y_hi = (s[1] + s[3].max(0.0).powi(2) / (2.0 * g)).max(y_cap);
-                let v_fall = (2.0 * g * (y_hi - y_min).max(0.0)).sqrt();
-                let v_up = (2.0 * g * (y_cap - y_min).max(0.0)).sqrt();
-                BallC {
-                    r: p.radius,
-                    y_min,
-                    y_hi,
-                    u_max: set.ball_speed_max.max(s[2].abs()),
-                    v_fall,
-                    v_up,
-                    start: [s[0], s[1], s[2], s[3]],
-                    goal: [goal.position[0], goal.position[1]],
-                    tol: goal.tolerance * shrink,
-                    goal_vel: goal
-                        .velocity
-                        .map(|v| ([v[0], v[1]], goal.velocity_tolerance * shrink)),
-                }
-            })
-            .collect();
+        let (x_lo, x_hi, y_cap) = arena(task, set);
+        let quads = quad_consts(task, set, y_cap);
+        let balls = ball_consts(task, set, y_cap);
         let law = model
             .quads
             .iter()
@@ -294,25 +353,12 @@ impl Ctx {
                     .collect()
             })
             .collect();
-
-        // Fixed left-to-right order for pairs that start (and, where both
-        // have goals, end) apart in x by their widths and the separation.
-        let mut idx: Vec<usize> = (0..nq).collect();
-        idx.sort_by(|&a, &b| quads[a].start[0].total_cmp(&quads[b].start[0]));
-        let mut order = Vec::new();
-        for (ia, &a) in idx.iter().enumerate() {
-            for &b in &idx[ia + 1..] {
-                let d = quads[a].w + quads[b].w + set.quad_separation;
-                let starts_apart = quads[b].start[0] - quads[a].start[0] >= d - 1e-9;
-                let ends_ok = match (quads[a].goal, quads[b].goal) {
-                    (Some(ga), Some(gb)) => gb[0] - ga[0] >= d - 1e-9,
-                    _ => true,
-                };
-                if starts_apart && ends_ok {
-                    order.push((a, b, d));
-                }
-            }
-        }
+        let gap = model
+            .quads
+            .iter()
+            .map(|q| model.balls.iter().map(|b| contact_gap(q, b)).collect())
+            .collect();
+        let order = quad_order(&quads, set);
         let offset_max = match set.contact {
             ContactMode::Center => 0.0,
             ContactMode::Free => model
@@ -323,8 +369,8 @@ impl Ctx {
                 .max(0.0),
         };
         Ok(Some(Ctx {
-            nq,
-            nb,
+            nq: model.quads.len(),
+            nb: model.balls.len(),
             slots,
             times,
             back,
@@ -334,10 +380,11 @@ impl Ctx {
             end_max,
             ranks,
             max_impacts: set.max_impacts,
-            g,
+            g: model.world.gravity,
             quads,
             balls,
             law,
+            gap,
             x_lo,
             x_hi,
             y_cap,
