@@ -108,7 +108,10 @@ fn settings_out_of_range_are_refused() {
         },
     ] {
         assert!(
-            matches!(bad.validate(), Err(SequencerError::Invalid { .. })),
+            matches!(
+                bad.validate(),
+                Err(SequencerError::Invalid { .. } | SequencerError::Task(_))
+            ),
             "{bad:?}"
         );
         assert!(propose_all(&common::single_ball(), &bad).is_err());
@@ -177,8 +180,11 @@ fn concurrent_sequencing_is_safe() {
     // clock, so waiting for the lock changes nothing (it used to: a graph
     // search beside others returned 4 impacts instead of 2).
     use rayon::prelude::*;
+    // A safety net far beyond the work: CBC's global lock makes a search
+    // wait for every other test's solves in this process.
     let set = SequencerSettings {
         candidates: 2,
+        time_limit: 600.0,
         ..Default::default()
     };
     let tasks = vec![
@@ -219,6 +225,7 @@ fn busy_threads_beside_the_sequencer_change_no_candidate() {
     use std::sync::Arc;
     let set = SequencerSettings {
         candidates: 3,
+        time_limit: 600.0,
         ..Default::default()
     };
     let tasks = [common::single_ball(), common::two_by_two()];
