@@ -49,8 +49,8 @@ pub fn transport_task(nq: usize, nb: usize, duration_max: f64) -> Task {
 }
 
 /// Rows `(name, seconds, note)`: the graph search's time on 1×1×4, 2×2×8 and 3×3×12, and the MILP's on 1×1×4
-/// (time-limited, 2 s) on `q×b×impacts` transport tasks. Light: a few
-/// seconds in all.
+/// (bounded by `milp_nodes` per solve) on `q×b×impacts` transport tasks.
+/// Light: a few seconds in all.
 pub fn rows() -> Vec<(String, f64, String)> {
     let mut out = Vec::new();
     for (nq, nb, imp) in [(1, 1, 4), (2, 2, 8), (3, 3, 12)] {
