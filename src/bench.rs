@@ -323,7 +323,10 @@ fn sequencer_rows(two: &Scenario) -> Vec<Row> {
         free.sequence = None;
         free.robustness.trials = trials;
         let started = Instant::now();
-        let Ok(proposals) = crate::plan::proposals(&free) else {
+        let Ok(crate::plan::Proposals {
+            list: proposals, ..
+        }) = crate::plan::proposals(&free)
+        else {
             continue;
         };
         let n = proposals.len();

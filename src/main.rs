@@ -384,15 +384,21 @@ fn plan(
 ) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     let (scenario, ipopt) = load_for_plan(path, out, options, steps)?;
-    let proposals = volley::plan::proposals(&scenario).context("the sequencer could not run")?;
+    let volley::plan::Proposals {
+        list: proposals,
+        cut_by_time,
+    } = volley::plan::proposals(&scenario).context("the sequencer could not run")?;
     let sequenced = started.elapsed().as_secs_f64();
     let bar = Bar(indicatif::ProgressBar::new(proposals.len() as u64));
     bar.0.set_style(
         indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} candidates  {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let volley::plan::PlanRun { doc, candidates } =
-        volley::plan::run_proposals(&scenario, proposals, &ipopt, realtime, started, &bar);
+    let volley::plan::PlanRun {
+        mut doc,
+        candidates,
+    } = volley::plan::run_proposals(&scenario, proposals, &ipopt, realtime, started, &bar);
+    doc.sequencer_cut_by_time = cut_by_time;
     bar.0.finish_and_clear();
     create_out(out)?;
     output::write_json(&out.join("plan.json"), &doc)?;
@@ -408,6 +414,13 @@ fn plan(
         started.elapsed().as_secs_f64(),
         sequenced
     ));
+    if cut_by_time {
+        let settings = volley::plan::sequencer_settings(&scenario);
+        say(&format!(
+            "  {}",
+            volley::plan::sequencer_cut_warning(&settings)
+        ));
+    }
     for (rank, c) in candidates.iter().enumerate() {
         say(&candidate_line(rank, c));
     }
@@ -480,8 +493,9 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     let scenario = scenario::load(path)?;
     let settings = volley::plan::sequencer_settings(&scenario);
-    let found =
-        sequencer::propose_all(&scenario.task, &settings).context("the sequencer could not run")?;
+    let proposed =
+        sequencer::propose(&scenario.task, &settings).context("the sequencer could not run")?;
+    let found = &proposed.candidates;
     if json {
         #[derive(serde::Serialize)]
         struct Entry<'a> {
@@ -492,6 +506,7 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
         #[derive(serde::Serialize)]
         struct Doc<'a> {
             candidates: Vec<Entry<'a>>,
+            cut_by_time: bool,
         }
         let doc = Doc {
             candidates: found
@@ -502,6 +517,7 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
                     abstract_cost: c.abstract_cost,
                 })
                 .collect(),
+            cut_by_time: proposed.cut_by_time,
         };
         output::check_finite(&doc)?;
         say(&serde_json::to_string(&doc).context("serialising the candidates")?);
@@ -512,6 +528,9 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
             found.len(),
             started.elapsed().as_secs_f64()
         ));
+        if proposed.cut_by_time {
+            say(&volley::plan::sequencer_cut_warning(&settings));
+        }
         for (k, c) in found.iter().enumerate() {
             let impacts: Vec<String> = c
                 .sequence

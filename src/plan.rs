@@ -113,6 +113,10 @@ pub struct PlanDoc {
     /// The chosen plan's primal–dual point, the warm start of its first
     /// re-plan (extra key).
     pub point: Option<WarmStart>,
+    /// Whether the sequencer's wall-clock safety net cut its search (extra
+    /// key, absent when false): its candidates then depend on the machine.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sequencer_cut_by_time: bool,
 }
 
 /// Score of an NLP outcome alone: the objective when solved, else a large
@@ -192,6 +196,7 @@ pub fn fixed_plan_doc(
         simulation: None,
         planning: Some(planning),
         point: Some(out.point()),
+        sequencer_cut_by_time: false,
     }
 }
 
@@ -221,6 +226,7 @@ pub fn ranked_plan_doc(name: &str, candidates: &[Ranked], planning: PlanningDoc)
         simulation: run.map(SimulationDoc::of_loop),
         planning: Some(planning),
         point: outcome.map(Outcome::point),
+        sequencer_cut_by_time: false,
     }
 }
 
@@ -292,9 +298,12 @@ pub fn run_proposals(
 }
 
 /// The sequencer's settings from a scenario's `[plan]`: its impact
-/// budget, K, grid, margins and contact mode; a tenth of the run's time
-/// limit, 0.5 to 2 s, for the MILP (the graph search has its own budgets;
-/// on real-size grids CBC closes little of its gap in more time).
+/// budget, K, grid, margins and contact mode. Its searches are bounded by
+/// work (graph expansions and evaluations, CBC nodes), so the same
+/// scenario gets the same candidates on any machine; its wall-clock
+/// `time_limit` is only the safety net, a quarter of the run's time limit
+/// (0.5 to 30 s), and a run it cuts is reported
+/// ([`Proposals::cut_by_time`]).
 pub fn sequencer_settings(scenario: &crate::scenario::Scenario) -> sequencer::SequencerSettings {
     let p = &scenario.plan;
     sequencer::SequencerSettings {
@@ -308,9 +317,21 @@ pub fn sequencer_settings(scenario: &crate::scenario::Scenario) -> sequencer::Se
         contact_margin: p.contact_margin,
         quad_separation: p.quad_separation,
         clearance: p.clearance,
-        time_limit: (p.time_limit / 10.0).clamp(0.5, 2.0),
+        time_limit: (p.time_limit / 4.0).clamp(0.5, 30.0),
         ..sequencer::SequencerSettings::default()
     }
+}
+
+/// What is to be planned: the proposals, and whether the sequencer's
+/// safety net cut its search.
+#[derive(Debug, Clone)]
+pub struct Proposals {
+    /// The fixed `[sequence]`, or the sequencer's candidates.
+    pub list: Vec<Proposal>,
+    /// Whether the sequencer's wall clock (its safety net) cut its search
+    /// before its work bounds did: the candidates then depend on the
+    /// machine's speed and load.
+    pub cut_by_time: bool,
 }
 
 /// The proposals for a scenario: its fixed `[sequence]`, or the sequencer's
@@ -320,17 +341,33 @@ pub fn sequencer_settings(scenario: &crate::scenario::Scenario) -> sequencer::Se
 /// The sequencer could not run (its settings out of range, CBC failing).
 pub fn proposals(
     scenario: &crate::scenario::Scenario,
-) -> Result<Vec<Proposal>, sequencer::SequencerError> {
+) -> Result<Proposals, sequencer::SequencerError> {
     if let Some(sequence) = &scenario.sequence {
-        return Ok(vec![Proposal {
-            sequence: sequence.clone(),
-            source: Source::Fixed,
-            abstract_cost: None,
-            guess: None,
-        }]);
+        return Ok(Proposals {
+            list: vec![Proposal {
+                sequence: sequence.clone(),
+                source: Source::Fixed,
+                abstract_cost: None,
+                guess: None,
+            }],
+            cut_by_time: false,
+        });
     }
-    let found = sequencer::propose_all(&scenario.task, &sequencer_settings(scenario))?;
-    Ok(found.into_iter().map(Proposal::from).collect())
+    let found = sequencer::propose(&scenario.task, &sequencer_settings(scenario))?;
+    Ok(Proposals {
+        list: found.candidates.into_iter().map(Proposal::from).collect(),
+        cut_by_time: found.cut_by_time,
+    })
+}
+
+/// The warning `plan` and `sequence` print when the sequencer's safety net
+/// cut its search.
+pub fn sequencer_cut_warning(settings: &sequencer::SequencerSettings) -> String {
+    format!(
+        "warning: the sequencer's safety net (time_limit {} s) cut its search before its work \
+         bounds: these candidates depend on the machine's speed and load",
+        settings.time_limit
+    )
 }
 
 /// A fixed sequence planned and, when its NLP solved, run in closed loop.

@@ -8,7 +8,8 @@
 //! proposal (an impact sequence on the NLP's knot grid, where it came
 //! from, its abstract cost and the guess). The `volley` pipeline turns each
 //! into its own `Proposal` (which a fixed `[sequence]` can also be); its
-//! `pipeline::Candidate` is something else, a proposal planned by the NLP. One trait, [`Sequencer`], two
+//! `pipeline::Ranked` is something else, a proposal planned by the NLP and
+//! ranked. One trait, [`Sequencer`], two
 //! implementations: [`Milp`] (good_lp + CBC) and [`GraphSearch`]
 //! (petgraph); [`round_robin`] is the seed-style baseline, and
 //! [`propose_all`] merges them.

@@ -65,7 +65,7 @@ pub fn knot_times(task: &Task, layout: &Layout, settings: &CollocationSettings) 
         if let Some(first) = mine.first() {
             let q = &task.model.quads[first.quad];
             let b = &task.model.balls[j];
-            let y_hit = task.start.quads[first.quad][1] + q.half_height + b.radius;
+            let y_hit = sim::geometry::contact_height(q, task.start.quads[first.quad][1], b);
             if let Some(t) = ball_time_to_height(&task.model.world, &task.start.balls[j], y_hit) {
                 anchors.push((first.knot, t));
             }
@@ -170,7 +170,7 @@ pub fn initial_guess(task: &Task, layout: &Layout, settings: &CollocationSetting
                 let y_q = quad_height(task, imp.quad, tm / t_end.max(1e-9));
                 Vector2::new(
                     x1 + frac * (goal[0] - x1),
-                    y_q + q.half_height + task.model.balls[j].radius,
+                    sim::geometry::contact_height(q, y_q, &task.model.balls[j]),
                 )
             };
         }
@@ -450,7 +450,7 @@ fn quad_guess(
         x[layout.offset(m)] = poses[m].offset;
         way.push(Waypoint {
             t: times[imp.knot],
-            p: pb - normal * (q.half_height + b.radius) - ex * poses[m].offset,
+            p: pb - normal * sim::geometry::contact_gap(q, b) - ex * poses[m].offset,
             theta,
             v_in: Vector2::zeros(),
             v_out: Vector2::zeros(),
