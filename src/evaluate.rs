@@ -15,25 +15,23 @@ use std::time::Instant;
 use control::robustness::{trials, Plant, Robustness, Trial};
 use control::ControlError;
 use control::{ActivePlan, LoopProblem, LoopRun};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use sim::hybrid::EventKind;
 use task::Impact;
-use trajopt::{Trajectory, WarmStart};
 
-use crate::plan::{PlanningDoc, PLAN_FORMAT};
+use crate::plan::PlanningDoc;
 use crate::scenario::Scenario;
 
 /// The `format` key of an evaluation document.
 pub const EVALUATION_FORMAT: &str = "volley-evaluation/1";
 
-/// Largest plan file `evaluate` reads, bytes (256 MiB).
-pub const MAX_PLAN_BYTES: u64 = 256 << 20;
+pub use crate::plan_file::MAX_PLAN_BYTES;
 
 /// Why a plan file cannot be evaluated (bad input: exit 2).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum EvaluateError {
-    /// The file could not be read.
+    /// The file could not be read (or is not a regular file).
     #[error("{}: cannot read: {error}", .path.display())]
     Read {
         /// The file.
@@ -49,6 +47,18 @@ pub enum EvaluateError {
         /// What is wrong.
         reason: String,
     },
+    /// A field of the plan is out of its range or inconsistent with another.
+    #[error("{}: {field} = {value}: expected {expected}", .path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The field's JSON path, e.g. `planning.closed_loop.control_rate`.
+        field: String,
+        /// Its value as read.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
     /// The plan's bodies are not the scenario's.
     #[error("{}: its bodies do not match {}: {what}", .plan.display(), .scenario.display())]
     Mismatch {
@@ -59,23 +69,6 @@ pub enum EvaluateError {
         /// How they differ.
         what: String,
     },
-}
-
-#[derive(Deserialize)]
-struct SavedCandidate {
-    sequence: Vec<Impact>,
-}
-
-/// The parts of plan.json that `evaluate` needs (other keys are ignored).
-#[derive(Deserialize)]
-struct SavedPlan {
-    format: String,
-    scenario: String,
-    chosen: Option<usize>,
-    candidates: Vec<SavedCandidate>,
-    trajectory: Option<Trajectory>,
-    planning: Option<PlanningDoc>,
-    point: Option<WarmStart>,
 }
 
 /// A saved plan, checked and ready to run.
@@ -91,95 +84,15 @@ pub struct LoadedPlan {
     pub first: ActivePlan,
 }
 
-/// Reads and checks the plan document at `path`.
+/// Reads and checks the plan document at `path`: every field the run uses
+/// is range-checked as a scenario's would be ([`crate::plan_file`]).
 ///
 /// # Errors
-/// A file that cannot be read, is not JSON, is not a `volley-plan/1`
-/// document, or lacks or has inconsistent chosen-plan data.
+/// A file that cannot be read, is not a regular file, is too large, is not
+/// JSON, is not a `volley-plan/1` document, or has a field out of range or
+/// inconsistent with the others.
 pub fn load_plan(path: &Path) -> Result<LoadedPlan, EvaluateError> {
-    use std::io::Read as _;
-    let read_err = |error| EvaluateError::Read {
-        path: path.to_path_buf(),
-        error,
-    };
-    let not = |reason: String| EvaluateError::NotAPlan {
-        path: path.to_path_buf(),
-        reason,
-    };
-    let file = std::fs::File::open(path).map_err(read_err)?;
-    let mut text = String::new();
-    file.take(MAX_PLAN_BYTES + 1)
-        .read_to_string(&mut text)
-        .map_err(read_err)?;
-    if text.len() as u64 > MAX_PLAN_BYTES {
-        return Err(not("larger than 256 MiB".into()));
-    }
-    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-        not(format!(
-            "not JSON ({e}, line {}, column {})",
-            e.line(),
-            e.column()
-        ))
-    })?;
-    match value.get("format").and_then(|f| f.as_str()) {
-        Some(PLAN_FORMAT) => {}
-        Some(other) => return Err(not(format!("format = {other:?}, expected {PLAN_FORMAT:?}"))),
-        None => return Err(not(format!("no \"format\": {PLAN_FORMAT:?} key"))),
-    }
-    let saved: SavedPlan =
-        serde_json::from_value(value).map_err(|e| not(format!("malformed ({e})")))?;
-    debug_assert_eq!(saved.format, PLAN_FORMAT);
-    let chosen = saved
-        .chosen
-        .ok_or_else(|| not("no chosen plan (\"chosen\" is null)".into()))?;
-    let sequence = saved
-        .candidates
-        .get(chosen)
-        .ok_or_else(|| not(format!("chosen = {chosen}, but there is no such candidate")))?
-        .sequence
-        .clone();
-    let trajectory = saved
-        .trajectory
-        .ok_or_else(|| not("no trajectory".into()))?;
-    let planning = saved
-        .planning
-        .ok_or_else(|| not("no \"planning\" (written by an older volley?)".into()))?;
-    let point = saved.point.ok_or_else(|| not("no \"point\"".into()))?;
-    let (nq, nb) = (
-        planning.task.model.quads.len(),
-        planning.task.model.balls.len(),
-    );
-    let n = planning.collocation.knots;
-    // The point's layout: its clearance groups' separating lines and, with
-    // per-segment steps, the step ties are part of it.
-    let layout = trajopt::layout::Layout::new(n, nq, nb, &sequence)
-        .with_step_ties(planning.collocation.steps == trajopt::StepMode::PerSegment)
-        .with_groups(&point.groups);
-    let fits = trajectory.t.len() == n + 1
-        && trajectory.quads.len() == nq
-        && trajectory.balls.len() == nb
-        && trajectory.quads.iter().all(|q| q.len() == n + 1)
-        && trajectory.inputs.iter().all(|u| u.len() == n + 1)
-        && trajectory.balls.iter().all(|b| b.len() == n + 1)
-        && trajectory.impacts.len() == sequence.len()
-        && point.x.len() == layout.len()
-        && point.z_lower.len() == layout.len()
-        && point.z_upper.len() == layout.len()
-        && sequence
-            .iter()
-            .all(|m| m.quad < nq && m.ball < nb && (1..n).contains(&m.knot));
-    if !fits {
-        return Err(not(
-            "its trajectory, point and sequence do not fit its planning settings".into(),
-        ));
-    }
-    let first = ActivePlan::from_parts(trajectory, point, &sequence, 0.0);
-    Ok(LoadedPlan {
-        name: saved.scenario,
-        planning,
-        sequence,
-        first,
-    })
+    crate::plan_file::load(path)
 }
 
 /// Checks that the scenario has the plan's bodies (as many quads and balls).
@@ -267,6 +180,36 @@ pub struct EvaluationDoc {
     /// absent when 0).
     #[serde(skip_serializing_if = "is_zero")]
     pub cut_off: usize,
+    /// Why a re-plan of some trial could not run for a reason of the
+    /// environment (IPOPT or Volley's KKT solver not available), if one
+    /// could not ([`environment_failure`]); not written.
+    #[serde(skip)]
+    pub environment: Option<String>,
+}
+
+/// The error texts of a re-plan that could not run because the
+/// environment is broken, not because of the plan or the world: the KKT
+/// solver's stub did not load, or IPOPT could not make a problem.
+const ENVIRONMENT_ERRORS: [&str; 2] = [
+    "KKT solver could not be loaded",
+    "IPOPT could not create the problem",
+];
+
+/// Why the evaluation does not stand for the plan because the environment
+/// broke under it (a re-plan failed for a reason of the machine, not of
+/// the plan): the command must then fail (exit 1) rather than report the
+/// trials.
+pub fn environment_failure(doc: &EvaluationDoc) -> Option<&str> {
+    doc.environment.as_deref()
+}
+
+/// The first re-plan error of `runs` that is the environment's.
+fn environment_error(runs: &[Trial]) -> Option<String> {
+    runs.iter()
+        .flat_map(|t| &t.run.replans)
+        .filter_map(|r| r.error.as_deref())
+        .find(|e| ENVIRONMENT_ERRORS.iter().any(|needle| e.contains(needle)))
+        .map(str::to_owned)
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -330,5 +273,6 @@ pub fn evaluate(
         rate: summary.rate,
         lower_bound: summary.lower_bound,
         cut_off: summary.cut_off,
+        environment: environment_error(&runs),
     })
 }

@@ -7,8 +7,11 @@
 
 pub mod bench;
 pub mod evaluate;
+pub mod input;
+pub mod outdir;
 pub mod output;
 pub mod pipeline;
 pub mod plan;
+pub mod plan_file;
 pub mod plots;
 pub mod scenario;

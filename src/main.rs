@@ -11,6 +11,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use sim::hybrid::{Hover, SimSettings, Simulator};
+use volley::outdir::{self, OutDir, OutDirError};
 use volley::output::{self, SimulationDoc, SimulationFile};
 use volley::scenario::{self, ScenarioError, MAX_LOG_NUMBERS};
 
@@ -168,20 +169,77 @@ struct UsageError {
 fn main() -> ExitCode {
     // clap prints usage errors itself and exits with status 2.
     let cli = Cli::parse();
-    match run(cli) {
+    let result = run(cli).and_then(|code| {
+        finish_stdout()?;
+        Ok(code)
+    });
+    match result {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("error: {err:#}");
+            // Whatever went wrong, the output written so far is flushed
+            // (quietly: a failure to write it is what may be reported).
+            let _ = finish_stdout();
+            tell(&format!("error: {err:#}"));
             ExitCode::from(exit_status(&err))
         }
     }
+}
+
+/// Standard output could not be written (exit 1). A closed pipe is not
+/// this: the output then ends quietly ([`say`]).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write to standard output: {0}")]
+struct StdoutError(std::io::Error);
+
+/// Set once standard output's reader has gone (`EPIPE`): nothing more is
+/// written to it, and that is not an error.
+static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Prints a line on standard output. A closed pipe (`volley plan … |
+/// head`) ends the output quietly; any other write error (a full disk) is
+/// a [`StdoutError`], never a panic.
+fn say(line: &str) -> Result<()> {
+    use std::io::Write as _;
+    use std::sync::atomic::Ordering;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return Ok(());
+    }
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{line}").and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+            STDOUT_CLOSED.store(true, Ordering::Relaxed);
+            Ok(())
+        }
+        Err(e) => Err(StdoutError(e).into()),
+    }
+}
+
+/// Flushes standard output at the end of a command ([`say`]'s rules).
+fn finish_stdout() -> Result<()> {
+    use std::io::Write as _;
+    use std::sync::atomic::Ordering;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return Ok(());
+    }
+    match std::io::stdout().lock().flush() {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(StdoutError(e).into()),
+        _ => Ok(()),
+    }
+}
+
+/// Prints a line on standard error; if even that fails there is nowhere
+/// left to say so, and the exit status still tells.
+fn tell(line: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Command::Check { scenario } => {
             let scenario = scenario::load(&scenario)?;
-            println!("ok: {}", scenario.summary());
+            say(&format!("ok: {}", scenario.summary()))?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Simulate {
@@ -213,7 +271,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Bench { reps } => {
             let reps = reps.clamp(1, 100);
             let rows = volley::bench::run_all(Path::new(env!("CARGO_MANIFEST_DIR")), reps)?;
-            print!("{}", volley::bench::table(&rows));
+            say(volley::bench::table(&rows).trim_end())?;
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -242,44 +300,27 @@ fn ipopt_settings(options: &[String]) -> Result<trajopt::IpoptSettings> {
     })
 }
 
-/// `--out DIR` checked before any work: an existing non-directory, a place
-/// under `/proc` or `/sys`, or a place where the directory cannot be
-/// written (or, when missing, created: its nearest existing ancestor must
-/// be a writable directory) is bad input (exit 2). Nothing is created here;
-/// the directory is made when the first document is written.
-fn output_dir(out: &Path) -> Result<()> {
-    let bad = |why: String| UsageError {
-        flag: "--out",
-        value: out.display().to_string(),
-        expected: format!("a directory Volley can create and write ({why})"),
-    };
-    let absolute = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
-    if absolute.starts_with("/proc") || absolute.starts_with("/sys") {
-        return Err(bad("it is under /proc or /sys".into()).into());
-    }
-    let mut existing = absolute.as_path();
-    while !existing.exists() {
-        match existing.parent() {
-            Some(parent) => existing = parent,
-            None => return Err(bad("no part of it exists".into()).into()),
-        }
-    }
-    if !existing.is_dir() {
-        let why = if existing == absolute {
-            "it exists and is not a directory".to_string()
-        } else {
-            format!("{} is not a directory", existing.display())
-        };
-        return Err(bad(why).into());
-    }
-    output::probe_writable(existing)
-        .map_err(|e| bad(format!("cannot write in {}: {e}", existing.display())))?;
-    Ok(())
+/// `--out DIR` checked before any work ([`outdir::check`]): a path too
+/// long for the system, a dangling symbolic link, an existing
+/// non-directory, a directory holding files that are not Volley's
+/// outputs, a place under `/proc`, `/sys` or `/dev`, or one whose parent
+/// cannot be written is bad input (exit 2). Nothing is created here.
+fn output_dir(out: &Path) -> Result<outdir::Target> {
+    Ok(outdir::check(out)?)
 }
 
-/// Creates `out` (checked by [`output_dir`]) for the documents.
-fn create_out(out: &Path) -> Result<()> {
-    std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))
+/// Takes `--out`'s lock and opens its staging directory (after every
+/// input check, before the work).
+fn open_out(target: outdir::Target) -> Result<OutDir> {
+    Ok(target.open()?)
+}
+
+/// Checks that the linear solver of `ipopt` can run (Volley's KKT solver:
+/// its stub written to the temporary directory and loaded), before any
+/// work: a broken environment is exit 1 for every command that solves.
+fn check_environment(ipopt: &trajopt::IpoptSettings) -> Result<()> {
+    trajopt::ipopt::check_linear_solver(ipopt)
+        .map_err(|e| anyhow::Error::new(e).context("the trajectory optimizer cannot run"))
 }
 
 /// An error of the trajectory optimizer: bad input (an `--ipopt` option
@@ -312,6 +353,7 @@ fn load_fixed(
     scenario::Scenario,
     trajopt::IpoptSettings,
     Vec<task::Impact>,
+    outdir::Target,
 )> {
     let mut scenario = scenario::load(path)?;
     scenario.plan.steps = steps;
@@ -326,8 +368,9 @@ fn load_fixed(
         }
         .into());
     };
-    output_dir(out)?;
-    Ok((scenario, ipopt, sequence))
+    let target = output_dir(out)?;
+    check_environment(&ipopt)?;
+    Ok((scenario, ipopt, sequence, target))
 }
 
 /// Loads a scenario for `plan`: the scenario, the IPOPT settings (checked
@@ -337,13 +380,14 @@ fn load_for_plan(
     out: &Path,
     options: &[String],
     steps: trajopt::StepMode,
-) -> Result<(scenario::Scenario, trajopt::IpoptSettings)> {
+) -> Result<(scenario::Scenario, trajopt::IpoptSettings, outdir::Target)> {
     let mut scenario = scenario::load(path)?;
     scenario.plan.steps = steps;
     let mut ipopt = ipopt_settings(options)?;
     ipopt.ipopt_max_cpu_time = Some(scenario.plan.time_limit);
-    output_dir(out)?;
-    Ok((scenario, ipopt))
+    let target = output_dir(out)?;
+    check_environment(&ipopt)?;
+    Ok((scenario, ipopt, target))
 }
 
 /// A progress bar over the candidates (on standard error, drawn only when
@@ -373,8 +417,11 @@ fn plan(
     realtime: bool,
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
+    let (scenario, ipopt, target) = load_for_plan(path, out, options, steps)?;
+    let dir = open_out(target)?;
+    // The time limit runs from here: after the inputs are checked and
+    // `--out`'s lock is held (a wait for another run does not count).
     let started = std::time::Instant::now();
-    let (scenario, ipopt) = load_for_plan(path, out, options, steps)?;
     let proposals = volley::plan::proposals(&scenario).context("the sequencer could not run")?;
     let sequenced = started.elapsed().as_secs_f64();
     let bar = Bar(indicatif::ProgressBar::new(proposals.len() as u64));
@@ -385,24 +432,24 @@ fn plan(
     let volley::plan::PlanRun { doc, candidates } =
         volley::plan::run_proposals(&scenario, proposals, &ipopt, realtime, started, &bar);
     bar.0.finish_and_clear();
-    create_out(out)?;
-    output::write_json(&out.join("plan.json"), &doc)?;
+    output::write_json(&dir.dir().join("plan.json"), &doc)?;
     let best_run = candidates
         .first()
         .and_then(volley::pipeline::Candidate::run);
     let plots = volley::plots::PlotInput::of_plan(&scenario.task, &doc, best_run);
     if plots.plan.is_some() || plots.run.is_some() {
-        volley::plots::write_plots(&plots, out).context("writing the plots")?;
+        volley::plots::write_plots(&plots, dir.dir()).context("writing the plots")?;
     }
+    dir.commit()?;
     say(&format!(
         "{}: {} candidate(s) in {:.2} s (sequencer {:.2} s)",
         scenario.name,
         candidates.len(),
         started.elapsed().as_secs_f64(),
         sequenced
-    ));
+    ))?;
     for (rank, c) in candidates.iter().enumerate() {
-        say(&candidate_line(rank, c));
+        say(&candidate_line(rank, c))?;
     }
     if let Some(sim) = &doc.simulation {
         let errors: Vec<String> = sim.ball_errors.iter().map(|e| format!("{e:.4}")).collect();
@@ -410,11 +457,11 @@ fn plan(
             "  chosen: candidate 0; ball errors [{}] m; re-plans {}",
             errors.join(", "),
             sim.replans.len()
-        ));
+        ))?;
     }
-    say(&format!("  achieved: {}", doc.achieved.unwrap_or(false)));
+    say(&format!("  achieved: {}", doc.achieved.unwrap_or(false)))?;
     if let Some(f) = &doc.failure {
-        say(&format!("  failure: {f}"));
+        say(&format!("  failure: {f}"))?;
     }
     Ok(if doc.achieved == Some(true) {
         ExitCode::SUCCESS
@@ -460,13 +507,6 @@ fn candidate_line(rank: usize, c: &volley::pipeline::Candidate) -> String {
     )
 }
 
-/// Prints a line on standard output; a closed pipe (`volley plan … | head`)
-/// ends the output quietly instead of a panic.
-fn say(line: &str) {
-    use std::io::Write as _;
-    let _ = writeln!(std::io::stdout().lock(), "{line}");
-}
-
 /// `volley sequence`: the sequencer's candidates and their abstract costs,
 /// no NLP.
 fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
@@ -497,14 +537,14 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
                 .collect(),
         };
         output::check_finite(&doc)?;
-        say(&serde_json::to_string(&doc).context("serialising the candidates")?);
+        say(&serde_json::to_string(&doc).context("serialising the candidates")?)?;
     } else {
         say(&format!(
             "{}: {} candidate(s) in {:.3} s",
             scenario.name,
             found.len(),
             started.elapsed().as_secs_f64()
-        ));
+        ))?;
         for (k, c) in found.iter().enumerate() {
             let impacts: Vec<String> = c
                 .sequence
@@ -516,7 +556,7 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
                 c.source.name(),
                 c.abstract_cost,
                 impacts.join(" ")
-            ));
+            ))?;
         }
     }
     Ok(ExitCode::SUCCESS)
@@ -529,7 +569,8 @@ fn optimize(
     options: &[String],
     steps: trajopt::StepMode,
 ) -> Result<ExitCode> {
-    let (scenario, ipopt, sequence) = load_fixed(path, out, options, steps)?;
+    let (scenario, ipopt, sequence, target) = load_fixed(path, out, options, steps)?;
+    let dir = open_out(target)?;
     let outcome = trajopt::optimize(
         &scenario.task,
         &sequence,
@@ -545,10 +586,10 @@ fn optimize(
         ipopt: ipopt.clone(),
     };
     let doc = volley::plan::fixed_plan_doc(&scenario.name, &sequence, &outcome, planning);
-    create_out(out)?;
-    output::write_json(&out.join("plan.json"), &doc)?;
+    output::write_json(&dir.dir().join("plan.json"), &doc)?;
+    dir.commit()?;
     let s = &outcome.solution;
-    println!(
+    say(&format!(
         "{}: {} ({}) in {} iterations, {:.3} s, objective {:.4}, max violation {:.2e}",
         scenario.name,
         s.status.as_str(),
@@ -557,9 +598,9 @@ fn optimize(
         s.seconds,
         s.objective,
         s.max_violation
-    );
+    ))?;
     if let Some(f) = &doc.failure {
-        println!("failure: {f}");
+        say(&format!("failure: {f}"))?;
     }
     Ok(if outcome.solved() {
         ExitCode::SUCCESS
@@ -580,7 +621,6 @@ fn evaluate(
     trials: usize,
     blind: bool,
 ) -> Result<ExitCode> {
-    let started = std::time::Instant::now();
     if !(1..=MAX_TRIALS).contains(&trials) {
         return Err(UsageError {
             flag: "--trials",
@@ -592,18 +632,38 @@ fn evaluate(
     let plan = volley::evaluate::load_plan(plan_path)?;
     let scenario = scenario::load(scenario_path)?;
     volley::evaluate::check_bodies(&plan, plan_path, &scenario)?;
-    output_dir(out)?;
+    let target = output_dir(out)?;
+    if target.holds(plan_path) {
+        return Err(UsageError {
+            flag: "--out",
+            value: out.display().to_string(),
+            expected: format!(
+                "a directory other than the one of the plan evaluated ({}): a run replaces \
+                 its --out as a whole",
+                plan_path.display()
+            ),
+        }
+        .into());
+    }
+    check_environment(&plan.planning.ipopt)?;
+    let dir = open_out(target)?;
+    let started = std::time::Instant::now();
     let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started, blind)
         .context("the closed loop could not run")?;
-    create_out(out)?;
+    if let Some(why) = volley::evaluate::environment_failure(&doc) {
+        return Err(anyhow::anyhow!(
+            "a re-plan could not run, so the evaluation is not the plan's: {why}"
+        ));
+    }
+    output::write_json(&dir.dir().join("evaluation.json"), &doc)?;
+    dir.commit()?;
     let target = out.join("evaluation.json");
-    output::write_json(&target, &doc)?;
     let cut = if doc.cut_off > 0 {
         format!(", {} more cut off by the time limit", doc.cut_off)
     } else {
         String::new()
     };
-    println!(
+    say(&format!(
         "{} in {}: {} of {} trials achieved (rate {:.3}, Wilson 95 % lower bound {:.3}{cut}); wrote {}",
         doc.plan,
         doc.scenario,
@@ -612,10 +672,10 @@ fn evaluate(
         doc.rate,
         doc.lower_bound,
         target.display()
-    );
+    ))?;
     for (k, t) in doc.trials.iter().enumerate().filter(|(_, t)| !t.achieved) {
         if let Some(f) = &t.failure {
-            println!("  trial {k} (seed {}): {f}", t.seed);
+            say(&format!("  trial {k} (seed {}): {f}", t.seed))?;
         }
     }
     Ok(if doc.achieved == doc.trials.len() {
@@ -650,7 +710,8 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
         }
         .into());
     }
-    output_dir(out)?;
+    let target = output_dir(out)?;
+    let dir = open_out(target)?;
     let mut sim = Simulator::new(
         &task.model,
         task.start.clone(),
@@ -667,11 +728,11 @@ fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
 
     let target = out.join("simulation.json");
     let cannot = || format!("cannot write {}", target.display());
-    create_out(out)?;
-    output::write_json(&target, &file).with_context(cannot)?;
+    output::write_json(&dir.dir().join("simulation.json"), &file).with_context(cannot)?;
+    dir.commit()?;
 
     let sim = &file.simulation;
-    println!("{}", summary_line(&file, &target));
+    say(&summary_line(&file, &target))?;
     Ok(if sim.achieved {
         ExitCode::SUCCESS
     } else {
@@ -726,6 +787,9 @@ fn exit_status(err: &anyhow::Error) -> u8 {
         cause.is::<ScenarioError>()
             || cause.is::<UsageError>()
             || cause.is::<volley::evaluate::EvaluateError>()
+            || cause
+                .downcast_ref::<OutDirError>()
+                .is_some_and(OutDirError::is_bad_input)
     });
     if bad_input {
         2

@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sim::hybrid::{Controller, Event};
+use sim::hybrid::{Controller, Event, SimLog, SimStatus};
 use sim::{Model, QuadInput, SceneState};
 
 use crate::closed_loop::{run, LoopProblem, LoopRun};
@@ -258,7 +258,11 @@ impl Robustness {
 
 /// Runs `settings.trials` perturbed closed loops of `first` around the
 /// world `nominal` (the problem's own plant, or the task's), concurrently
-/// on every core (re-plans included), in trial order.
+/// on every core (re-plans included), in trial order. A trial whose turn
+/// comes after the problem's deadline is not set up at all (no world
+/// drawn, no simulator, no gains): it is recorded as cut off at its start
+/// ([`cut_off_at_start`]), so that the trials the deadline cut cost
+/// nothing, however many were asked for.
 ///
 /// # Errors
 /// The first trial whose closed loop could not run at all.
@@ -273,6 +277,15 @@ pub fn trials(
         .into_par_iter()
         .map(|k| {
             let seed = settings.trial_seed(k);
+            if problem
+                .deadline
+                .is_some_and(|d| std::time::Instant::now() >= d)
+            {
+                return Ok(Trial {
+                    seed,
+                    run: cut_off_at_start(problem.task, &nominal.start),
+                });
+            }
             let plant = Plant::perturbed(nominal, settings, seed);
             let run = run(
                 LoopProblem {
@@ -284,6 +297,34 @@ pub fn trials(
             Ok(Trial { seed, run })
         })
         .collect()
+}
+
+/// The record of a trial the deadline cut off before it started: the
+/// start as its only sample, judged, and failed for the time limit (as a
+/// closed loop stopped before its first step is), `out_of_time` at 0.
+pub fn cut_off_at_start(task: &Task, start: &SceneState) -> LoopRun {
+    let log = SimLog {
+        t: vec![0.0],
+        quads: start.quads.iter().map(|x| vec![*x]).collect(),
+        inputs: start
+            .quads
+            .iter()
+            .map(|_| vec![QuadInput::zeros()])
+            .collect(),
+        balls: start.balls.iter().map(|x| vec![*x]).collect(),
+        events: Vec::new(),
+    };
+    let status = SimStatus::ReachedEnd;
+    let mut verdict = crate::verdict::judge(task, &log, &status);
+    verdict.fail_with(["the time limit ran out before the trial started".to_owned()]);
+    LoopRun {
+        log,
+        status,
+        replans: Vec::new(),
+        impacts: Vec::new(),
+        verdict,
+        out_of_time: Some(0.0),
+    }
 }
 
 #[cfg(test)]

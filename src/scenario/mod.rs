@@ -27,7 +27,6 @@ mod raw;
 mod reader;
 mod validate;
 
-use std::io::Read as _;
 use std::path::{Path, PathBuf};
 
 use control::{LoopSettings, ReplanRule, RobustnessSettings};
@@ -277,17 +276,18 @@ pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         path: path.to_path_buf(),
         error,
     };
-    let file = std::fs::File::open(path).map_err(read_err)?;
-    let mut text = String::new();
-    file.take(MAX_FILE_BYTES + 1)
-        .read_to_string(&mut text)
-        .map_err(read_err)?;
-    if text.len() as u64 > MAX_FILE_BYTES {
-        return Err(ScenarioError::TooLarge {
-            path: path.to_path_buf(),
-            limit: MAX_FILE_BYTES,
-        });
-    }
+    // Only a regular file, never more than the cap, never blocking (a FIFO).
+    let text = match crate::input::read_capped(path, MAX_FILE_BYTES, "scenario") {
+        Ok(text) => text,
+        Err(crate::input::InputError::Io(error)) => return Err(read_err(error)),
+        Err(crate::input::InputError::TooLarge { .. }) => {
+            return Err(ScenarioError::TooLarge {
+                path: path.to_path_buf(),
+                limit: MAX_FILE_BYTES,
+            })
+        }
+        Err(e) => return Err(read_err(std::io::Error::other(e.to_string()))),
+    };
     parse(&text, path)
 }
 

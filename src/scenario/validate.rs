@@ -681,6 +681,22 @@ impl Validator<'_> {
                             ),
                         ));
                     }
+                    // The NLP keeps a contact `contact_margin` inside the
+                    // face's ends (README, "Input ranges"); a pinned offset
+                    // beyond that is refused here rather than found
+                    // infeasible after seconds of solving.
+                    let inside = (w - plan.contact_margin).max(0.0);
+                    if v.abs() > inside + 1e-12 {
+                        return Err(self.invalid(
+                            field,
+                            Some(fmt_num(v)),
+                            format!(
+                                "a point at least plan.contact_margin = {} m inside the ends of quad {quad}'s top face, |offset| <= half_width − contact_margin = {} m",
+                                fmt_num(plan.contact_margin),
+                                fmt_num(rounded(inside))
+                            ),
+                        ));
+                    }
                     Some(v)
                 }
             };

@@ -31,7 +31,7 @@ pub mod status;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
-pub use options::{IpoptOption, OptionValue};
+pub use options::{check_stored_option, IpoptOption, OptionValue, STORED_OPTIONS};
 pub use settings::{IpoptSettings, LinearSolver};
 pub use status::{IpoptError, Solution, SolveStatus};
 
@@ -95,9 +95,26 @@ pub fn check_options(settings: &IpoptSettings) -> Result<IpoptSettings, IpoptErr
     Ok(checked)
 }
 
+/// Checks that the linear solver `settings` ask for can run: for Volley's
+/// KKT solver, that its stub library can be written to the temporary
+/// directory and loaded (once per process; later calls return the first
+/// answer). Meant for a command's start, so that a broken environment is
+/// an error before any work rather than a re-plan that silently fails.
+///
+/// # Errors
+/// [`IpoptError::LinearSolverUnavailable`] saying why the stub did not load.
+pub fn check_linear_solver(settings: &IpoptSettings) -> Result<(), IpoptError> {
+    if settings.linear_solver() == Some(LinearSolver::Multifrontal) {
+        ffi::hsl::ensure_loaded()
+            .map_err(|reason| IpoptError::LinearSolverUnavailable { reason })?;
+    }
+    Ok(())
+}
+
 /// Solves `nlp` with IPOPT.
 ///
-/// Options are set from the typed settings first (`print_level`, `sb=yes`
+/// Options are set from the typed settings first (`option_file_name` empty,
+/// so that IPOPT reads no `ipopt.opt`; `print_level`, `sb=yes`
 /// (no banner), the tolerances, `mu_strategy`, `bound_relax_factor`,
 /// `mumps_pivot_order`, and for Volley's KKT solver `linear_solver=ma27`
 /// with `linear_system_scaling=none`, `max_iter`,
@@ -135,6 +152,10 @@ pub fn solve(nlp: &mut dyn Nlp, settings: &IpoptSettings) -> Result<Solution, Ip
     let factors = ours.then(|| ffi::hsl::SolveFactors::enter(deadline));
 
     let problem = ffi::Problem::create()?;
+    // No hidden input: IPOPT would read `ipopt.opt` from the working
+    // directory at the start of every solve (a stray file there changes
+    // every solve, and the plan would record options it did not use).
+    problem.set("option_file_name", &OptionValue::Str(String::new()))?;
     problem.set("print_level", &OptionValue::Int(settings.ipopt_print_level))?;
     problem.set("sb", &OptionValue::Str("yes".into()))?;
     problem.set("tol", &OptionValue::Num(settings.ipopt_tol))?;
