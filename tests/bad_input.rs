@@ -811,3 +811,55 @@ fn knots_times_bodies_is_capped() {
         &["plan.knots = 2000: expected plan.knots × bodies (quads + balls = 2) <= 1280, got 4000"],
     );
 }
+
+/// A pinned offset on the face but outside `contact_margin` (0.24 on a
+/// 0.25 half-width with margin 0.1) is refused by `check`: the NLP keeps
+/// contacts that far inside the ends, and ran 3 s to `Infeasible`.
+#[test]
+fn sequence_offset_outside_the_contact_margin() {
+    bad(
+        "seq_offset_margin",
+        &base_with("knot = 20 }", "knot = 20, offset = 0.24 }")
+            .replace("knots = 80", "knots = 80\ncontact_margin = 0.1"),
+        &["sequence.impacts[0].offset = 0.24: expected a point at least plan.contact_margin = 0.1 m inside the ends of quad 0's top face, |offset| <= half_width − contact_margin = 0.15 m"],
+    );
+    // Inside the margin it loads.
+    let dir = scratch_dir();
+    let path = dir.join("inside.toml");
+    std::fs::write(
+        &path,
+        base_with("knot = 20 }", "knot = 20, offset = -0.15 }")
+            .replace("knots = 80", "knots = 80\ncontact_margin = 0.1"),
+    )
+    .expect("write");
+    let out = check(&path);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A FIFO, a directory or a device given as the scenario is refused at
+/// once (a FIFO used to block for ever).
+#[test]
+fn non_regular_files_are_refused() {
+    let dir = scratch_dir();
+    let out = check(&dir);
+    assert_bad(
+        "directory",
+        &out,
+        &dir.display().to_string(),
+        &["cannot read: not a regular file (a directory): expected a scenario file"],
+    );
+    let out = check(Path::new("/dev/zero"));
+    assert_bad(
+        "device",
+        &out,
+        "/dev/zero",
+        &["cannot read: not a regular file (a character device): expected a scenario file"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
