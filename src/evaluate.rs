@@ -12,7 +12,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use control::robustness::{trials, Plant, Robustness, Trial};
+use control::robustness::{trials_with, Plant, Robustness, Trial};
 use control::ControlError;
 use control::{ActivePlan, LoopProblem, LoopRun};
 use serde::Serialize;
@@ -261,7 +261,15 @@ pub fn evaluate(
             trials: trials_wanted,
             ..scenario.robustness
         };
-        trials(problem, &world, &plan.first, &settings)?
+        // Each trial's samples are dropped as soon as it has run: 10,000
+        // trials hold their verdicts, not their logs.
+        trials_with(
+            problem,
+            &world,
+            &plan.first,
+            &settings,
+            Trial::without_samples,
+        )?
     };
     let summary = Robustness::of(&runs);
     Ok(EvaluationDoc {

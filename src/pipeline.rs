@@ -39,7 +39,7 @@
 
 use std::time::{Duration, Instant};
 
-use control::robustness::{trials, Plant, Robustness};
+use control::robustness::{trials_with, Plant, Robustness, Trial};
 use control::{ActivePlan, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
 use rayon::prelude::*;
 use task::{Impact, SequenceGuess, Task};
@@ -289,9 +289,17 @@ fn add_trials(
         return;
     }
     let problem = loop_problem(task, settings, deadline);
-    let robustness = trials(problem, &Plant::nominal(task), first, &settings.robustness)
-        .ok()
-        .map(|t| Robustness::of(&t));
+    // Only each trial's verdict is kept (not its samples): memory stays
+    // bounded with 10,000 trials.
+    let robustness = trials_with(
+        problem,
+        &Plant::nominal(task),
+        first,
+        &settings.robustness,
+        Trial::without_samples,
+    )
+    .ok()
+    .map(|t| Robustness::of(&t));
     if let Stage::Evaluated { robustness: r, .. } = &mut c.stage {
         *r = robustness;
     }

@@ -23,6 +23,7 @@
 //! * `point`: the sizes of the NLP's layout, bound multipliers `>= 0`, its
 //!   clearance groups pairs of existing bodies on existing intervals.
 //!
+//! Numbers read from JSON are finite (serde_json has no NaN or infinity).
 //! The first failure is an [`EvaluateError::Invalid`]: the file, the JSON
 //! path (`planning.closed_loop.control_rate`), the value and what was
 //! expected (exit 2).
@@ -282,7 +283,13 @@ impl Checker<'_> {
             Some(Value::Null) | None => return Err(self.not_a_plan("no trajectory".into())),
             Some(v) => v,
         };
-        let trajectory = self.trajectory(trajectory_value, task, n, &sequence, chosen_index)?;
+        let trajectory = self.trajectory(
+            trajectory_value,
+            task,
+            &planning.collocation,
+            &sequence,
+            chosen_index,
+        )?;
         let point_value = match doc.get("point") {
             Some(Value::Null) | None => return Err(self.not_a_plan("no \"point\"".into())),
             Some(v) => v,
@@ -469,6 +476,9 @@ impl Checker<'_> {
                 other => self.invalid(at, shown(raw), other.to_string()),
             });
         }
+        if let Some(t) = s.ipopt_max_cpu_time {
+            self.number(|| format!("{at}.ipopt_max_cpu_time"), t, ranges::TIME_LIMIT)?;
+        }
         if s.ipopt_options.len() > trajopt::ipopt::STORED_OPTIONS.len() * 2 {
             return Err(self.invalid(
                 format!("{at}.ipopt_options"),
@@ -540,11 +550,12 @@ impl Checker<'_> {
         &self,
         value: &Value,
         task: &Task,
-        n: usize,
+        collocation: &CollocationSettings,
         sequence: &[Impact],
         chosen: usize,
     ) -> Result<Trajectory, EvaluateError> {
         let at = "trajectory";
+        let n = collocation.knots;
         let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
         // Sizes first, so that the typed read below holds no more than the
         // task's grid.
@@ -599,7 +610,7 @@ impl Checker<'_> {
             return Err(self.invalid("trajectory.t[0]", fmt_num(tr.t[0]), "0"));
         }
         for k in 1..=n {
-            if !(tr.t[k] > tr.t[k - 1]) {
+            if tr.t[k] <= tr.t[k - 1] {
                 return Err(self.invalid(
                     format!("trajectory.t[{k}]"),
                     fmt_num(tr.t[k]),
@@ -607,6 +618,28 @@ impl Checker<'_> {
                         "increasing knot times, > trajectory.t[{}] = {}",
                         k - 1,
                         fmt_num(tr.t[k - 1])
+                    ),
+                ));
+            }
+        }
+        // Every step within the grid's bounds, as the NLP made it.
+        let (h_min, h_max) = (
+            collocation.h_min * (1.0 - SLACK),
+            collocation.h_max * (1.0 + SLACK),
+        );
+        for k in 1..=n {
+            let h = tr.t[k] - tr.t[k - 1];
+            if !(h_min..=h_max).contains(&h) {
+                return Err(self.invalid(
+                    format!("trajectory.t[{k}]"),
+                    fmt_num(tr.t[k]),
+                    format!(
+                        "a step from trajectory.t[{}] in [h_min, h_max] = [{}, {}] s of \
+                         planning.collocation, got {}",
+                        k - 1,
+                        fmt_num(collocation.h_min),
+                        fmt_num(collocation.h_max),
+                        ranges::short(h)
                     ),
                 ));
             }
@@ -676,7 +709,7 @@ impl Checker<'_> {
                 }
             }
             let tk = tr.t[rec.knot];
-            if !((rec.t - tk).abs() <= SLACK * tk.abs().max(1.0)) {
+            if (rec.t - tk).abs() > SLACK * tk.abs().max(1.0) {
                 return Err(self.invalid(
                     format!("{here}.t"),
                     fmt_num(rec.t),
@@ -803,7 +836,7 @@ impl Checker<'_> {
         )?;
         let point: WarmStart = self.typed(value, at)?;
         for (key, z) in [("z_lower", &point.z_lower), ("z_upper", &point.z_upper)] {
-            if let Some(k) = z.iter().position(|v| !(*v >= 0.0)) {
+            if let Some(k) = z.iter().position(|v| *v < 0.0) {
                 return Err(self.invalid(
                     format!("point.{key}[{k}]"),
                     fmt_num(z[k]),

@@ -216,6 +216,25 @@ pub struct Trial {
     pub run: LoopRun,
 }
 
+impl Trial {
+    /// The trial without its samples (the log's states and inputs, and the
+    /// re-plans' trajectories), keeping its events, re-plan records,
+    /// impacts and verdict: what a summary of many trials needs, in a
+    /// bounded size (10,000 trials of 10⁵ samples would hold tens of GB).
+    #[must_use]
+    pub fn without_samples(mut self) -> Self {
+        let log = &mut self.run.log;
+        log.t = Vec::new();
+        log.quads.iter_mut().for_each(|v| *v = Vec::new());
+        log.inputs.iter_mut().for_each(|v| *v = Vec::new());
+        log.balls.iter_mut().for_each(|v| *v = Vec::new());
+        for r in &mut self.run.replans {
+            r.trajectory = None;
+        }
+        self
+    }
+}
+
 /// The success rate of some trials (plan-format.md, a candidate's
 /// `robustness`). A trial that the caller's deadline stopped before its
 /// end is neither a success nor a failure of the plan: it is counted in
@@ -272,6 +291,22 @@ pub fn trials(
     first: &ActivePlan,
     settings: &RobustnessSettings,
 ) -> Result<Vec<Trial>, ControlError> {
+    trials_with(problem, nominal, first, settings, |t| t)
+}
+
+/// [`trials`], each trial passed through `keep` as soon as it has run
+/// (e.g. [`Trial::without_samples`]), so that only what is kept of each
+/// stays in memory.
+///
+/// # Errors
+/// The first trial whose closed loop could not run at all.
+pub fn trials_with<T: Send>(
+    problem: LoopProblem<'_>,
+    nominal: &Plant,
+    first: &ActivePlan,
+    settings: &RobustnessSettings,
+    keep: impl Fn(Trial) -> T + Sync,
+) -> Result<Vec<T>, ControlError> {
     settings.validate()?;
     (0..settings.trials)
         .into_par_iter()
@@ -281,10 +316,10 @@ pub fn trials(
                 .deadline
                 .is_some_and(|d| std::time::Instant::now() >= d)
             {
-                return Ok(Trial {
+                return Ok(keep(Trial {
                     seed,
                     run: cut_off_at_start(problem.task, &nominal.start),
-                });
+                }));
             }
             let plant = Plant::perturbed(nominal, settings, seed);
             let run = run(
@@ -294,7 +329,7 @@ pub fn trials(
                 },
                 first.clone(),
             )?;
-            Ok(Trial { seed, run })
+            Ok(keep(Trial { seed, run }))
         })
         .collect()
 }
