@@ -170,6 +170,16 @@ pub fn check(out: &Path) -> Result<Target, OutDirError> {
     let (Some(parent), Some(name)) = (path.parent(), path.file_name()) else {
         return Err(bad("it is the root directory".into()));
     };
+    // Replacing the working directory (or one holding it) would leave the
+    // user in a removed directory.
+    if std::env::current_dir()
+        .and_then(std::fs::canonicalize)
+        .is_ok_and(|cwd| cwd.starts_with(&path))
+    {
+        return Err(bad(
+            "it is the working directory or holds it; a run replaces the whole directory".into(),
+        ));
+    }
     let target = Target {
         given: out.to_path_buf(),
         path: path.clone(),

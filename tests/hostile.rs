@@ -773,6 +773,24 @@ fn bad_out_paths_are_refused_before_any_work() {
         "mine"
     );
     assert_eq!(names(&foreign), ["notes.txt"]);
+    // The working directory itself (empty, so only that is wrong).
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("mkdir");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join(SCENARIO);
+    let o = Command::new(bin())
+        .current_dir(&empty)
+        .args(["optimize", scenario.to_str().expect("utf-8"), "--out", "."])
+        .output()
+        .expect("runs");
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        text(&o.stderr),
+        expected(
+            Path::new("."),
+            "it is the working directory or holds it; a run replaces the whole directory"
+        )
+    );
+    assert!(empty.is_dir() && names(&empty).is_empty());
     // The directory of the plan evaluated would be replaced: refused.
     let plan_dir = planned().parent().expect("dir");
     let before = snapshot(plan_dir);
