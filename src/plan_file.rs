@@ -33,6 +33,7 @@ use std::path::Path;
 
 use control::{ActivePlan, LoopSettings};
 use serde::de::DeserializeOwned;
+use serde_json::value::RawValue;
 use serde_json::Value;
 use task::ranges::{self, fmt_num, Rule};
 use task::{keys, Impact, Task, TaskError};
@@ -105,15 +106,83 @@ pub fn load(path: &Path) -> Result<LoadedPlan, EvaluateError> {
 /// As [`load`], but for the file itself.
 pub fn parse(text: &str, path: &Path) -> Result<LoadedPlan, EvaluateError> {
     let checker = Checker { path };
-    let doc: Value = serde_json::from_str(text).map_err(|e| {
-        checker.not_a_plan(format!(
-            "not JSON ({e}, line {}, column {})",
-            e.line(),
-            e.column()
-        ))
+    // The top level as raw sections: what `evaluate` does not use
+    // (`simulation`) is skipped without being held, and each section is
+    // size-checked before it is parsed, so a hostile file cannot make the
+    // parse hold many times its size.
+    let sections: Sections<'_> = serde_json::from_str(text).map_err(|e| {
+        use serde_json::error::Category;
+        match e.classify() {
+            Category::Data => checker.not_a_plan(format!("expected a JSON object ({e})")),
+            _ => checker.not_a_plan(format!(
+                "not JSON ({e}, line {}, column {})",
+                e.line(),
+                e.column()
+            )),
+        }
     })?;
-    checker.plan(&doc)
+    let mut doc = serde_json::Map::new();
+    for (key, raw, cap) in [
+        ("format", sections.format, SMALL_SECTION),
+        ("scenario", sections.scenario, SMALL_SECTION),
+        ("chosen", sections.chosen, SMALL_SECTION),
+        ("candidates", sections.candidates, CANDIDATES_SECTION),
+        ("planning", sections.planning, PLANNING_SECTION),
+        ("trajectory", sections.trajectory, TRAJECTORY_SECTION),
+    ] {
+        if let Some(raw) = raw {
+            let value = checker.section(key, raw, cap)?;
+            doc.insert(key.to_owned(), value);
+        }
+    }
+    if let Some(raw) = sections.point {
+        checker.cap("point", raw, POINT_SECTION)?;
+    }
+    checker.plan(&Value::Object(doc), sections.point)
 }
+
+/// The top-level keys of a plan that `evaluate` reads, as raw JSON text
+/// (others are skipped).
+#[derive(serde::Deserialize)]
+struct Sections<'a> {
+    #[serde(borrow, default)]
+    format: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    scenario: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    chosen: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    candidates: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    planning: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    trajectory: Option<&'a RawValue>,
+    #[serde(borrow, default)]
+    point: Option<&'a RawValue>,
+}
+
+/// The point read straight into numbers (8 bytes each, not a JSON tree),
+/// its groups kept raw until checked.
+#[derive(serde::Deserialize)]
+struct RawPoint<'a> {
+    x: Vec<f64>,
+    lambda: Vec<f64>,
+    z_lower: Vec<f64>,
+    z_upper: Vec<f64>,
+    #[serde(borrow)]
+    groups: &'a RawValue,
+}
+
+/// Largest `format`, `scenario` or `chosen`, bytes.
+const SMALL_SECTION: usize = 4 << 10;
+/// Largest `candidates` (128 candidates of 64 impacts take ~0.5 MB), bytes.
+const CANDIDATES_SECTION: usize = 4 << 20;
+/// Largest `planning` (a task of 16 + 16 bodies and the settings), bytes.
+const PLANNING_SECTION: usize = 1 << 20;
+/// Largest `trajectory` (`knots × bodies <= 1280` knots of states: ~1 MB), bytes.
+const TRAJECTORY_SECTION: usize = 8 << 20;
+/// Largest `point` (the primal–dual point, clearance rows included), bytes.
+const POINT_SECTION: usize = 32 << 20;
 
 /// The checks, with the file's name for errors.
 struct Checker<'a> {
@@ -132,6 +201,25 @@ fn shown(v: &Value) -> String {
 }
 
 impl Checker<'_> {
+    /// `raw` if it is at most `cap` bytes long.
+    fn cap(&self, key: &str, raw: &RawValue, cap: usize) -> Result<(), EvaluateError> {
+        let len = raw.get().len();
+        if len > cap {
+            return Err(self.invalid(
+                key,
+                format!("{len} bytes of JSON"),
+                format!("at most {cap} bytes (no plan's {key} is larger)"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The section `key` as a JSON value, if at most `cap` bytes long.
+    fn section(&self, key: &str, raw: &RawValue, cap: usize) -> Result<Value, EvaluateError> {
+        self.cap(key, raw, cap)?;
+        serde_json::from_str(raw.get()).map_err(|e| self.invalid(key, "?", e.to_string()))
+    }
+
     fn not_a_plan(&self, reason: String) -> EvaluateError {
         EvaluateError::NotAPlan {
             path: self.path.to_path_buf(),
@@ -210,7 +298,7 @@ impl Checker<'_> {
         }
     }
 
-    fn plan(&self, doc: &Value) -> Result<LoadedPlan, EvaluateError> {
+    fn plan(&self, doc: &Value, point_raw: Option<&RawValue>) -> Result<LoadedPlan, EvaluateError> {
         if !doc.is_object() {
             return Err(self.not_a_plan(format!("expected a JSON object, got {}", shown(doc))));
         }
@@ -290,11 +378,11 @@ impl Checker<'_> {
             &sequence,
             chosen_index,
         )?;
-        let point_value = match doc.get("point") {
-            Some(Value::Null) | None => return Err(self.not_a_plan("no \"point\"".into())),
-            Some(v) => v,
+        let point_raw = match point_raw {
+            Some(raw) if raw.get() != "null" => raw,
+            _ => return Err(self.not_a_plan("no \"point\"".into())),
         };
-        let point = self.point(point_value, &planning, &sequence)?;
+        let point = self.point(point_raw, &planning, &sequence)?;
         let first = ActivePlan::from_parts(trajectory, point, &sequence, 0.0);
         Ok(LoadedPlan {
             name,
@@ -764,16 +852,25 @@ impl Checker<'_> {
 
     fn point(
         &self,
-        value: &Value,
+        raw: &RawValue,
         planning: &PlanningDoc,
         sequence: &[Impact],
     ) -> Result<WarmStart, EvaluateError> {
-        let at = "point";
         let task = &planning.task;
         let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
         let n = planning.collocation.knots;
-        // The groups first: their count bounds the point's size.
-        let groups_value = self.key(value, at, "groups")?;
+        let point: RawPoint<'_> = serde_json::from_str(raw.get()).map_err(|e| {
+            let message = e.to_string();
+            let message = message
+                .rsplit_once(" at line ")
+                .map_or(message.as_str(), |(m, _)| m)
+                .to_owned();
+            self.invalid("point", "{...}", message)
+        })?;
+        self.cap("point.groups", point.groups, TRAJECTORY_SECTION)?;
+        let groups_value: Value = serde_json::from_str(point.groups.get())
+            .map_err(|e| self.invalid("point.groups", "?", e.to_string()))?;
+        let groups_value = &groups_value;
         let most_groups = (nq * nb + nb * nb + nq * nq) * n;
         let groups: Vec<trajopt::Group> = {
             let items = self.array(groups_value, "point.groups", most_groups)?;
@@ -815,26 +912,38 @@ impl Checker<'_> {
             .with_step_ties(planning.collocation.steps == trajopt::StepMode::PerSegment)
             .with_groups(&groups);
         let len = layout.len();
-        for key in ["x", "z_lower", "z_upper"] {
-            let field = format!("point.{key}");
-            let items = self.array(self.key(value, at, key)?, &field, len)?;
-            if items.len() != len {
+        for (key, values) in [
+            ("x", &point.x),
+            ("z_lower", &point.z_lower),
+            ("z_upper", &point.z_upper),
+        ] {
+            if values.len() != len {
                 return Err(self.invalid(
-                    field,
-                    format!("{} entries", items.len()),
+                    format!("point.{key}"),
+                    format!("{} entries", values.len()),
                     format!("one per variable of the plan's NLP ({len})"),
                 ));
             }
         }
-        // Multipliers: one per row, at most as many as the variables' and
-        // rows' bound allows (checked by the NLP's warm start, which falls
-        // back to the physics guess when they do not fit).
-        self.array(
-            self.key(value, at, "lambda")?,
-            "point.lambda",
-            64 * len.max(1),
-        )?;
-        let point: WarmStart = self.typed(value, at)?;
+        // One multiplier per row: the rows are fewer than twice the
+        // variables besides the clearance rows (at most 24 per group);
+        // the warm start itself falls back to the physics guess when the
+        // count does not fit exactly.
+        let most_rows = 4 * len + 24 * groups.len() + 1024;
+        if point.lambda.len() > most_rows {
+            return Err(self.invalid(
+                "point.lambda",
+                format!("{} entries", point.lambda.len()),
+                format!("one per row of the plan's NLP, at most {most_rows}"),
+            ));
+        }
+        let point = WarmStart {
+            x: point.x,
+            lambda: point.lambda,
+            z_lower: point.z_lower,
+            z_upper: point.z_upper,
+            groups,
+        };
         for (key, z) in [("z_lower", &point.z_lower), ("z_upper", &point.z_upper)] {
             if let Some(k) = z.iter().position(|v| *v < 0.0) {
                 return Err(self.invalid(

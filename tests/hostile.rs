@@ -374,6 +374,31 @@ fn huge_files_and_fifos_are_refused_at_once() {
             big.display()
         )
     );
+    // Under the cap, a section larger than any plan's is refused before
+    // it is parsed (a point of 33 MB of zeros would be held as 16 M
+    // numbers).
+    let mut doc = plan_doc();
+    doc["point"]["lambda"] = Value::from(vec![0; 17 << 20]);
+    let huge = dir.join("huge.json");
+    std::fs::write(&huge, doc.to_string()).expect("write");
+    let size = doc["point"].to_string().len();
+    let o = volley(&[
+        "evaluate",
+        huge.to_str().expect("utf-8"),
+        "--scenario",
+        SCENARIO,
+        "--out",
+        out.to_str().expect("utf-8"),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        text(&o.stderr),
+        format!(
+            "error: {}: point = {size} bytes of JSON: expected at most 33554432 bytes (no plan's \
+             point is larger)\n",
+            huge.display()
+        )
+    );
     let fifo = dir.join("fifo");
     let made = Command::new("mkfifo").arg(&fifo).status().expect("mkfifo");
     assert!(made.success());
