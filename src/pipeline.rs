@@ -334,6 +334,31 @@ fn nlp_only(outcome: Outcome) -> Stage {
     }
 }
 
+/// `"; re-plans at t = … s stopped by their time limit …"` when a re-plan
+/// of `run` ran out of its own wall-clock budget (`replan_time_limit`):
+/// the one wall-clock limit of a closed loop that its verdict does not
+/// already name, and so the one way its result could depend on the load
+/// beside it without saying so. Empty when none did.
+fn replans_cut(run: &LoopRun, budget: f64) -> String {
+    let cut: Vec<String> = run
+        .replans
+        .iter()
+        .filter(|r| {
+            r.status == trajopt::SolveStatus::IterationLimit && r.seconds >= budget * (1.0 - 1e-3)
+        })
+        .map(|r| format!("{:.3}", r.t))
+        .collect();
+    if cut.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; the re-plan(s) at t = {} s stopped at their time limit (replan_time_limit = {budget} s), \
+             and the plan before was kept",
+            cut.join(", ")
+        )
+    }
+}
+
 /// The score of a candidate that could not run or was cut off.
 const NOT_RUN: f64 = 1e3 + 1.0;
 
@@ -414,11 +439,10 @@ fn nominal(
         1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3)
     };
     let c = Candidate {
-        failure: run
-            .verdict
-            .failure
-            .clone()
-            .map(|f| f + &crate::plan::clearance_failure(&outcome)),
+        failure: run.verdict.failure.clone().map(|f| {
+            f + &crate::plan::clearance_failure(&outcome)
+                + &replans_cut(&run, settings.closed_loop.replan_time_limit)
+        }),
         proposal,
         stage: Stage::Evaluated {
             outcome: Box::new(outcome),
@@ -429,4 +453,52 @@ fn nominal(
         order,
     };
     (c, Some(first))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use control::{ReplanRecord, Verdict};
+    use sim::hybrid::{SimLog, SimStatus};
+
+    fn replan(t: f64, seconds: f64, status: trajopt::SolveStatus) -> ReplanRecord {
+        ReplanRecord {
+            t,
+            seconds,
+            status,
+            iterations: 3,
+            error: None,
+            worst_constraint: None,
+            trajectory: None,
+            soft_goals: false,
+        }
+    }
+
+    #[test]
+    fn replans_cut_by_their_budget_are_named() {
+        use trajopt::SolveStatus::{IterationLimit, Solved};
+        let run = LoopRun {
+            log: SimLog::default(),
+            status: SimStatus::ReachedEnd,
+            replans: vec![
+                replan(0.5, 0.02, Solved),
+                replan(0.9, 5.001, IterationLimit),
+                replan(1.2, 0.3, IterationLimit),
+            ],
+            impacts: Vec::new(),
+            verdict: Verdict {
+                achieved: false,
+                failure: None,
+                ball_errors: Vec::new(),
+                goal_margin: 0.0,
+            },
+            out_of_time: None,
+        };
+        assert_eq!(
+            replans_cut(&run, 5.0),
+            "; the re-plan(s) at t = 0.900 s stopped at their time limit (replan_time_limit = 5 \
+             s), and the plan before was kept"
+        );
+        assert_eq!(replans_cut(&run, 10.0), "");
+    }
 }
