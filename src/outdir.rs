@@ -47,7 +47,7 @@ const MAX_NAME: usize = 255;
 #[non_exhaustive]
 pub enum OutDirError {
     /// `--out` cannot be an output directory.
-    #[error("--out = {}: expected a directory Volley can create and write ({why})", .out.display())]
+    #[error("--out = {}: expected a directory Volley can create and write ({why})", shortened(.out))]
     Bad {
         /// `--out` as given.
         out: PathBuf,
@@ -64,6 +64,18 @@ pub enum OutDirError {
         /// The error.
         error: std::io::Error,
     },
+}
+
+/// A path as a message shows it: in full up to 200 bytes, else its first
+/// 100 characters and `...`.
+fn shortened(path: &Path) -> String {
+    let shown = path.display().to_string();
+    if shown.len() <= 200 {
+        shown
+    } else {
+        let head: String = shown.chars().take(100).collect();
+        format!("{head}...")
+    }
 }
 
 impl OutDirError {

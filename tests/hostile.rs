@@ -746,9 +746,14 @@ fn bad_out_paths_are_refused_before_any_work() {
     std::fs::create_dir_all(&foreign).expect("mkdir");
     std::fs::write(foreign.join("notes.txt"), "mine").expect("write");
     let expected = |out: &Path, why: &str| {
+        let shown = out.display().to_string();
+        let shown = if shown.len() > 200 {
+            format!("{}...", &shown[..100])
+        } else {
+            shown
+        };
         format!(
-            "error: --out = {}: expected a directory Volley can create and write ({why})\n",
-            out.display()
+            "error: --out = {shown}: expected a directory Volley can create and write ({why})\n"
         )
     };
     for (out, why) in [
