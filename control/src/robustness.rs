@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sim::hybrid::{Controller, Event};
+use sim::hybrid::{Controller, Event, SimLog, SimStatus};
 use sim::{Model, QuadInput, SceneState};
 
 use crate::closed_loop::{run, LoopProblem, LoopRun};
@@ -216,6 +216,25 @@ pub struct Trial {
     pub run: LoopRun,
 }
 
+impl Trial {
+    /// The trial without its samples (the log's states and inputs, and the
+    /// re-plans' trajectories), keeping its events, re-plan records,
+    /// impacts and verdict: what a summary of many trials needs, in a
+    /// bounded size (10,000 trials of 10⁵ samples would hold tens of GB).
+    #[must_use]
+    pub fn without_samples(mut self) -> Self {
+        let log = &mut self.run.log;
+        log.t = Vec::new();
+        log.quads.iter_mut().for_each(|v| *v = Vec::new());
+        log.inputs.iter_mut().for_each(|v| *v = Vec::new());
+        log.balls.iter_mut().for_each(|v| *v = Vec::new());
+        for r in &mut self.run.replans {
+            r.trajectory = None;
+        }
+        self
+    }
+}
+
 /// The success rate of some trials (plan-format.md, a candidate's
 /// `robustness`). A trial that the caller's deadline stopped before its
 /// end is neither a success nor a failure of the plan: it is counted in
@@ -258,7 +277,11 @@ impl Robustness {
 
 /// Runs `settings.trials` perturbed closed loops of `first` around the
 /// world `nominal` (the problem's own plant, or the task's), concurrently
-/// on every core (re-plans included), in trial order.
+/// on every core (re-plans included), in trial order. A trial whose turn
+/// comes after the problem's deadline is not set up at all (no world
+/// drawn, no simulator, no gains): it is recorded as cut off at its start
+/// ([`cut_off_at_start`]), so that the trials the deadline cut cost
+/// nothing, however many were asked for.
 ///
 /// # Errors
 /// The first trial whose closed loop could not run at all.
@@ -268,11 +291,36 @@ pub fn trials(
     first: &ActivePlan,
     settings: &RobustnessSettings,
 ) -> Result<Vec<Trial>, ControlError> {
+    trials_with(problem, nominal, first, settings, |t| t)
+}
+
+/// [`trials`], each trial passed through `keep` as soon as it has run
+/// (e.g. [`Trial::without_samples`]), so that only what is kept of each
+/// stays in memory.
+///
+/// # Errors
+/// The first trial whose closed loop could not run at all.
+pub fn trials_with<T: Send>(
+    problem: LoopProblem<'_>,
+    nominal: &Plant,
+    first: &ActivePlan,
+    settings: &RobustnessSettings,
+    keep: impl Fn(Trial) -> T + Sync,
+) -> Result<Vec<T>, ControlError> {
     settings.validate()?;
     (0..settings.trials)
         .into_par_iter()
         .map(|k| {
             let seed = settings.trial_seed(k);
+            if problem
+                .deadline
+                .is_some_and(|d| std::time::Instant::now() >= d)
+            {
+                return Ok(keep(Trial {
+                    seed,
+                    run: cut_off_at_start(problem.task, &nominal.start),
+                }));
+            }
             let plant = Plant::perturbed(nominal, settings, seed);
             let run = run(
                 LoopProblem {
@@ -281,9 +329,37 @@ pub fn trials(
                 },
                 first.clone(),
             )?;
-            Ok(Trial { seed, run })
+            Ok(keep(Trial { seed, run }))
         })
         .collect()
+}
+
+/// The record of a trial the deadline cut off before it started: the
+/// start as its only sample, judged, and failed for the time limit (as a
+/// closed loop stopped before its first step is), `out_of_time` at 0.
+pub fn cut_off_at_start(task: &Task, start: &SceneState) -> LoopRun {
+    let log = SimLog {
+        t: vec![0.0],
+        quads: start.quads.iter().map(|x| vec![*x]).collect(),
+        inputs: start
+            .quads
+            .iter()
+            .map(|_| vec![QuadInput::zeros()])
+            .collect(),
+        balls: start.balls.iter().map(|x| vec![*x]).collect(),
+        events: Vec::new(),
+    };
+    let status = SimStatus::ReachedEnd;
+    let mut verdict = crate::verdict::judge(task, &log, &status);
+    verdict.fail_with(["the time limit ran out before the trial started".to_owned()]);
+    LoopRun {
+        log,
+        status,
+        replans: Vec::new(),
+        impacts: Vec::new(),
+        verdict,
+        out_of_time: Some(0.0),
+    }
 }
 
 #[cfg(test)]
