@@ -18,7 +18,12 @@
 //! 1. achieved in closed loop (the nominal world) first; among the
 //!    achieved, the sequencer's (and a fixed sequence) before the
 //!    round-robin baseline, which is there to compare against and is
-//!    chosen only when no other candidate achieved the task;
+//!    chosen only when no other candidate achieved the task; then the
+//!    candidates whose closed loop failed; then, with the failed NLPs,
+//!    first those whose NLP converged but left a clearance unmet
+//!    (`clearance_unmet`: their closed loop is still run and recorded, but
+//!    they get no trials, whatever the loop did), then those that did not
+//!    converge, could not run or were cut off;
 //! 2. with `[robustness] trials > 0`, the Wilson 95 % lower bound of the
 //!    success rate over the perturbed trials (larger first; only achieved
 //!    candidates get trials);
@@ -34,7 +39,8 @@
 //! primary key as one number, lower better: for an achieved candidate
 //! `−lower_bound` when trials ran, else `−goal_margin` (m); for one whose
 //! closed loop failed `1000 + ` how far its worst ball ended outside its
-//! box (m); for an NLP that did not solve `1000 + ` its worst violation;
+//! box (m); for an NLP that did not solve `1000 + ` its worst violation
+//! (for `clearance_unmet`, its clearance shortfall, m);
 //! `1001` for one that could not run or was cut off.
 
 use std::time::{Duration, Instant};
@@ -114,7 +120,8 @@ pub enum Stage {
     Evaluated {
         /// The NLP's outcome.
         outcome: Box<Outcome>,
-        /// The nominal closed-loop run, when the NLP solved.
+        /// The nominal closed-loop run, when the NLP converged (solved, or
+        /// with its clearance unmet).
         run: Option<Box<LoopRun>>,
         /// The trials' summary, when they ran.
         robustness: Option<Robustness>,
@@ -166,9 +173,33 @@ impl Candidate {
         }
     }
 
-    /// The sort key: (not achieved, achieved baseline, −lower bound, −goal
-    /// margin in whole millimetres, objective, order).
-    fn key(&self) -> ((bool, bool), f64, f64, f64, usize) {
+    /// Whether its NLP converged with its clearance unmet
+    /// (`clearance_unmet`): ranked with the failed NLPs, its closed loop
+    /// run and recorded, no trials.
+    pub fn clearance_unmet(&self) -> bool {
+        self.outcome()
+            .is_some_and(|o| o.solution.status == trajopt::SolveStatus::ClearanceUnmet)
+    }
+
+    /// Where it ranks before the finer keys: 0 achieved (a sequencer's or
+    /// fixed sequence), 1 the achieved round-robin baseline, 2 a closed loop
+    /// that failed, 3 an NLP whose clearance is unmet (closed loop achieved
+    /// or not), 4 an NLP that did not converge, could not run or was cut off.
+    fn tier(&self) -> u8 {
+        if self.clearance_unmet() {
+            3
+        } else if self.achieved() {
+            u8::from(self.proposal.source == Source::RoundRobin)
+        } else if self.run().is_some() {
+            2
+        } else {
+            4
+        }
+    }
+
+    /// The sort key: (tier, −lower bound, −goal margin in whole
+    /// millimetres, objective, order).
+    fn key(&self) -> (u8, f64, f64, f64, usize) {
         let margin = self
             .run()
             .map_or(f64::NEG_INFINITY, |r| margin_mm(r.verdict.goal_margin));
@@ -178,9 +209,8 @@ impl Candidate {
             .filter(|v| v.is_finite())
             .unwrap_or(f64::INFINITY);
         let bound = self.robustness().map_or(0.0, |r| r.lower_bound);
-        let baseline = self.achieved() && self.proposal.source == Source::RoundRobin;
         (
-            (!self.achieved(), baseline),
+            self.tier(),
             -bound,
             -margin,
             objective,
@@ -231,10 +261,10 @@ pub fn evaluate(
     sort(&mut candidates, |c| &c.0);
     let mut waiting = candidates
         .iter()
-        .filter(|(c, first)| first.is_some() && c.achieved())
+        .filter(|(c, first)| first.is_some() && c.achieved() && !c.clearance_unmet())
         .count();
     for (k, (c, first)) in candidates.iter_mut().enumerate() {
-        if let (Some(first), true) = (first.take(), c.achieved()) {
+        if let (Some(first), true) = (first.take(), c.achieved() && !c.clearance_unmet()) {
             let left = deadline.saturating_duration_since(Instant::now());
             let share = Instant::now() + left / waiting.max(1) as u32;
             waiting -= 1;
@@ -374,7 +404,7 @@ fn nominal(
             return (c, None);
         }
     };
-    if !outcome.solved() {
+    if !outcome.converged() {
         let why = crate::plan::nlp_failure(&outcome);
         let violation = outcome.solution.max_violation;
         let score = 1e3
@@ -400,17 +430,29 @@ fn nominal(
             );
         }
     };
-    let score = if run.verdict.achieved {
-        -run.verdict.goal_margin
-    } else {
-        1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3)
+    // A plan whose clearance is unmet ranks with the failed NLPs: its
+    // score is 1000 + its shortfall, and its closed loop is recorded.
+    let unmet = outcome.unmet.as_ref().filter(|_| !outcome.solved());
+    let score = match unmet {
+        Some(u) => 1e3 + u.short.min(1e6),
+        None if run.verdict.achieved => -run.verdict.goal_margin,
+        None => 1e3 + (-run.verdict.goal_margin).clamp(0.0, 1e3),
     };
-    let c = Candidate {
-        failure: run
-            .verdict
-            .failure
+    let failure = match (unmet, &run.verdict.failure) {
+        (Some(_), Some(f)) => Some(format!(
+            "{}; in closed loop: {f}",
+            crate::plan::nlp_failure(&outcome)
+        )),
+        (Some(_), None) => Some(format!(
+            "{}; its closed loop achieved the task nonetheless",
+            crate::plan::nlp_failure(&outcome)
+        )),
+        (None, f) => f
             .clone()
             .map(|f| f + &crate::plan::clearance_failure(&outcome)),
+    };
+    let c = Candidate {
+        failure,
         proposal,
         stage: Stage::Evaluated {
             outcome: Box::new(outcome),

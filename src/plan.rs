@@ -15,7 +15,10 @@ pub const PLAN_FORMAT: &str = "volley-plan/1";
 /// The NLP part of a candidate.
 #[derive(Debug, Clone, Serialize)]
 pub struct NlpDoc {
-    /// `solved` | `solved_acceptable` | `infeasible` | `iteration_limit` | `error`.
+    /// `solved` | `solved_acceptable` | `infeasible` | `iteration_limit` |
+    /// `error` | `clearance_unmet` (extra value: IPOPT converged, its
+    /// `ipopt_status` says how, but a clearance or separation is unmet;
+    /// `worst_constraint` names the pair, the interval and the shortfall).
     pub status: SolveStatus,
     /// IPOPT's own name of its exit status (extra key).
     pub ipopt_status: &'static str,
@@ -123,14 +126,27 @@ pub fn nlp_score(out: &Outcome) -> f64 {
     if s.status.is_solved() {
         finite(s.objective, 1e12)
     } else {
-        1e12 + finite(s.max_violation, 1e12).min(1e12)
+        let short = out.unmet.as_ref().map_or(0.0, |u| u.short);
+        1e12 + finite(s.max_violation.max(short), 1e12).min(1e12)
     }
 }
 
 /// A sentence saying why an NLP did not solve: IPOPT's status, and the
-/// worst violated constraint with its violation.
+/// worst violated constraint with its violation; for `clearance_unmet`,
+/// the unmet clearance (pair, interval, times, shortfall) and what to
+/// change.
 pub fn nlp_failure(out: &Outcome) -> String {
     let s = &out.solution;
+    if let (SolveStatus::ClearanceUnmet, Some(u)) = (s.status, &out.unmet) {
+        return format!(
+            "the trajectory optimization did not keep its clearance (status clearance_unmet): \
+             IPOPT converged ({}) after {} iterations in {} solves, but {}",
+            s.status_name,
+            s.iterations,
+            out.rounds.len(),
+            u.sentence()
+        );
+    }
     let violation = if s.max_violation.is_finite() {
         format!("{:.3e}", s.max_violation)
     } else {

@@ -10,7 +10,16 @@
 //! warm-started from the previous plan's remaining knots
 //! ([`crate::replan::shift`]). A re-plan that does not solve is recorded
 //! (with its error, if it could not even run) and the previous plan is
-//! kept. With `realtime`, a new plan takes effect only once its measured
+//! kept. A re-plan whose IPOPT solve converged but whose clearance is
+//! unmet (`clearance_unmet`, the shortfall in its `worst_constraint`) is
+//! recorded as such and *is* tracked: it starts from the measured state,
+//! so it predicts the balls' flights as they now are and meets every
+//! other constraint, whereas the previous plan's clearance was established
+//! from a state the world has left; the retries below (a wider final goal
+//! box, soft goals) are for goals that can no longer be reached, not for
+//! clearance, and are not run for it. (With the outer loop's rounds under
+//! the re-plan's time budget this is rare; the sequencer-chosen plans of
+//! `scenarios/` have none.) With `realtime`, a new plan takes effect only once its measured
 //! solve time has elapsed in simulated time.
 //!
 //! The run is judged by [`crate::verdict::judge`] against the task, and
@@ -429,7 +438,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Contr
             };
             let mut tried = next.settings.clone();
             let mut solved = attempt(&tried);
-            if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
+            if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.converged()) {
                 // The final re-plan: the balls' free flights may miss the
                 // shrunk boxes at every end time the quads can make, and
                 // still pass through the full ones.
@@ -442,7 +451,7 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Contr
             // be tracked on for every ball. The last try makes the goals
             // soft, so the others are still re-planned from where they are.
             let mut soft_goals = false;
-            if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
+            if solved.as_ref().is_ok_and(|o| !o.converged() && !o.timed_out()) {
                 tried.terminal = TerminalMode::Quadratic {
                     weight: SOFT_GOAL_WEIGHT,
                 };
@@ -454,8 +463,10 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Contr
                     // Latency: the whole re-plan (warm start, NLP set-up,
                     // IPOPT, extraction) and, when it is used, the new
                     // plan's gains; not IPOPT alone.
+                    // A re-plan whose clearance is unmet is tracked too
+                    // (module documentation).
                     let next_tracker = out
-                        .solved()
+                        .converged()
                         .then(|| Tracker::new(model, &out.trajectory, t_r, dt, &settings.tvlqr));
                     let latency = clock.elapsed().as_secs_f64();
                     replans.push(ReplanRecord {

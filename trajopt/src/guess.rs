@@ -25,7 +25,9 @@
 //!    guess vs 1.6 before — but the paper tasks solve in fewer iterations
 //!    than with a smoothstep pitch; see issue 3.)
 //!
-//! Every contact offset starts at 0 (a pinned one at its value). The
+//! Every contact offset starts at 0 (a pinned one at its value); for a
+//! fixed sequence with free contacts, [`clearing_guess`] moves the free
+//! ones where the guess keeps its clearance best. The
 //! flights are [`sim::dynamics::ball_flight`], the contact geometry and the
 //! reset [`sim`]'s.
 //!
@@ -139,8 +141,25 @@ fn ballistic(world: &sim::World, p: Vector2<f64>, v: Vector2<f64>, t: f64) -> [f
     [s[0], s[1], s[2], s[3]]
 }
 
-/// The full initial point of the NLP (the physics-based guess).
+/// The full initial point of the NLP (the physics-based guess), every
+/// free contact offset at 0 (a pinned one at its value).
 pub fn initial_guess(task: &Task, layout: &Layout, settings: &CollocationSettings) -> Vec<f64> {
+    let offsets: Vec<f64> = layout
+        .impacts
+        .iter()
+        .map(|imp| imp.offset.unwrap_or(0.0))
+        .collect();
+    guess_with_offsets(task, layout, settings, &offsets)
+}
+
+/// The physics-based guess with the quads touching their balls at
+/// `offsets` (per impact of the layout, along the top face).
+pub fn guess_with_offsets(
+    task: &Task,
+    layout: &Layout,
+    settings: &CollocationSettings,
+    offsets: &[f64],
+) -> Vec<f64> {
     let n = layout.knots;
     let world = &task.model.world;
     let times = knot_times(task, layout, settings);
@@ -180,9 +199,13 @@ pub fn initial_guess(task: &Task, layout: &Layout, settings: &CollocationSetting
     let poses: Vec<Pose> = layout
         .impacts
         .iter()
-        .map(|imp| Pose {
+        .enumerate()
+        .map(|(m, imp)| Pose {
             theta: None,
-            offset: imp.offset.unwrap_or(0.0),
+            offset: offsets
+                .get(m)
+                .copied()
+                .unwrap_or(imp.offset.unwrap_or(0.0)),
             velocity: None,
         })
         .collect();
@@ -550,4 +573,75 @@ fn quad_guess(
         x[u] = (0.5 * thrust).clamp(0.0, q.thrust_max);
         x[u + 1] = (0.5 * thrust).clamp(0.0, q.thrust_max);
     }
+}
+
+/// Offsets tried for each free contact by [`clearing_guess`], as fractions
+/// of the face's usable half-width (`half_width − contact_margin`): the
+/// centre first, so that it is kept unless another clears more.
+const OFFSET_TRIES: [f64; 5] = [0.0, -1.0, 1.0, -0.5, 0.5];
+
+/// The physics-based guess whose free contact offsets clear the most
+/// (with [`ContactMode::Free`]; otherwise [`initial_guess`]): one pass over
+/// the free impacts in knot order, each trying the offsets of
+/// `OFFSET_TRIES` with the others fixed, keeping the one with the least
+/// total shortfall `Σ max(0, −slack)` over `candidates` (the clearance
+/// groups' closest approach along the guess, [`crate::clearance::approach`];
+/// the centre unless another is strictly better). A ball that two impacts
+/// of one quad, or two balls falling side by side, would meet in its
+/// centre is thereby met off-centre from the start, where the central guess
+/// has the quad's rectangle through the other ball.
+pub fn clearing_guess(
+    task: &Task,
+    layout: &Layout,
+    settings: &CollocationSettings,
+    candidates: &[crate::clearance::Group],
+) -> Vec<f64> {
+    let mut offsets: Vec<f64> = layout
+        .impacts
+        .iter()
+        .map(|imp| imp.offset.unwrap_or(0.0))
+        .collect();
+    let free: Vec<usize> = (0..layout.impacts.len())
+        .filter(|&m| layout.impacts[m].offset.is_none())
+        .collect();
+    let x = guess_with_offsets(task, layout, settings, &offsets);
+    if settings.contact != ContactMode::Free || free.is_empty() || candidates.is_empty() {
+        return x;
+    }
+    let shortfall = |x: &[f64]| -> f64 {
+        candidates
+            .iter()
+            .map(|g| {
+                let a = crate::clearance::approach(task, &layout.impacts, settings, layout, x, g);
+                (-a.slack).max(0.0)
+            })
+            .sum()
+    };
+    let mut best = (shortfall(&x), x);
+    if best.0 <= 0.0 {
+        return best.1;
+    }
+    for &m in &free {
+        let q = &task.model.quads[layout.impacts[m].quad];
+        let reach = (q.half_width - settings.contact_margin).max(0.0);
+        let mut chosen = offsets[m];
+        for frac in OFFSET_TRIES {
+            let offset = frac * reach;
+            if offset == chosen {
+                continue;
+            }
+            offsets[m] = offset;
+            let x = guess_with_offsets(task, layout, settings, &offsets);
+            let short = shortfall(&x);
+            if short < best.0 - 1e-9 {
+                best = (short, x);
+                chosen = offset;
+            }
+        }
+        offsets[m] = chosen;
+        if best.0 <= 0.0 {
+            break;
+        }
+    }
+    best.1
 }

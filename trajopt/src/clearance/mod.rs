@@ -110,9 +110,10 @@ pub(crate) use rows::{samples, Sample};
 /// is added (see the module documentation).
 pub const ACTIVATION_BAND: f64 = 0.1;
 
-/// Most solves of one optimization (the first and the re-solves after
-/// adding groups).
-pub const MAX_ROUNDS: usize = 5;
+/// Most solves of one optimization without a time budget (IPOPT's
+/// `ipopt_max_cpu_time` unset); with one, the rounds run until the plan is
+/// clean or the budget is spent.
+pub const MAX_ROUNDS: usize = 30;
 
 /// Points per interval at which the outer loop checks a pair's distance.
 pub(super) const CHECK_POINTS: usize = 9;

@@ -94,11 +94,21 @@ pub enum SolveStatus {
     /// `Search_Direction_Becomes_Too_Small`, `Invalid_Number_Detected`):
     /// see [`Solution::status_name`].
     Error,
+    /// IPOPT converged (its [`Solution::status_name`] says how), but the
+    /// plan does not keep its own clearance or separation: a row of a
+    /// clearance group, or the interval check of a pair outside the
+    /// problem, is still unmet at the end of the outer loop
+    /// ([`crate::optimize::Outcome::worst_clearance`]). Never set by the
+    /// IPOPT binding itself, only by [`crate::optimize::optimize_from`];
+    /// not a usable solution ([`SolveStatus::is_solved`] is false), though
+    /// it satisfies every other constraint.
+    ClearanceUnmet,
 }
 
 impl SolveStatus {
     /// `"solved"`, `"solved_acceptable"`, `"infeasible"`,
-    /// `"iteration_limit"` or `"error"` (also the serde form).
+    /// `"iteration_limit"`, `"error"` or `"clearance_unmet"` (also the
+    /// serde form).
     pub fn as_str(self) -> &'static str {
         match self {
             SolveStatus::Solved => "solved",
@@ -106,6 +116,7 @@ impl SolveStatus {
             SolveStatus::Infeasible => "infeasible",
             SolveStatus::IterationLimit => "iteration_limit",
             SolveStatus::Error => "error",
+            SolveStatus::ClearanceUnmet => "clearance_unmet",
         }
     }
 }
@@ -115,6 +126,12 @@ impl SolveStatus {
     /// [`SolveStatus::SolvedAcceptable`].
     pub fn is_solved(self) -> bool {
         matches!(self, SolveStatus::Solved | SolveStatus::SolvedAcceptable)
+    }
+
+    /// Whether IPOPT converged: a usable solution, or one whose clearance
+    /// is unmet ([`SolveStatus::ClearanceUnmet`]; every other constraint holds).
+    pub fn converged(self) -> bool {
+        self.is_solved() || self == SolveStatus::ClearanceUnmet
     }
 }
 
