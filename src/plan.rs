@@ -32,8 +32,14 @@ pub struct NlpDoc {
     /// Worst violation of a constraint or bound at the final point (`null`
     /// when it is not finite).
     pub max_violation: Option<f64>,
-    /// The constraint with the worst violation, in words (extra key).
+    /// The constraint with the worst violation, in words (extra key); for
+    /// `clearance_unmet`, the unmet clearance and what to change.
     pub worst_constraint: Option<String>,
+    /// The worst clearance shortfall of the plan, m (extra key; absent when
+    /// every clearance and separation is kept): never present with
+    /// `solved` or `solved_acceptable`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clearance_shortfall: Option<f64>,
 }
 
 impl NlpDoc {
@@ -49,6 +55,7 @@ impl NlpDoc {
             seconds: s.seconds,
             max_violation: finite(s.max_violation),
             worst_constraint: out.worst_constraint.clone(),
+            clearance_shortfall: out.unmet.as_ref().map(|u| u.short).filter(|v| v.is_finite()),
         }
     }
 }

@@ -27,11 +27,26 @@ fn plan(scenario: &Path, out: &Path) -> (i32, Value, String) {
         .expect("runs");
     let stdout = String::from_utf8_lossy(&o.stdout).to_string();
     let text = std::fs::read_to_string(out.join("plan.json")).expect("plan.json written");
-    (
-        o.status.code().unwrap_or(-1),
-        serde_json::from_str(&text).expect("valid JSON"),
-        stdout,
-    )
+    let doc: Value = serde_json::from_str(&text).expect("valid JSON");
+    assert_honest(&doc);
+    (o.status.code().unwrap_or(-1), doc, stdout)
+}
+
+/// No candidate is "solved" (or "solved_acceptable") while a clearance or
+/// separation of its plan is unmet (issue 25): such a plan is
+/// `clearance_unmet`, with its shortfall.
+fn assert_honest(doc: &Value) {
+    for c in doc["candidates"].as_array().expect("candidates") {
+        let nlp = &c["nlp"];
+        let status = nlp["status"].as_str().unwrap_or("not run");
+        let short = &nlp["clearance_shortfall"];
+        if status == "solved" || status == "solved_acceptable" {
+            assert!(short.is_null(), "{status} with a clearance short by {short}: {c}");
+        }
+        if status == "clearance_unmet" {
+            assert!(f(short) > 0.0, "{c}");
+        }
+    }
 }
 
 fn f(v: &Value) -> f64 {
@@ -368,9 +383,98 @@ fn the_sequencer_finds_a_sequence_for_the_single_ball_task() {
         candidates.iter().any(|c| c["source"] == "round-robin"),
         "the baseline is evaluated too"
     );
-    // Ranked: achieved candidates first, then by score.
-    let achieved: Vec<bool> = candidates.iter().map(|c| c["achieved"] == true).collect();
+    // Ranked: achieved candidates first (a `clearance_unmet` one ranks with
+    // the failed NLPs whatever its closed loop did), then by score.
+    let achieved: Vec<bool> = candidates
+        .iter()
+        .map(|c| c["achieved"] == true && c["nlp"]["status"] != "clearance_unmet")
+        .collect();
     assert!(achieved.windows(2).all(|w| w[0] || !w[1]), "{achieved:?}");
     let planned = chosen["sequence"].as_array().expect("sequence").len();
     check_run(&doc, &[(1.5, 1.0, 0.05)], planned);
+}
+
+/// A scenario of `scenarios/` with a hand-fixed `[sequence]` of `(quad,
+/// ball, knot)` impacts and no perturbed trials, written into `dir`.
+fn fixed_sequence(dir: &Path, scenario: &str, impacts: &[(usize, usize, usize)]) -> PathBuf {
+    let text = std::fs::read_to_string(format!("scenarios/{scenario}.toml")).expect("scenario");
+    let text = text.split("[sequence]").next().expect("text").to_owned();
+    let list: Vec<String> = impacts
+        .iter()
+        .map(|(q, b, k)| format!("{{ quad = {q}, ball = {b}, knot = {k} }}"))
+        .collect();
+    let path = dir.join(format!("{scenario}-fixed.toml"));
+    let text = format!(
+        "{text}\n[robustness]\ntrials = 0\n\n[sequence]\nimpacts = [ {} ]\n",
+        list.join(", ")
+    );
+    std::fs::write(&path, text).expect("write");
+    path
+}
+
+/// The goals `(x, y, tolerance)` of a plan document's task.
+fn goals(doc: &Value) -> Vec<(f64, f64, f64)> {
+    doc["planning"]["task"]["ball_goals"]
+        .as_array()
+        .expect("goals")
+        .iter()
+        .map(|g| (f(&g["position"][0]), f(&g["position"][1]), f(&g["tolerance"])))
+        .collect()
+}
+
+/// Hand-fixed crossing sequences (issue 25), planned from the physics
+/// guess as a user's `[sequence]` is: balls exchanged between two quads by
+/// lob and catch (swap-2x2's balls, each caught by the other quad at knot
+/// 60), two quads starting far from their balls, which they reach at one
+/// knot, and one quad serving two balls (off-centre contacts free). Each
+/// is planned clean (`solved`, no clearance short) and achieved in closed
+/// loop with no contact the plan did not have (`check_run`: only quad–ball
+/// events, each a planned impact, momentum and energy by physics.md).
+#[test]
+fn hand_fixed_crossing_sequences_are_planned_clean_in_closed_loop() {
+    let dir = tmp("crossing");
+    for (scenario, impacts) in [
+        (
+            "swap-2x2",
+            &[(0, 0, 18), (1, 1, 23), (0, 0, 40), (1, 1, 40), (0, 1, 60), (1, 0, 60)][..],
+        ),
+        ("far-starts", &[(0, 0, 50), (1, 1, 50)][..]),
+        ("one-quad-two-balls", &[(0, 0, 19), (0, 1, 31), (0, 0, 57)][..]),
+    ] {
+        let path = fixed_sequence(&dir, scenario, impacts);
+        let (code, doc, stdout) = plan(&path, &dir.join(scenario));
+        println!("{stdout}");
+        assert_eq!(code, 0, "{scenario}: {stdout}");
+        let c = &doc["candidates"][0];
+        assert_eq!(c["nlp"]["status"], "solved", "{scenario}: {c}");
+        assert_eq!(doc["achieved"], true, "{scenario}: {}", doc["failure"]);
+        check_run(&doc, &goals(&doc), impacts.len());
+    }
+}
+
+/// A crossing that cannot be made clean (clearance-ball-swap with both
+/// lobs at knot 8: the balls' relative flight is then one straight line
+/// between the two goals): the NLP converges but is reported
+/// `clearance_unmet`, never `solved`, naming the pair, the interval and
+/// the shortfall and what to change; the closed loop still runs and is
+/// recorded; exit status 1.
+#[test]
+fn an_unclearable_crossing_is_reported_clearance_unmet_with_its_pair() {
+    let dir = tmp("unclearable");
+    let path = fixed_sequence(&dir, "clearance-ball-swap", &[(0, 0, 8), (1, 1, 8)]);
+    let (code, doc, stdout) = plan(&path, &dir.join("out"));
+    println!("{stdout}");
+    assert_eq!(code, 1, "{stdout}");
+    let c = &doc["candidates"][0];
+    assert_eq!(c["nlp"]["status"], "clearance_unmet", "{c}");
+    assert_eq!(c["nlp"]["ipopt_status"], "Solve_Succeeded", "{c}");
+    let worst = c["nlp"]["worst_constraint"].as_str().expect("a sentence");
+    assert!(worst.starts_with("clearance of balls 0 and 1 "), "{worst}");
+    assert!(worst.contains("short by") && worst.contains("another knot"), "{worst}");
+    assert!(f(&c["nlp"]["clearance_shortfall"]) > 0.01, "{c}");
+    assert!(f(&c["score"]) > 1000.0);
+    let failure = doc["failure"].as_str().expect("a failure");
+    assert!(failure.contains("clearance_unmet") && failure.contains("balls 0 and 1"), "{failure}");
+    assert!(doc["simulation"].is_object(), "the closed loop is recorded");
+    assert!(c.get("robustness").is_none());
 }

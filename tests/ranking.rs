@@ -75,13 +75,42 @@ fn ranked(trials: usize) -> Vec<Candidate> {
     let scenario = task();
     let (mut settings, _) = pipeline_settings(&scenario, &IpoptSettings::default(), false);
     settings.robustness.trials = trials;
-    evaluate(
+    let candidates = evaluate(
         &scenario.task,
         vec![lob(), carry()],
         &settings,
         Instant::now(),
         &(),
-    )
+    );
+    assert_honest(&candidates);
+    candidates
+}
+
+/// No candidate is solved while a clearance or separation of its plan is
+/// unmet (issue 25): such an NLP is `clearance_unmet`, ranked with the
+/// failed NLPs, with no trials, after every candidate that is not.
+fn assert_honest(candidates: &[Candidate]) {
+    let mut seen_unmet = false;
+    for c in candidates {
+        let Some(o) = c.outcome() else { continue };
+        assert!(
+            !(o.solved() && o.worst_clearance.is_some()),
+            "solved with an unmet clearance: {:?}",
+            o.worst_clearance
+        );
+        assert_eq!(
+            c.clearance_unmet(),
+            o.converged() && !o.solved(),
+            "{:?}",
+            o.solution.status
+        );
+        if c.clearance_unmet() {
+            assert!(c.robustness().is_none() && c.score > 1000.0);
+            seen_unmet = true;
+        } else if c.run().is_some() {
+            assert!(!seen_unmet, "a clearance_unmet candidate ranked before a converged one");
+        }
+    }
 }
 
 fn objective(c: &Candidate) -> f64 {
@@ -254,6 +283,7 @@ fn an_achieved_baseline_ranks_after_the_sequencers_candidates() {
         Instant::now(),
         &(),
     );
+    assert_honest(&candidates);
     assert_eq!(candidates.len(), 2);
     assert!(candidates.iter().all(Candidate::achieved));
     assert_eq!(candidates[0].proposal.source, Source::Graph);

@@ -18,8 +18,7 @@
 //! from a state the world has left; the retries below (a wider final goal
 //! box, soft goals) are for goals that can no longer be reached, not for
 //! clearance, and are not run for it. (With the outer loop's rounds under
-//! the re-plan's time budget this is rare; the sequencer-chosen plans of
-//! `scenarios/` have none.) With `realtime`, a new plan takes effect only once its measured
+//! the re-plan's time budget this is rare.) With `realtime`, a new plan takes effect only once its measured
 //! solve time has elapsed in simulated time.
 //!
 //! The run is judged by [`crate::verdict::judge`] against the task, and

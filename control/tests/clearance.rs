@@ -42,7 +42,7 @@ fn solve(task: &Task, impacts: &[Impact], s: &CollocationSettings) -> Outcome {
         println!("    round {r:?}");
         println!(
             "      + {:?}",
-            out.groups[from..r.groups]
+            out.groups[from.min(r.groups)..r.groups]
                 .iter()
                 .map(|g| (g.pair.describe(), g.interval))
                 .collect::<Vec<_>>()
@@ -167,14 +167,52 @@ fn an_unclean_sequence_reports_its_worst_clearance_row() {
         ..IpoptSettings::default()
     };
     let out = optimize(&t, &imp, &settings(true), &ipopt, None).expect("runs");
-    assert!(!out.clean());
+    assert!(!out.clean() && !out.solved());
     let (row, short) = out.worst_clearance.clone().expect("a clearance shortfall");
-    println!("{:?}: {row} short by {short:.4} m", out.solution.status);
-    assert!(
-        row.starts_with("clearance of balls 0 and 1 at knot "),
-        "{row}"
+    println!(
+        "{:?} ({}): {row} short by {short:.4} m; {:?}",
+        out.solution.status, out.solution.status_name, out.worst_constraint
     );
+    assert!(row.starts_with("clearance of balls 0 and 1 "), "{row}");
     assert!(short > 0.01, "{short}");
+    // Never "solved": converged, it is `clearance_unmet`, and its sentence
+    // names the pair, the interval, the shortfall and what to change.
+    if out.converged() {
+        assert_eq!(out.solution.status, trajopt::SolveStatus::ClearanceUnmet);
+        let unmet = out.unmet.as_ref().expect("the shortfall in full");
+        assert!(matches!(
+            unmet.group.pair,
+            trajopt::Pair::BallBall { a: 0, b: 1 }
+        ));
+        assert!(unmet.t.0 < unmet.t.1);
+        let sentence = out.worst_constraint.clone().expect("a sentence");
+        assert!(sentence.contains("short by") && sentence.contains("another knot"));
+    }
+}
+
+/// clearance-rotation with ball 2's lob four knots earlier (knot 13, the
+/// scenario's settings): the first pass of the outer loop fails in
+/// restoration on its second round (219 iterations, `Restoration_Failed`,
+/// before issue 25); the second pass, from the guess with the band's
+/// groups and the margins continued from a quarter up, converges clean,
+/// and the closed loop has only the planned impacts.
+#[test]
+fn a_rotation_the_first_pass_fails_is_planned_clean_by_the_continuation() {
+    let (t, mut imp) = common::rotation();
+    imp[2].knot = 13;
+    let s = common::settings(40, true);
+    let out = solve(&t, &imp, &s);
+    assert!(out.clean(), "{:?} {:?}", out.solution.status, out.worst_clearance);
+    assert!(
+        out.rounds.iter().any(|r| r.margin_scale < 1.0),
+        "the continuation ran: {:?}",
+        out.rounds
+    );
+    assert!(out.rounds.iter().any(|r| !r.status.is_solved()));
+    let r = closed_loop(&t, &imp, &s, &out);
+    let bad = unplanned(&r, &imp);
+    assert!(bad.is_empty(), "{bad:?}");
+    assert!(r.verdict.achieved, "{:?}", r.verdict.failure);
 }
 
 /// Off-centre impacts (two pinned, one free) are the simulator's resets:

@@ -199,36 +199,39 @@ pub fn optimize(
 
 /// Optimizes a trajectory for a fixed impact sequence from `start`.
 ///
-/// The outer loop of [`crate::clearance`] (its module documentation):
+/// The outer loop of [`crate::clearance`] (its module documentation), in
+/// up to two passes:
 ///
-/// 1. **Seeding.** From the physics guess (a fixed sequence: with free
-///    contacts, the guess whose offsets clear best,
-///    [`crate::guess::clearing_guess`]) every group whose pair comes
-///    within [`ACTIVATION_BAND`] of its margin along the guess, except a
-///    quad and ball planned to touch that are not in conflict there; from
-///    the sequencer's guess or a warm start, the groups of a warm start
-///    and the band's groups of each pair in conflict at the start. Each
-///    new line starts along the pair's separating direction at the point.
-/// 2. **Rounds.** After each solve, if a pair outside the problem comes
-///    closer than its margin and bound, every outside group within the band
-///    is added (the rows of every round are kept) and the problem is solved
-///    again from the solution (multipliers kept, the new rows' at 0).
-/// 3. **Continuation.** When a solve with clearance rows does not converge,
-///    the margins are continued from [`CONTINUATION`]'s first fraction up
-///    to the asked ones, each stage from the last; the rounds go on at each
-///    stage.
-/// 4. **Budget.** The rounds share the solve's time budget
-///    (`ipopt_max_cpu_time`, a wall-clock deadline): each gets what the
-///    earlier ones left, and the loop ends when it is spent (without a
-///    budget, after [`MAX_ROUNDS`] solves).
+/// 1. **Rounds.** The first problem has the groups of a warm start and,
+///    for each pair in conflict at the starting point (a group closer than
+///    its margin and bound), that pair's groups within [`ACTIVATION_BAND`].
+///    After each solve, if a pair outside the problem comes closer than its
+///    margin and bound, every outside group within the band is added (the
+///    rows of every round are kept) and the problem is solved again from the
+///    solution (multipliers kept, the new rows' at 0), until no pair comes
+///    too close, a solve does not converge, or the budget is spent.
+/// 2. **From the guess, with continuation** (a fixed sequence's physics
+///    start, when the first pass did not end clean): again from the guess
+///    (with free contacts, the one whose offsets clear best,
+///    [`crate::guess::clearing_guess`]), with every group of the first pass
+///    and every group whose pair comes within the band of its margin along
+///    the guess (but a quad and ball planned to touch only if in conflict
+///    there), each line along the pair's separating direction at the
+///    guess; the margins are continued through [`CONTINUATION`], from a
+///    quarter of the asked ones up, each stage from the last, with the
+///    rounds of 1 at each stage.
 ///
-/// The outcome is the last solve's, or, when that one did not converge,
-/// the last that did (its groups and point). Its status is
+/// The rounds share the solve's time budget (`ipopt_max_cpu_time`, a
+/// wall-clock deadline): each gets what the earlier ones left, and the
+/// loop ends when it is spent (without a budget, after [`MAX_ROUNDS`]
+/// solves). The outcome is a clean pass's, else the converged one with the
+/// smaller shortfall, else the first pass's; a pass whose last solve did not
+/// converge gives its last converged round, if any. Its status is
 /// [`SolveStatus::ClearanceUnmet`] when IPOPT converged but a row at the
 /// asked margins, or the interval check of a pair outside the problem, is
 /// still unmet ([`Outcome::worst_clearance`], [`Outcome::unmet`]).
-/// `solution.iterations` and `solution.seconds` are the sums over the
-/// solves.
+/// `solution.iterations` and `solution.seconds` are the sums over every
+/// solve, and [`Outcome::rounds`] lists them.
 ///
 /// # Errors
 /// When the problem cannot be built (invalid settings, task, sequence or
@@ -248,9 +251,17 @@ pub fn optimize_from(
         impacts,
     );
     let candidates = clearance::candidates(task, &base.impacts, settings);
-    let physics = || (clearing_guess(task, &base, settings, &candidates), true);
-    let ((mut x, from_guess), mut groups, mut duals) = match start {
-        Start::Physics => (physics(), Vec::new(), None),
+    let ctx = Ctx {
+        task,
+        impacts,
+        settings,
+        ipopt,
+        base: &base,
+        candidates: &candidates,
+    };
+    let physics = || clearing_guess(task, &base, settings, &candidates);
+    let (mut x, mut groups, mut duals, from_guess) = match start {
+        Start::Physics => (physics(), Vec::new(), None, true),
         Start::Sequence(guess) => {
             validate_guess(impacts, guess)?;
             // The layout sorts the impacts by knot (stably): the same order.
@@ -258,19 +269,17 @@ pub fn optimize_from(
             order.sort_by_key(|&m| impacts[m].knot);
             let guesses: Vec<_> = order.iter().map(|&m| guess.impacts[m]).collect();
             let x = sequence_guess(task, &base, settings, &guesses, guess.final_time);
-            ((x, false), Vec::new(), None)
+            (x, Vec::new(), None, false)
         }
         Start::Warm(w) => match restrict(&base, w, &candidates, settings) {
-            Some((x, groups, duals)) => ((x, false), groups, duals),
-            None => (physics(), Vec::new(), None),
+            Some((x, groups, duals)) => (x, groups, duals, false),
+            None => (physics(), Vec::new(), None, true),
         },
     };
+    let guess = x.clone();
+    // The pairs in conflict at the start: their groups within the band.
     let near = outside(task, settings, &base, &groups, &candidates, &x);
-    let seed = if from_guess {
-        near_the_guess(&base, &near)
-    } else {
-        conflicts(&near)
-    };
+    let seed = conflicts(&near);
     add_groups(
         task,
         settings,
@@ -281,83 +290,166 @@ pub fn optimize_from(
         &mut duals,
     );
     let mut rounds: Vec<Round> = Vec::new();
-    // The rounds share the wall-clock budget of `ipopt`: each gets what the
-    // earlier ones left, and the loop ends when nothing is left.
-    let mut round_ipopt = ipopt.clone();
-    // The fraction of the asked margins this stage solves for (1 unless
-    // continued), and the stages still to come.
-    let mut scale = 1.0;
-    let mut stages: &[f64] = &[];
-    let mut continued = false;
-    // The last converged round, kept for when a later one fails.
-    let mut last_good: Option<Outcome> = None;
-    loop {
-        let stage = scaled(settings, scale);
-        let mut nlp = Transcription::with_groups(task, impacts, &stage, &groups, x.clone());
-        let warm = duals.clone();
-        if let Some((l, zl, zu)) = warm {
-            nlp.set_warm_start(l, zl, zu);
-        }
-        let solution = solve(&mut nlp, &round_ipopt)?;
-        let spent: f64 = rounds.iter().map(|r| r.seconds).sum::<f64>() + solution.seconds;
-        let budget_left = ipopt.ipopt_max_cpu_time.map(|t| t - spent);
-        round_ipopt.ipopt_max_cpu_time = budget_left.map(|t| t.max(1e-3));
-        rounds.push(Round {
-            status: solution.status,
-            iterations: solution.iterations,
-            seconds: solution.seconds,
-            groups: groups.len(),
-            rows: nlp.layout.groups().iter().map(Group::rows).sum(),
-            margin_scale: scale,
-        });
-        if std::env::var_os("VOLLEY_DEBUG_ROUNDS").is_some() {
-            eprintln!("round {:?} {} {}", rounds.last(), solution.status_name, solution.objective);
-        }
-        let out_of_time = budget_left.is_some_and(|t| t <= 0.0)
-            || (ipopt.ipopt_max_cpu_time.is_none() && rounds.len() >= MAX_ROUNDS);
-        let converged = solution.status.is_solved();
-        if !converged {
-            // A failed solve with clearance rows: continue the margins from
-            // small, from this solve's start, unless already continuing.
-            if !groups.is_empty() && !continued && !out_of_time {
-                continued = true;
-                scale = CONTINUATION[0];
-                stages = &CONTINUATION[1..];
+    let (first, tried) = ctx.rounds(x, groups, duals, &[], &mut rounds)?;
+    let budget_left = ipopt
+        .ipopt_max_cpu_time
+        .map_or(rounds.len() < MAX_ROUNDS, |t| t > spent(&rounds) + 1e-3);
+    if first.solved() || !from_guess || !budget_left {
+        return Ok(totals(first, rounds));
+    }
+    // The second pass: from the guess, with every group tried and those
+    // near along the guess, the margins continued.
+    let mut x = guess;
+    let mut groups: Vec<Group> = Vec::new();
+    let mut duals = None;
+    let near = outside(task, settings, &base, &tried, &candidates, &x);
+    let mut all = tried;
+    all.extend(near_the_guess(&base, &near));
+    add_groups(task, settings, &base, &mut groups, &all, &mut x, &mut duals);
+    let (second, _) = ctx.rounds(x, groups, duals, &CONTINUATION, &mut rounds)?;
+    let short = |o: &Outcome| o.unmet.as_ref().map_or(f64::INFINITY, |u| u.short);
+    let better = second.solved()
+        || (second.converged() && (!first.converged() || short(&second) < short(&first)));
+    Ok(totals(if better { second } else { first }, rounds))
+}
+
+/// What the rounds of [`optimize_from`] share.
+struct Ctx<'a> {
+    task: &'a Task,
+    impacts: &'a [Impact],
+    settings: &'a CollocationSettings,
+    ipopt: &'a IpoptSettings,
+    base: &'a Layout,
+    candidates: &'a [Group],
+}
+
+/// The seconds of the solves so far.
+fn spent(rounds: &[Round]) -> f64 {
+    rounds.iter().map(|r| r.seconds).sum()
+}
+
+impl Ctx<'_> {
+    /// One pass of rounds from `x` with `groups` (their lines in `x`) and
+    /// `duals`, at the margins' fractions `stages` (the asked margins when
+    /// empty; each next one once the last converged with nothing too close),
+    /// appending to `rounds`. Returns the outcome (the last converged round
+    /// when the last did not converge) and every group the pass tried.
+    fn rounds(
+        &self,
+        mut x: Vec<f64>,
+        mut groups: Vec<Group>,
+        mut duals: Option<Duals>,
+        stages: &[f64],
+        rounds: &mut Vec<Round>,
+    ) -> Result<(Outcome, Vec<Group>), TrajoptError> {
+        let (task, settings) = (self.task, self.settings);
+        let (mut scale, mut stages) = match stages.split_first() {
+            Some((first, rest)) => (*first, rest),
+            None => (1.0, &[][..]),
+        };
+        let mut last_good: Option<Outcome> = None;
+        loop {
+            let stage = scaled(settings, scale);
+            let mut round_ipopt = self.ipopt.clone();
+            let budget = self.ipopt.ipopt_max_cpu_time;
+            round_ipopt.ipopt_max_cpu_time = budget.map(|t| (t - spent(rounds)).max(1e-3));
+            let mut nlp =
+                Transcription::with_groups(task, self.impacts, &stage, &groups, x.clone());
+            if let Some((l, zl, zu)) = duals.take() {
+                nlp.set_warm_start(l, zl, zu);
+            }
+            let solution = solve(&mut nlp, &round_ipopt)?;
+            rounds.push(Round {
+                status: solution.status,
+                iterations: solution.iterations,
+                seconds: solution.seconds,
+                groups: groups.len(),
+                rows: nlp.layout.groups().iter().map(Group::rows).sum(),
+                margin_scale: scale,
+            });
+            let out_of_time =
+                budget.map_or(rounds.len() >= MAX_ROUNDS, |t| spent(rounds) >= t);
+            if !solution.status.is_solved() {
+                let outcome = match last_good.take() {
+                    Some(good) => good,
+                    None => self.finish(&groups, &nlp, solution),
+                };
+                return Ok((outcome, groups));
+            }
+            // At this stage's margins: the pairs outside the problem too close.
+            let near = outside(task, &stage, self.base, &groups, self.candidates, &solution.x);
+            let violated = near.iter().any(|(_, slack)| *slack < 0.0);
+            let next_stage = !violated && scale < 1.0;
+            if (!violated && !next_stage) || out_of_time {
+                let outcome = self.finish(&groups, &nlp, solution);
+                return Ok((outcome, groups));
+            }
+            x = solution.x.clone();
+            duals = Some((
+                solution.lambda.clone(),
+                solution.z_lower.clone(),
+                solution.z_upper.clone(),
+            ));
+            last_good = Some(self.finish(&groups, &nlp, solution));
+            if next_stage {
+                // Rows met and nothing outside too close at this fraction:
+                // the next one, from this point.
+                scale = stages.first().copied().unwrap_or(1.0);
+                stages = stages.get(1..).unwrap_or(&[]);
                 continue;
             }
-            let outcome = match last_good.take() {
-                Some(good) => good,
-                None => finish(task, impacts, settings, &base, &candidates, &groups, nlp, solution),
-            };
-            return Ok(totals(outcome, rounds));
+            let new: Vec<Group> = near
+                .iter()
+                .filter(|(_, slack)| *slack < ACTIVATION_BAND)
+                .map(|(g, _)| *g)
+                .collect();
+            add_groups(task, settings, self.base, &mut groups, &new, &mut x, &mut duals);
         }
-        // At this stage's margins: the pairs outside the problem too close.
-        let near = outside(task, &stage, &base, &groups, &candidates, &solution.x);
-        let violated = near.iter().any(|(_, slack)| *slack < 0.0);
-        let next_stage = !violated && scale < 1.0;
-        if (!violated && !next_stage) || out_of_time {
-            let outcome = finish(task, impacts, settings, &base, &candidates, &groups, nlp, solution);
-            return Ok(totals(outcome, rounds));
+    }
+
+    /// The outcome of a solve of the problem with `groups` (`nlp`, at any
+    /// stage's margins), judged at the asked margins: its worst clearance
+    /// (the groups' rows and the pairs outside the problem) and, when IPOPT
+    /// converged and one is unmet, the status [`SolveStatus::ClearanceUnmet`].
+    fn finish(&self, groups: &[Group], nlp: &Transcription<'_>, mut solution: Solution) -> Outcome {
+        let (task, settings) = (self.task, self.settings);
+        let near = outside(task, settings, self.base, groups, self.candidates, &solution.x);
+        // The rows at the asked margins (the solve's own when it had them).
+        let mut full =
+            Transcription::with_groups(task, self.impacts, settings, groups, solution.x.clone());
+        let mut rows = vec![0.0; full.num_constraints()];
+        full.constraints(&solution.x, &mut rows);
+        let worst = worst_clearance(&full, &rows, &near);
+        let trajectory = extract(&full.layout, &solution.x);
+        let mut worst_constraint = solution
+            .worst_constraint
+            .filter(|_| solution.max_violation > 0.0)
+            .map(|row| nlp.describe_row(row));
+        let unmet = worst.map(|(what, group, short)| {
+            let k = group.interval;
+            let last = trajectory.t.len().saturating_sub(1);
+            let t = (trajectory.t[k.min(last)], trajectory.t[(k + 1).min(last)]);
+            Unmet {
+                advice: advice(&group, self.impacts, settings),
+                what,
+                group,
+                t,
+                short,
+            }
+        });
+        if let Some(u) = unmet.as_ref().filter(|_| solution.status.is_solved()) {
+            solution.status = SolveStatus::ClearanceUnmet;
+            worst_constraint = Some(u.sentence());
         }
-        x = solution.x.clone();
-        duals = Some((
-            solution.lambda.clone(),
-            solution.z_lower.clone(),
-            solution.z_upper.clone(),
-        ));
-        last_good = Some(finish(task, impacts, settings, &base, &candidates, &groups, nlp, solution));
-        if next_stage {
-            // Rows met and nothing outside too close at this fraction: the next one.
-            scale = stages.first().copied().unwrap_or(1.0);
-            stages = stages.get(1..).unwrap_or(&[]);
-            continue;
+        Outcome {
+            worst_clearance: unmet.as_ref().map(|u| (u.what.clone(), u.short)),
+            unmet,
+            solution,
+            trajectory,
+            worst_constraint,
+            groups: groups.to_vec(),
+            rounds: Vec::new(),
         }
-        let new: Vec<Group> = near
-            .iter()
-            .filter(|(_, slack)| *slack < ACTIVATION_BAND)
-            .map(|(g, _)| *g)
-            .collect();
-        add_groups(task, settings, &base, &mut groups, &new, &mut x, &mut duals);
     }
 }
 
@@ -383,59 +475,6 @@ fn totals(mut outcome: Outcome, rounds: Vec<Round>) -> Outcome {
     outcome.solution.seconds = rounds.iter().map(|r| r.seconds).sum();
     outcome.rounds = rounds;
     outcome
-}
-
-/// The outcome of a solve of the problem with `groups` (`nlp`, at any
-/// stage's margins), judged at the asked margins of `settings`: its
-/// worst clearance (the groups' rows and the pairs outside the problem)
-/// and, when IPOPT converged and one is unmet, the status
-/// [`SolveStatus::ClearanceUnmet`].
-#[allow(clippy::too_many_arguments)]
-fn finish(
-    task: &Task,
-    impacts: &[Impact],
-    settings: &CollocationSettings,
-    base: &Layout,
-    candidates: &[Group],
-    groups: &[Group],
-    nlp: Transcription<'_>,
-    mut solution: Solution,
-) -> Outcome {
-    let near = outside(task, settings, base, groups, candidates, &solution.x);
-    // The rows at the asked margins (the solve's own when it had them).
-    let mut full = Transcription::with_groups(task, impacts, settings, groups, solution.x.clone());
-    let mut rows = vec![0.0; full.num_constraints()];
-    full.constraints(&solution.x, &mut rows);
-    let worst = worst_clearance(&full, &rows, &near);
-    let trajectory = extract(&full.layout, &solution.x);
-    let mut worst_constraint = solution
-        .worst_constraint
-        .filter(|_| solution.max_violation > 0.0)
-        .map(|row| nlp.describe_row(row));
-    let unmet = worst.map(|(what, group, short)| {
-        let k = group.interval;
-        let t = (trajectory.t[k], trajectory.t[(k + 1).min(trajectory.t.len() - 1)]);
-        Unmet {
-            advice: advice(&group, impacts, settings),
-            what,
-            group,
-            t,
-            short,
-        }
-    });
-    if let Some(u) = unmet.as_ref().filter(|_| solution.status.is_solved()) {
-        solution.status = SolveStatus::ClearanceUnmet;
-        worst_constraint = Some(u.sentence());
-    }
-    Outcome {
-        worst_clearance: unmet.as_ref().map(|u| (u.what.clone(), u.short)),
-        unmet,
-        solution,
-        trajectory,
-        worst_constraint,
-        groups: groups.to_vec(),
-        rounds: Vec::new(),
-    }
 }
 
 /// What to change when `group`'s clearance cannot be met: the pair's

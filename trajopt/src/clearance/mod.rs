@@ -84,16 +84,36 @@
 //! each solve the groups outside the problem are checked; if one has a
 //! negative slack, every group below the band is added and the problem is
 //! solved again from the last point (its multipliers kept, the new rows'
-//! set to 0), at most [`MAX_ROUNDS`] solves in all. Groups are only ever
-//! added. When no pair comes near, the problem is the one without
-//! clearance, row for row (the paper tasks: no group at all).
+//! set to 0). Groups are only ever added (the rows of every round are
+//! kept). The rounds run under the solve's time budget (IPOPT's wall-clock
+//! deadline, shared by all of them; [`MAX_ROUNDS`] only without one).
+//! When no pair comes near, the problem is the one without clearance, row
+//! for row (the paper tasks: no group at all).
 //!
-//! Seeding from the starting point only the pairs in conflict there keeps
-//! the groups that are near but satisfied out of the problem (at the
-//! physics guess a falling ball is always near its server before their
-//! impact); adding every near group once a pair is violated saves solves
-//! (the band: 0.05 m took a quad swap 3 solves and 286 iterations, 0.1 m
-//! 2 and 141).
+//! A fixed sequence planned from the physics guess that this pass does not
+//! leave clean (a round that does not converge, or a shortfall at the end)
+//! gets a second pass: from the guess again (with free contacts, the one
+//! whose offsets clear best, [`crate::guess::clearing_guess`]), with every
+//! group of the first pass and every group whose pair comes within the band
+//! of its margin along the guess (a quad and ball planned to touch only if
+//! in conflict there), each line along the pair's separating direction at
+//! the guess, and a continuation of the margins from a quarter of the asked
+//! ones up ([`crate::optimize::CONTINUATION`]). A plan that is still short
+//! is reported as such: status `clearance_unmet`
+//! ([`crate::SolveStatus::ClearanceUnmet`]), never `solved`.
+//!
+//! Seeding the first pass from the starting point only the pairs in
+//! conflict there keeps the groups that are near but satisfied out of the
+//! problem (at the physics guess a falling ball is always near its server
+//! before their impact); adding every near group once a pair is violated
+//! saves solves (the band: 0.05 m took a quad swap 3 solves and 286
+//! iterations, 0.1 m 2 and 141). Seeding every near group from the guess
+//! in the first pass was measured worse: clearance-rotation then went to
+//! another local optimum, whose second round failed in restoration (288
+//! iterations and 8.8 s, clearance unmet, against 41 and 0.25 s); so the
+//! band's seeding is the second pass's, for sequences the first leaves
+//! short (a rotation whose third lob is at knot 13: the first pass fails in
+//! restoration, the second is clean).
 
 use crate::problem::{CollocationSettings, Impact, Task};
 use serde::{Deserialize, Serialize};
