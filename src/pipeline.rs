@@ -209,13 +209,7 @@ impl Candidate {
             .filter(|v| v.is_finite())
             .unwrap_or(f64::INFINITY);
         let bound = self.robustness().map_or(0.0, |r| r.lower_bound);
-        (
-            self.tier(),
-            -bound,
-            -margin,
-            objective,
-            self.order,
-        )
+        (self.tier(), -bound, -margin, objective, self.order)
     }
 }
 

@@ -55,7 +55,11 @@ impl NlpDoc {
             seconds: s.seconds,
             max_violation: finite(s.max_violation),
             worst_constraint: out.worst_constraint.clone(),
-            clearance_shortfall: out.unmet.as_ref().map(|u| u.short).filter(|v| v.is_finite()),
+            clearance_shortfall: out
+                .unmet
+                .as_ref()
+                .map(|u| u.short)
+                .filter(|v| v.is_finite()),
         }
     }
 }

@@ -41,7 +41,10 @@ fn assert_honest(doc: &Value) {
         let status = nlp["status"].as_str().unwrap_or("not run");
         let short = &nlp["clearance_shortfall"];
         if status == "solved" || status == "solved_acceptable" {
-            assert!(short.is_null(), "{status} with a clearance short by {short}: {c}");
+            assert!(
+                short.is_null(),
+                "{status} with a clearance short by {short}: {c}"
+            );
         }
         if status == "clearance_unmet" {
             assert!(f(short) > 0.0, "{c}");
@@ -418,7 +421,13 @@ fn goals(doc: &Value) -> Vec<(f64, f64, f64)> {
         .as_array()
         .expect("goals")
         .iter()
-        .map(|g| (f(&g["position"][0]), f(&g["position"][1]), f(&g["tolerance"])))
+        .map(|g| {
+            (
+                f(&g["position"][0]),
+                f(&g["position"][1]),
+                f(&g["tolerance"]),
+            )
+        })
         .collect()
 }
 
@@ -436,10 +445,20 @@ fn hand_fixed_crossing_sequences_are_planned_clean_in_closed_loop() {
     for (scenario, impacts) in [
         (
             "swap-2x2",
-            &[(0, 0, 18), (1, 1, 23), (0, 0, 40), (1, 1, 40), (0, 1, 60), (1, 0, 60)][..],
+            &[
+                (0, 0, 18),
+                (1, 1, 23),
+                (0, 0, 40),
+                (1, 1, 40),
+                (0, 1, 60),
+                (1, 0, 60),
+            ][..],
         ),
         ("far-starts", &[(0, 0, 50), (1, 1, 50)][..]),
-        ("one-quad-two-balls", &[(0, 0, 19), (0, 1, 31), (0, 0, 57)][..]),
+        (
+            "one-quad-two-balls",
+            &[(0, 0, 19), (0, 1, 31), (0, 0, 57)][..],
+        ),
     ] {
         let path = fixed_sequence(&dir, scenario, impacts);
         let (code, doc, stdout) = plan(&path, &dir.join(scenario));
@@ -470,11 +489,17 @@ fn an_unclearable_crossing_is_reported_clearance_unmet_with_its_pair() {
     assert_eq!(c["nlp"]["ipopt_status"], "Solve_Succeeded", "{c}");
     let worst = c["nlp"]["worst_constraint"].as_str().expect("a sentence");
     assert!(worst.starts_with("clearance of balls 0 and 1 "), "{worst}");
-    assert!(worst.contains("short by") && worst.contains("another knot"), "{worst}");
+    assert!(
+        worst.contains("short by") && worst.contains("another knot"),
+        "{worst}"
+    );
     assert!(f(&c["nlp"]["clearance_shortfall"]) > 0.01, "{c}");
     assert!(f(&c["score"]) > 1000.0);
     let failure = doc["failure"].as_str().expect("a failure");
-    assert!(failure.contains("clearance_unmet") && failure.contains("balls 0 and 1"), "{failure}");
+    assert!(
+        failure.contains("clearance_unmet") && failure.contains("balls 0 and 1"),
+        "{failure}"
+    );
     assert!(doc["simulation"].is_object(), "the closed loop is recorded");
     assert!(c.get("robustness").is_none());
 }

@@ -108,7 +108,10 @@ fn assert_honest(candidates: &[Candidate]) {
             assert!(c.robustness().is_none() && c.score > 1000.0);
             seen_unmet = true;
         } else if c.run().is_some() {
-            assert!(!seen_unmet, "a clearance_unmet candidate ranked before a converged one");
+            assert!(
+                !seen_unmet,
+                "a clearance_unmet candidate ranked before a converged one"
+            );
         }
     }
 }

@@ -450,7 +450,10 @@ pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, Contr
             // be tracked on for every ball. The last try makes the goals
             // soft, so the others are still re-planned from where they are.
             let mut soft_goals = false;
-            if solved.as_ref().is_ok_and(|o| !o.converged() && !o.timed_out()) {
+            if solved
+                .as_ref()
+                .is_ok_and(|o| !o.converged() && !o.timed_out())
+            {
                 tried.terminal = TerminalMode::Quadratic {
                     weight: SOFT_GOAL_WEIGHT,
                 };

@@ -202,7 +202,12 @@ fn a_rotation_the_first_pass_fails_is_planned_clean_by_the_continuation() {
     imp[2].knot = 13;
     let s = common::settings(40, true);
     let out = solve(&t, &imp, &s);
-    assert!(out.clean(), "{:?} {:?}", out.solution.status, out.worst_clearance);
+    assert!(
+        out.clean(),
+        "{:?} {:?}",
+        out.solution.status,
+        out.worst_clearance
+    );
     assert!(
         out.rounds.iter().any(|r| r.margin_scale < 1.0),
         "the continuation ran: {:?}",

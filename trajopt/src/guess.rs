@@ -202,10 +202,7 @@ pub fn guess_with_offsets(
         .enumerate()
         .map(|(m, imp)| Pose {
             theta: None,
-            offset: offsets
-                .get(m)
-                .copied()
-                .unwrap_or(imp.offset.unwrap_or(0.0)),
+            offset: offsets.get(m).copied().unwrap_or(imp.offset.unwrap_or(0.0)),
             velocity: None,
         })
         .collect();

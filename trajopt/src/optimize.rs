@@ -8,9 +8,7 @@ use crate::guess::{clearing_guess, sequence_guess};
 use crate::ipopt::{solve, IpoptSettings, Solution, SolveStatus};
 use crate::layout::Layout;
 use crate::nlp::Nlp;
-use crate::problem::{
-    CollocationSettings, ContactMode, Impact, SequenceGuess, Task, TrajoptError,
-};
+use crate::problem::{CollocationSettings, ContactMode, Impact, SequenceGuess, Task, TrajoptError};
 use crate::transcription::Transcription;
 use serde::{Deserialize, Serialize};
 use sim::{BallState, QuadInput, QuadState};
@@ -219,14 +217,16 @@ pub fn optimize(
 ///    there), each line along the pair's separating direction at the
 ///    guess; the margins are continued through [`CONTINUATION`], from a
 ///    quarter of the asked ones up, each stage from the last, with the
-///    rounds of 1 at each stage.
+///    first pass's rounds at each stage.
 ///
 /// The rounds share the solve's time budget (`ipopt_max_cpu_time`, a
 /// wall-clock deadline): each gets what the earlier ones left, and the
 /// loop ends when it is spent (without a budget, after [`MAX_ROUNDS`]
 /// solves). The outcome is a clean pass's, else the converged one with the
 /// smaller shortfall, else the first pass's; a pass whose last solve did not
-/// converge gives its last converged round, if any. Its status is
+/// converge gives its last converged round, if any (not for a warm start:
+/// a re-plan that fails is reported as failed, and the closed loop keeps
+/// the plan it tracks). Its status is
 /// [`SolveStatus::ClearanceUnmet`] when IPOPT converged but a row at the
 /// asked margins, or the interval check of a pair outside the problem, is
 /// still unmet ([`Outcome::worst_clearance`], [`Outcome::unmet`]).
@@ -251,14 +251,6 @@ pub fn optimize_from(
         impacts,
     );
     let candidates = clearance::candidates(task, &base.impacts, settings);
-    let ctx = Ctx {
-        task,
-        impacts,
-        settings,
-        ipopt,
-        base: &base,
-        candidates: &candidates,
-    };
     let physics = || clearing_guess(task, &base, settings, &candidates);
     let (mut x, mut groups, mut duals, from_guess) = match start {
         Start::Physics => (physics(), Vec::new(), None, true),
@@ -275,6 +267,19 @@ pub fn optimize_from(
             Some((x, groups, duals)) => (x, groups, duals, false),
             None => (physics(), Vec::new(), None, true),
         },
+    };
+    // A re-plan (warm) whose last round does not converge is reported as
+    // such, so that the closed loop keeps the plan it tracks (as before
+    // issue 25); a first plan gives its last converged round instead.
+    let warm = matches!(start, Start::Warm(_)) && !from_guess;
+    let ctx = Ctx {
+        task,
+        impacts,
+        settings,
+        ipopt,
+        base: &base,
+        candidates: &candidates,
+        keep_last_good: !warm,
     };
     let guess = x.clone();
     // The pairs in conflict at the start: their groups within the band.
@@ -305,6 +310,10 @@ pub fn optimize_from(
     let near = outside(task, settings, &base, &tried, &candidates, &x);
     let mut all = tried;
     all.extend(near_the_guess(&base, &near));
+    if all.is_empty() {
+        // No pair near: the second pass would be the first again.
+        return Ok(totals(first, rounds));
+    }
     add_groups(task, settings, &base, &mut groups, &all, &mut x, &mut duals);
     let (second, _) = ctx.rounds(x, groups, duals, &CONTINUATION, &mut rounds)?;
     let short = |o: &Outcome| o.unmet.as_ref().map_or(f64::INFINITY, |u| u.short);
@@ -321,6 +330,9 @@ struct Ctx<'a> {
     ipopt: &'a IpoptSettings,
     base: &'a Layout,
     candidates: &'a [Group],
+    /// Whether a pass whose last solve does not converge gives its last
+    /// converged round (else that last solve).
+    keep_last_good: bool,
 }
 
 /// The seconds of the solves so far.
@@ -367,17 +379,23 @@ impl Ctx<'_> {
                 rows: nlp.layout.groups().iter().map(Group::rows).sum(),
                 margin_scale: scale,
             });
-            let out_of_time =
-                budget.map_or(rounds.len() >= MAX_ROUNDS, |t| spent(rounds) >= t);
+            let out_of_time = budget.map_or(rounds.len() >= MAX_ROUNDS, |t| spent(rounds) >= t);
             if !solution.status.is_solved() {
-                let outcome = match last_good.take() {
+                let outcome = match last_good.take().filter(|_| self.keep_last_good) {
                     Some(good) => good,
                     None => self.finish(&groups, &nlp, solution),
                 };
                 return Ok((outcome, groups));
             }
             // At this stage's margins: the pairs outside the problem too close.
-            let near = outside(task, &stage, self.base, &groups, self.candidates, &solution.x);
+            let near = outside(
+                task,
+                &stage,
+                self.base,
+                &groups,
+                self.candidates,
+                &solution.x,
+            );
             let violated = near.iter().any(|(_, slack)| *slack < 0.0);
             let next_stage = !violated && scale < 1.0;
             if (!violated && !next_stage) || out_of_time {
@@ -403,7 +421,15 @@ impl Ctx<'_> {
                 .filter(|(_, slack)| *slack < ACTIVATION_BAND)
                 .map(|(g, _)| *g)
                 .collect();
-            add_groups(task, settings, self.base, &mut groups, &new, &mut x, &mut duals);
+            add_groups(
+                task,
+                settings,
+                self.base,
+                &mut groups,
+                &new,
+                &mut x,
+                &mut duals,
+            );
         }
     }
 
@@ -413,7 +439,14 @@ impl Ctx<'_> {
     /// converged and one is unmet, the status [`SolveStatus::ClearanceUnmet`].
     fn finish(&self, groups: &[Group], nlp: &Transcription<'_>, mut solution: Solution) -> Outcome {
         let (task, settings) = (self.task, self.settings);
-        let near = outside(task, settings, self.base, groups, self.candidates, &solution.x);
+        let near = outside(
+            task,
+            settings,
+            self.base,
+            groups,
+            self.candidates,
+            &solution.x,
+        );
         // The rows at the asked margins (the solve's own when it had them).
         let mut full =
             Transcription::with_groups(task, self.impacts, settings, groups, solution.x.clone());
