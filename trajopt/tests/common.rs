@@ -238,3 +238,29 @@ pub fn three_by_three() -> (Task, Vec<Impact>) {
     }
     (t, impacts(&list))
 }
+
+/// swap-2x2 (`scenarios/swap-2x2.toml`) with the lob-and-catch sequence
+/// its sequencer proposes, fixed by hand: each quad carries its own ball
+/// twice, then they exchange them by catching the other's at knot 60.
+pub fn lob_and_catch_swap() -> (Task, Vec<Impact>) {
+    let t = task(
+        vec![
+            (hover(-0.8, 0.5), Some(hover(-0.8, 0.5))),
+            (hover(0.8, 0.5), Some(hover(0.8, 0.5))),
+        ],
+        vec![
+            (Vector4::new(-0.8, 1.2, 0.0, 0.0), goal(0.8, 1.1, 0.1)),
+            (Vector4::new(0.8, 1.6, 0.0, 0.0), goal(-0.8, 1.1, 0.1)),
+        ],
+        4.0,
+    );
+    let imp = impacts(&[
+        (0, 0, 18),
+        (1, 1, 23),
+        (0, 0, 40),
+        (1, 1, 40),
+        (0, 1, 60),
+        (1, 0, 60),
+    ]);
+    (t, imp)
+}

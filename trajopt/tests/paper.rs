@@ -5,7 +5,9 @@
 
 mod common;
 
-use trajopt::{optimize, CollocationSettings, IpoptSettings, SolveStatus, Task, Trajectory};
+use trajopt::{
+    optimize, CollocationSettings, ContactMode, IpoptSettings, SolveStatus, Task, Trajectory,
+};
 
 const G: f64 = 9.81;
 
@@ -425,4 +427,56 @@ fn a_solve_stops_at_its_wall_clock_deadline() {
         assert_eq!(out.solution.status_name, trajopt::ipopt::status::TIME_LIMIT);
         assert!(took < 0.5, "{solver:?}: {took} s");
     }
+}
+
+/// The total clearance shortfall `Σ max(0, −slack)` of a point over every
+/// candidate group.
+fn total_shortfall(
+    task: &trajopt::Task,
+    l: &trajopt::layout::Layout,
+    s: &CollocationSettings,
+    x: &[f64],
+) -> f64 {
+    trajopt::clearance::candidates(task, &l.impacts, s)
+        .iter()
+        .map(|g| (-trajopt::clearance::approach(task, &l.impacts, s, l, x, g).slack).max(0.0))
+        .sum()
+}
+
+/// A fixed sequence with free contacts starts from the guess that clears
+/// (issue 25): on the hand-fixed lob-and-catch swap the central guess
+/// leaves pairs short of their clearance, and the clearing guess moves
+/// some contact offsets off-centre (within the face's margin) and has
+/// less total shortfall; with central contacts it is the plain guess.
+#[test]
+fn the_clearing_guess_moves_free_contacts_where_the_guess_clears() {
+    let (task, impacts) = common::lob_and_catch_swap();
+    let s = CollocationSettings::default();
+    let l = trajopt::layout::Layout::new(s.knots, 2, 2, &impacts);
+    let candidates = trajopt::clearance::candidates(&task, &l.impacts, &s);
+    let central = trajopt::guess::initial_guess(&task, &l, &s);
+    let clearing = trajopt::guess::clearing_guess(&task, &l, &s, &candidates);
+    let (before, after) = (
+        total_shortfall(&task, &l, &s, &central),
+        total_shortfall(&task, &l, &s, &clearing),
+    );
+    println!("total shortfall: central {before:.4} m, clearing {after:.4} m");
+    assert!(before > 0.0 && after < before);
+    let reach = task.model.quads[0].half_width - s.contact_margin;
+    let offsets: Vec<f64> = (0..l.impacts.len())
+        .map(|m| clearing[l.offset(m)])
+        .collect();
+    assert!(offsets.iter().any(|o| o.abs() > 1e-9), "{offsets:?}");
+    assert!(
+        offsets.iter().all(|o| o.abs() <= reach + 1e-12),
+        "{offsets:?}"
+    );
+    let center = CollocationSettings {
+        contact: ContactMode::Center,
+        ..s.clone()
+    };
+    assert_eq!(
+        trajopt::guess::clearing_guess(&task, &l, &center, &candidates),
+        trajopt::guess::initial_guess(&task, &l, &center)
+    );
 }
