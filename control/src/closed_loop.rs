@@ -111,7 +111,8 @@ pub struct ReplanRecord {
     /// Wall-clock time of the whole re-plan, s: warm start, NLP set-up,
     /// IPOPT and the new TVLQR gains.
     pub seconds: f64,
-    /// How the solve ended.
+    /// How the solve ended (`clearance_unmet`: converged, a clearance
+    /// unmet, tracked all the same; module documentation).
     pub status: SolveStatus,
     /// IPOPT iterations of the re-plan (extra key).
     pub iterations: usize,
@@ -119,11 +120,11 @@ pub struct ReplanRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
     /// The worst violated constraint of a re-plan that did not solve, in
-    /// words (extra key).
+    /// words (extra key); for `clearance_unmet`, the unmet clearance.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub worst_constraint: Option<String>,
-    /// The re-plan's trajectory (its times from `t`), when it solved and
-    /// was tracked from then on (plan-format.md: the same layout as the
+    /// The re-plan's trajectory (its times from `t`), when it converged
+    /// (solved, or `clearance_unmet`) and was tracked from then on (plan-format.md: the same layout as the
     /// plan's `trajectory`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<trajopt::optimize::Trajectory>,
