@@ -15,7 +15,10 @@ pub const PLAN_FORMAT: &str = "volley-plan/1";
 /// The NLP part of a candidate.
 #[derive(Debug, Clone, Serialize)]
 pub struct NlpDoc {
-    /// `solved` | `solved_acceptable` | `infeasible` | `iteration_limit` | `error`.
+    /// `solved` | `solved_acceptable` | `infeasible` | `iteration_limit` |
+    /// `error` | `clearance_unmet` (extra value: IPOPT converged, its
+    /// `ipopt_status` says how, but a clearance or separation is unmet;
+    /// `worst_constraint` names the pair, the interval and the shortfall).
     pub status: SolveStatus,
     /// IPOPT's own name of its exit status (extra key).
     pub ipopt_status: &'static str,
@@ -29,8 +32,14 @@ pub struct NlpDoc {
     /// Worst violation of a constraint or bound at the final point (`null`
     /// when it is not finite).
     pub max_violation: Option<f64>,
-    /// The constraint with the worst violation, in words (extra key).
+    /// The constraint with the worst violation, in words (extra key); for
+    /// `clearance_unmet`, the unmet clearance and what to change.
     pub worst_constraint: Option<String>,
+    /// The worst clearance shortfall of the plan, m (extra key; absent when
+    /// every clearance and separation is kept): never present with
+    /// `solved` or `solved_acceptable`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clearance_shortfall: Option<f64>,
 }
 
 impl NlpDoc {
@@ -46,6 +55,11 @@ impl NlpDoc {
             seconds: s.seconds,
             max_violation: finite(s.max_violation),
             worst_constraint: out.worst_constraint.clone(),
+            clearance_shortfall: out
+                .unmet
+                .as_ref()
+                .map(|u| u.short)
+                .filter(|v| v.is_finite()),
         }
     }
 }
@@ -127,14 +141,27 @@ pub fn nlp_score(out: &Outcome) -> f64 {
     if s.status.is_solved() {
         finite(s.objective, 1e12)
     } else {
-        1e12 + finite(s.max_violation, 1e12).min(1e12)
+        let short = out.unmet.as_ref().map_or(0.0, |u| u.short);
+        1e12 + finite(s.max_violation.max(short), 1e12).min(1e12)
     }
 }
 
 /// A sentence saying why an NLP did not solve: IPOPT's status, and the
-/// worst violated constraint with its violation.
+/// worst violated constraint with its violation; for `clearance_unmet`,
+/// the unmet clearance (pair, interval, times, shortfall) and what to
+/// change.
 pub fn nlp_failure(out: &Outcome) -> String {
     let s = &out.solution;
+    if let (SolveStatus::ClearanceUnmet, Some(u)) = (s.status, &out.unmet) {
+        return format!(
+            "the trajectory optimization did not keep its clearance (status clearance_unmet): \
+             IPOPT converged ({}) after {} iterations in {} solves, but {}",
+            s.status_name,
+            s.iterations,
+            out.rounds.len(),
+            u.sentence()
+        );
+    }
     let violation = if s.max_violation.is_finite() {
         format!("{:.3e}", s.max_violation)
     } else {

@@ -10,8 +10,17 @@
 //! warm-started from the previous plan's remaining knots
 //! ([`crate::replan::shift`]). A re-plan that does not solve is recorded
 //! (with its error, if it could not even run) and the previous plan is
-//! kept. With `realtime`, a new plan takes effect only once its measured
-//! solve time has elapsed in simulated time.
+//! kept. A re-plan whose IPOPT solve converged but whose clearance is
+//! unmet (`clearance_unmet`, the shortfall in its `worst_constraint`) is
+//! recorded as such and *is* tracked: it starts from the measured state,
+//! so it predicts the balls' flights as they now are and meets every
+//! other constraint, whereas the previous plan's clearance was established
+//! from a state the world has left; the retries below (a wider final goal
+//! box, soft goals) are for goals that can no longer be reached, not for
+//! clearance, and are not run for it. (With the outer loop's rounds under
+//! the re-plan's time budget this is rare.) With `realtime`, a new plan
+//! takes effect only once its measured solve time has elapsed in simulated
+//! time.
 //!
 //! The run is judged by [`crate::verdict::judge`] against the task, and
 //! also fails when a planned impact did not happen or a contact happened
@@ -42,7 +51,8 @@ pub struct ReplanRecord {
     /// Wall-clock time of the whole re-plan, s: warm start, NLP set-up,
     /// IPOPT and the new TVLQR gains.
     pub seconds: f64,
-    /// How the solve ended.
+    /// How the solve ended (`clearance_unmet`: converged, a clearance
+    /// unmet, tracked all the same; module documentation).
     pub status: SolveStatus,
     /// IPOPT iterations of the re-plan (extra key).
     pub iterations: usize,
@@ -50,11 +60,11 @@ pub struct ReplanRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
     /// The worst violated constraint of a re-plan that did not solve, in
-    /// words (extra key).
+    /// words (extra key); for `clearance_unmet`, the unmet clearance.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub worst_constraint: Option<String>,
-    /// The re-plan's trajectory (its times from `t`), when it solved and
-    /// was tracked from then on (plan-format.md: the same layout as the
+    /// The re-plan's trajectory (its times from `t`), when it converged
+    /// (solved, or `clearance_unmet`) and was tracked from then on (plan-format.md: the same layout as the
     /// plan's `trajectory`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trajectory: Option<trajopt::optimize::Trajectory>,
@@ -414,7 +424,9 @@ impl<'a> Loop<'a> {
         // Latency: the whole re-plan (warm start, NLP set-up, IPOPT,
         // extraction) and, when it is used, the new plan's gains; not
         // IPOPT alone.
-        let tracker = out.solved().then(|| {
+        // A re-plan whose clearance is unmet is tracked too (module
+        // documentation).
+        let tracker = out.converged().then(|| {
             Tracker::new(
                 &self.planning.model,
                 &out.trajectory,
@@ -555,7 +567,7 @@ fn solve_replan(
     };
     let mut tried = next.settings.clone();
     let mut solved = attempt(&tried);
-    if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.solved()) {
+    if next.impacts.is_empty() && solved.as_ref().is_ok_and(|o| !o.converged()) {
         // The final re-plan: the balls' free flights may miss the shrunk
         // boxes at every end time the quads can make, and still pass
         // through the full ones.
@@ -568,7 +580,9 @@ fn solve_replan(
     // every ball. The last try makes the goals soft, so the others are
     // still re-planned from where they are.
     let mut soft_goals = false;
-    if solved.as_ref().is_ok_and(|o| !o.solved() && !o.timed_out()) {
+    if solved
+        .as_ref()
+        .is_ok_and(|o| !o.converged() && !o.timed_out()) {
         tried.terminal = TerminalMode::Quadratic {
             weight: SOFT_GOAL_WEIGHT,
         };
