@@ -582,7 +582,8 @@ fn solve_replan(
     let mut soft_goals = false;
     if solved
         .as_ref()
-        .is_ok_and(|o| !o.converged() && !o.timed_out()) {
+        .is_ok_and(|o| !o.converged() && !o.timed_out())
+    {
         tried.terminal = TerminalMode::Quadratic {
             weight: SOFT_GOAL_WEIGHT,
         };
