@@ -126,6 +126,30 @@ enum Ran {
     AlreadyDone,
 }
 
+/// The folder inside a task's partial folder that its command writes as
+/// `--out`.
+const RUN_OUT: &str = "out";
+
+/// Moves the files of the command's `--out` (`run_out`, if it was written)
+/// into the task's folder `dir`, and removes it and its lock.
+fn move_outputs(run_out: &Path, dir: &Path) -> Result<(), String> {
+    if let Ok(entries) = std::fs::read_dir(run_out) {
+        for entry in entries.flatten() {
+            let to = dir.join(entry.file_name());
+            std::fs::rename(entry.path(), &to).map_err(|e| {
+                format!(
+                    "cannot move {} to {}: {e}",
+                    entry.path().display(),
+                    to.display()
+                )
+            })?;
+        }
+        let _ = std::fs::remove_dir(run_out);
+    }
+    let _ = std::fs::remove_file(dir.join(format!(".{RUN_OUT}.volley.lock")));
+    Ok(())
+}
+
 /// Removes the partial folders a killed run of this task left.
 fn remove_partials(tasks_dir: &Path, key: &str) {
     let prefix = format!(".{key}.partial-");
@@ -219,10 +243,14 @@ fn run_task(
     let log_err = log
         .try_clone()
         .map_err(|e| format!("cannot write {}: {e}", log_path.display()))?;
+    // The command's `--out` is a folder of its own (a run replaces its
+    // `--out` as a whole and holds only its outputs); its files are moved
+    // beside the scenario and the log once it has run.
+    let run_out = tmp.join(RUN_OUT);
     let mut cmd = Command::new(exe);
     let document = match manifest.command {
         SweepCommand::Plan => {
-            cmd.arg("plan").arg(&scenario).arg("--out").arg(&tmp);
+            cmd.arg("plan").arg(&scenario).arg("--out").arg(&run_out);
             "plan.json"
         }
         SweepCommand::Evaluate => {
@@ -233,7 +261,7 @@ fn run_task(
                 .arg("--scenario")
                 .arg(&scenario)
                 .arg("--out")
-                .arg(&tmp)
+                .arg(&run_out)
                 .arg("--trials")
                 .arg(trials.to_string());
             "evaluation.json"
@@ -250,6 +278,7 @@ fn run_task(
         .status()
         .map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
     let seconds = started.elapsed().as_secs_f64();
+    move_outputs(&run_out, &tmp)?;
     let doc_path = tmp.join(document);
     let code = status.code();
     let text = match (code, std::fs::read_to_string(&doc_path)) {
