@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use control::robustness::{trials_with, Plant, Robustness, Trial};
 use control::ControlError;
-use control::{ActivePlan, LoopProblem, LoopRun};
+use control::{ActivePlan, LoopProblem};
 use serde::Serialize;
 use sim::hybrid::EventKind;
 use task::Impact;
@@ -139,12 +139,45 @@ pub struct TrialDoc {
     /// absent when false): such a trial is not counted in the rate.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub cut_off: bool,
+    /// Wall-clock seconds of its closed loop (an extra key).
+    pub seconds: f64,
+    /// Its re-plans, where the time went (an extra key).
+    pub replans: Vec<ReplanTime>,
+}
+
+/// Where a re-plan's time went (an extra key of a trial).
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplanTime {
+    /// Simulated time of the re-plan, s.
+    pub t: f64,
+    /// How it was made: `"sensitivity"`, `"warm"` or `"cold"`.
+    pub path: control::ReplanPath,
+    /// IPOPT iterations (0 for a sensitivity correction).
+    pub iterations: usize,
+    /// Wall-clock seconds at the re-plan instant.
+    pub seconds: f64,
+    /// Why a correction solved ahead was not taken, when one was refused.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
 }
 
 impl TrialDoc {
-    fn of(seed: u64, run: &LoopRun) -> Self {
+    fn of(trial: &Trial) -> Self {
+        let run = &trial.run;
         Self {
-            seed,
+            seed: trial.seed,
+            seconds: trial.seconds,
+            replans: run
+                .replans
+                .iter()
+                .map(|r| ReplanTime {
+                    t: r.t,
+                    path: r.path,
+                    iterations: r.iterations,
+                    seconds: r.seconds,
+                    refused: r.refused.clone(),
+                })
+                .collect(),
             achieved: run.verdict.achieved,
             failure: run.verdict.failure.clone(),
             ball_errors: run.verdict.ball_errors.clone(),
@@ -216,11 +249,25 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
+/// How an evaluation's closed loop may differ from the plan's own
+/// settings (`volley evaluate`'s flags).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Overrides {
+    /// Every re-plan keeps the restitution the plan was made for, instead
+    /// of the one each ball's impacts show ([`control::estimate`]).
+    pub blind: bool,
+    /// Re-plans are solved at their instant, never ahead and corrected
+    /// ([`control::LoopSettings::advanced_step`] off).
+    pub no_advanced_step: bool,
+    /// A re-plan takes effect only after its measured time
+    /// ([`control::LoopSettings::realtime`] on).
+    pub realtime: bool,
+}
+
 /// Runs `plan` in the scenario's world (`trials = 1`) or in `trials` worlds
 /// drawn around it, concurrently; the run ends by the scenario's time limit
-/// after `started`. With `blind`, every re-plan keeps the restitution the
-/// plan was made for, instead of the one each ball's impacts show
-/// ([`control::estimate`]).
+/// after `started`; the plan's closed-loop settings as `overrides` change
+/// them.
 ///
 /// # Errors
 /// A closed loop that cannot run at all.
@@ -229,11 +276,13 @@ pub fn evaluate(
     scenario: &Scenario,
     trials_wanted: usize,
     started: Instant,
-    blind: bool,
+    overrides: Overrides,
 ) -> Result<EvaluationDoc, ControlError> {
     let p = &plan.planning;
     let loop_settings = control::LoopSettings {
-        estimate_restitution: p.closed_loop.estimate_restitution && !blind,
+        estimate_restitution: p.closed_loop.estimate_restitution && !overrides.blind,
+        advanced_step: p.closed_loop.advanced_step && !overrides.no_advanced_step,
+        realtime: p.closed_loop.realtime || overrides.realtime,
         ..p.closed_loop.clone()
     };
     let deadline = started + std::time::Duration::from_secs_f64(scenario.plan.time_limit);
@@ -251,10 +300,12 @@ pub fn evaluate(
         plant: Some(&world),
     };
     let runs: Vec<Trial> = if trials_wanted <= 1 {
+        let clock = std::time::Instant::now();
         let run = control::closed_loop::run(problem, plan.first.clone())?;
         vec![Trial {
             seed: scenario.robustness.seed,
             run,
+            seconds: clock.elapsed().as_secs_f64(),
         }]
     } else {
         let settings = control::RobustnessSettings {
@@ -276,7 +327,7 @@ pub fn evaluate(
         format: EVALUATION_FORMAT,
         plan: plan.name.clone(),
         scenario: scenario.name.clone(),
-        trials: runs.iter().map(|t| TrialDoc::of(t.seed, &t.run)).collect(),
+        trials: runs.iter().map(TrialDoc::of).collect(),
         achieved: summary.achieved,
         rate: summary.rate,
         lower_bound: summary.lower_bound,

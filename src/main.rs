@@ -127,6 +127,14 @@ enum Command {
         /// each ball's impacts show.
         #[arg(long)]
         blind: bool,
+        /// Solve each re-plan at its instant (warm-started IPOPT), not
+        /// ahead of time and corrected by its sensitivity.
+        #[arg(long)]
+        no_advanced_step: bool,
+        /// A re-plan takes effect only after its measured time (the
+        /// correction's, with the advanced step).
+        #[arg(long)]
+        realtime: bool,
     },
     /// Measure the planner: cold solves of the paper tasks, growth with N
     /// and with the number of balls, the clearance rows' cost, re-plan
@@ -275,7 +283,19 @@ fn run(cli: Cli) -> Result<ExitCode> {
             out,
             trials,
             blind,
-        } => evaluate(&plan, &scenario, &out, trials, blind),
+            no_advanced_step,
+            realtime,
+        } => evaluate(
+            &plan,
+            &scenario,
+            &out,
+            trials,
+            volley::evaluate::Overrides {
+                blind,
+                no_advanced_step,
+                realtime,
+            },
+        ),
         Command::Bench { reps } => {
             let reps = reps.clamp(1, 100);
             let rows = volley::bench::run_all(Path::new(env!("CARGO_MANIFEST_DIR")), reps)?;
@@ -645,7 +665,7 @@ fn evaluate(
     scenario_path: &Path,
     out: &Path,
     trials: usize,
-    blind: bool,
+    overrides: volley::evaluate::Overrides,
 ) -> Result<ExitCode> {
     if !(1..=MAX_TRIALS).contains(&trials) {
         return Err(UsageError {
@@ -674,7 +694,7 @@ fn evaluate(
     check_environment(&plan.planning.ipopt)?;
     let dir = open_out(target)?;
     let started = std::time::Instant::now();
-    let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started, blind)
+    let doc = volley::evaluate::evaluate(&plan, &scenario, trials, started, overrides)
         .context("the closed loop could not run")?;
     if let Some(why) = volley::evaluate::environment_failure(&doc) {
         return Err(anyhow::anyhow!(

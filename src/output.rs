@@ -591,11 +591,14 @@ mod tests {
             worst_constraint: None,
             trajectory: None,
             soft_goals: false,
+            path: control::closed_loop::ReplanPath::Warm,
+            refused: None,
+            ahead: None,
         };
         let v = serde_json::to_value(r).expect("serialise");
         assert_eq!(
             v,
-            serde_json::json!({ "t": 0.7, "seconds": 0.03, "status": "iteration_limit", "iterations": 12 })
+            serde_json::json!({ "t": 0.7, "seconds": 0.03, "status": "iteration_limit", "iterations": 12, "path": "warm" })
         );
     }
 }

@@ -497,6 +497,9 @@ mod tests {
             worst_constraint: None,
             trajectory: None,
             soft_goals: false,
+            path: control::closed_loop::ReplanPath::Warm,
+            refused: None,
+            ahead: None,
         }
     }
 

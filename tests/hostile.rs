@@ -952,7 +952,7 @@ mod mutations {
                     scenario.plan.time_limit = 1.0;
                     let started = Instant::now();
                     if volley::evaluate::check_bodies(&plan, file, &scenario).is_ok() {
-                        let doc = volley::evaluate::evaluate(&plan, &scenario, 1, started, false);
+                        let doc = volley::evaluate::evaluate(&plan, &scenario, 1, started, Default::default());
                         prop_assert!(doc.is_ok(), "{:?}", doc.err());
                         prop_assert!(started.elapsed() < Duration::from_secs(5));
                     }

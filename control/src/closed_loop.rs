@@ -27,6 +27,7 @@
 //! that the plan did not have (a quad–ball impact not planned, a ball–ball
 //! collision).
 
+use crate::ahead::{Ahead, Corrected, Due};
 use crate::estimate::RestitutionEstimate;
 pub use crate::loop_settings::{replan_ipopt, LoopSettings, ReplanRule};
 use crate::loop_settings::{FINAL_GOAL_MARGIN, SOFT_GOAL_WEIGHT};
@@ -73,6 +74,60 @@ pub struct ReplanRecord {
     /// minimises the balls' squared distances to their goals instead.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub soft_goals: bool,
+    /// How it was found (extra key): the advanced step's correction, or an
+    /// IPOPT solve, warm-started or cold.
+    #[serde(default)]
+    pub path: ReplanPath,
+    /// Why the advanced step's correction was not taken, when it was tried
+    /// (extra key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+    /// The advanced step's solve ahead, when one was made (extra key): its
+    /// wall-clock seconds (solve and factorization) and IPOPT iterations,
+    /// and its slack, s: from the moment its solve could start (the plan's
+    /// adoption) plus its seconds to the re-plan instant; > 0 is real time.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ahead: Option<AheadRecord>,
+}
+
+/// How a re-plan was found (a re-plan record's `path`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReplanPath {
+    /// The advanced step: the plan solved ahead for the predicted state,
+    /// corrected to the measured one by one back-solve of its factored
+    /// sensitivity; no IPOPT iteration at the re-plan instant.
+    Sensitivity,
+    /// IPOPT from a warm start (the refused correction's point, or the
+    /// plan being tracked, shifted).
+    #[default]
+    Warm,
+    /// IPOPT from the physics guess: the warm start did not fit.
+    Cold,
+}
+
+impl ReplanPath {
+    /// The name in a re-plan record.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ReplanPath::Sensitivity => "sensitivity",
+            ReplanPath::Warm => "warm",
+            ReplanPath::Cold => "cold",
+        }
+    }
+}
+
+/// The advanced step's solve ahead of a re-plan (a re-plan record's `ahead`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AheadRecord {
+    /// Wall-clock seconds of its solve and factorization.
+    pub seconds: f64,
+    /// Its IPOPT iterations.
+    pub iterations: usize,
+    /// From its solve's possible start plus its seconds to the re-plan
+    /// instant, s (simulated time against wall-clock time): > 0 is real
+    /// time.
+    pub slack: f64,
 }
 
 /// How a planned impact went in the simulation.
@@ -204,6 +259,9 @@ struct Loop<'a> {
     cur: ActivePlan,
     tracker: Tracker,
     pending: Option<Pending>,
+    /// The next re-plan as the plan being tracked predicts it (the
+    /// advanced step's).
+    due: Option<Due>,
     replans: Vec<ReplanRecord>,
     outcomes: Vec<ImpactOutcome>,
     unplanned: Vec<String>,
@@ -244,6 +302,11 @@ impl<'a> Loop<'a> {
             .map(|n| (noise_rng(&n), n.sigma));
         let thrust_max = world.quads.iter().map(|q| q.thrust_max).collect();
         let tracker = Tracker::new(&task.model, &first.trajectory, 0.0, dt, &settings.tvlqr);
+        let due = if initial_replan {
+            Some(Due::first_step(&first, task, dt))
+        } else {
+            Due::of(&first, task, (settings.replan, &[]), dt, 0.0)
+        };
         Ok(Self {
             problem,
             dt,
@@ -255,6 +318,7 @@ impl<'a> Loop<'a> {
             cur: first,
             tracker,
             pending: None,
+            due,
             replans: Vec::new(),
             outcomes: Vec::new(),
             unplanned: Vec::new(),
@@ -340,6 +404,18 @@ impl<'a> Loop<'a> {
         }
         self.tracker = tracker;
         self.cur = plan;
+        self.set_due();
+    }
+
+    /// The next re-plan as the plan being tracked predicts it, from now.
+    fn set_due(&mut self) {
+        self.due = Due::of(
+            &self.cur,
+            &self.planning,
+            (self.problem.settings.replan, &self.round_balls),
+            self.dt,
+            self.sim.time(),
+        );
     }
 
     /// Matches the log's new events to the planned impacts: a planned one
@@ -380,14 +456,38 @@ impl<'a> Loop<'a> {
         replan_due
     }
 
-    /// Re-plans from the measured state: solves the shifted problem
-    /// ([`solve_replan`]), records it, and tracks the new plan when it
-    /// solved (at once, or after its solve time with `realtime`).
+    /// Re-plans from the measured state, records it, and tracks the new
+    /// plan when it converged (at once, or, with `realtime`, after its
+    /// latency and any wait for the solve ahead).
+    ///
+    /// With the advanced step ([`LoopSettings::advanced_step`],
+    /// `crate::ahead`) the problem the plan predicted for this instant is
+    /// solved ahead and corrected to the measured state; when that does not
+    /// fit or is refused, or without it, the shifted problem is solved by
+    /// IPOPT ([`solve_replan`]), warm-started from the refused correction
+    /// or from the plan being tracked.
     fn replan(&mut self) {
         self.round_balls.clear();
         let settings = self.problem.settings;
         let t_r = self.sim.time();
+        // Each solve's deadline: its own budget, within the run's.
+        let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
+        let run_deadline = self.problem.deadline;
+        let deadline_from = |clock: std::time::Instant| {
+            run_deadline.map_or(clock + budget, |d| d.min(clock + budget))
+        };
+        let ipopt = self.problem.ipopt;
+        let due = self.due.take().filter(|_| settings.advanced_step);
+        let ahead = due.as_ref().and_then(|due| {
+            let deadline = deadline_from(std::time::Instant::now());
+            Ahead::solve(due, self.problem.collocation, |next| {
+                let (solved, soft, tried) = solve_replan(next, ipopt, deadline);
+                (solved.ok(), soft, tried)
+            })
+        });
+        // The re-plan at its instant starts here.
         let clock = std::time::Instant::now();
+        let deadline = deadline_from(clock);
         self.estimate.apply(&mut self.planning.model);
         let Some(next) = shift(
             &self.cur,
@@ -398,13 +498,37 @@ impl<'a> Loop<'a> {
         ) else {
             return;
         };
-        // This re-plan's deadline: its own budget, within the run's.
-        let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
-        let deadline = self
-            .problem
-            .deadline
-            .map_or(clock + budget, |d| d.min(clock + budget));
-        let (solved, soft_goals) = solve_replan(&next, self.problem.ipopt, deadline);
+        let record = ahead
+            .as_ref()
+            .zip(due.as_ref())
+            .map(|(a, due)| AheadRecord {
+                seconds: a.seconds,
+                iterations: a.iterations,
+                slack: t_r - (due.from + a.seconds),
+            });
+        let mut refused = None;
+        let mut wait = 0.0;
+        let (solved, soft_goals, path) = match ahead {
+            Some(mut a) if a.fits(&next) => {
+                // A solve ahead that is not ready by now is waited for.
+                wait = record.map_or(0.0, |r| (-r.slack).max(0.0));
+                match a.correct(&next) {
+                    Corrected::Taken(out) => (Ok(*out), a.soft_goals, ReplanPath::Sensitivity),
+                    Corrected::Refused(why, warm) => {
+                        refused = Some(why);
+                        let _ = warm;
+                        let (solved, soft, _) = solve_replan(&next, ipopt, deadline);
+                        let path = path_of(&solved);
+                        (solved, soft, path)
+                    }
+                }
+            }
+            _ => {
+                let (solved, soft, _) = solve_replan(&next, ipopt, deadline);
+                let path = path_of(&solved);
+                (solved, soft, path)
+            }
+        };
         let out = match solved {
             Ok(out) => out,
             Err(e) => {
@@ -417,13 +541,17 @@ impl<'a> Loop<'a> {
                     worst_constraint: None,
                     trajectory: None,
                     soft_goals,
+                    path,
+                    refused,
+                    ahead: record,
                 });
+                self.set_due();
                 return;
             }
         };
-        // Latency: the whole re-plan (warm start, NLP set-up, IPOPT,
-        // extraction) and, when it is used, the new plan's gains; not
-        // IPOPT alone.
+        // Latency: the whole re-plan at its instant (warm start, NLP
+        // set-up, IPOPT or the correction, extraction) and, when it is
+        // used, the new plan's gains; not IPOPT alone.
         // A re-plan whose clearance is unmet is tracked too (module
         // documentation).
         let tracker = out.converged().then(|| {
@@ -447,20 +575,31 @@ impl<'a> Loop<'a> {
                 .flatten(),
             trajectory: tracker.is_some().then(|| out.trajectory.clone()),
             soft_goals,
+            path,
+            refused,
+            ahead: record,
         });
-        if let Some(tracker) = tracker {
-            let plan = ActivePlan::new(&out, &next.impacts, t_r);
-            let delay = if settings.realtime { latency } else { 0.0 };
-            if delay <= 0.0 {
-                self.tracker = tracker;
-                self.cur = plan;
-            } else {
-                self.pending = Some(Pending {
-                    t_on: t_r + delay,
-                    tracker,
-                    plan,
-                });
-            }
+        let Some(tracker) = tracker else {
+            // The plan being tracked is kept: its next re-plan, from now.
+            self.set_due();
+            return;
+        };
+        let plan = ActivePlan::new(&out, &next.impacts, t_r);
+        let delay = if settings.realtime {
+            wait + latency
+        } else {
+            0.0
+        };
+        if delay <= 0.0 {
+            self.tracker = tracker;
+            self.cur = plan;
+            self.set_due();
+        } else {
+            self.pending = Some(Pending {
+                t_on: t_r + delay,
+                tracker,
+                plan,
+            });
         }
     }
 
@@ -528,7 +667,7 @@ impl<'a> Loop<'a> {
 
 /// Whether `rule` asks for a re-plan after a planned impact on `ball` of
 /// `plan` (`round_balls`: the balls hit since the last re-plan).
-fn replan_due_after(
+pub(crate) fn replan_due_after(
     rule: ReplanRule,
     plan: &ActivePlan,
     round_balls: &mut Vec<usize>,
@@ -552,13 +691,13 @@ fn replan_due_after(
 /// `deadline`: the shifted problem; for the final re-plan (no impacts
 /// left) that does not solve, again with the goal margin of
 /// [`FINAL_GOAL_MARGIN`]; and one that still does not solve (and did not
-/// run out of time) with soft goals. Returns the last try's result and
-/// whether its goals were soft.
+/// run out of time) with soft goals. Returns the last try's result,
+/// whether its goals were soft, and its collocation settings.
 fn solve_replan(
     next: &Shift,
     ipopt: &IpoptSettings,
     deadline: std::time::Instant,
-) -> (Result<Outcome, TrajoptError>, bool) {
+) -> (Result<Outcome, TrajoptError>, bool, CollocationSettings) {
     let attempt = |tried: &CollocationSettings| {
         let mut ip = replan_ipopt(ipopt);
         let left = deadline.saturating_duration_since(std::time::Instant::now());
@@ -590,7 +729,16 @@ fn solve_replan(
         solved = attempt(&tried);
         soft_goals = true;
     }
-    (solved, soft_goals)
+    (solved, soft_goals, tried)
+}
+
+/// The path of a re-plan solved by IPOPT: cold when its solve started from
+/// the physics guess.
+fn path_of(solved: &Result<Outcome, TrajoptError>) -> ReplanPath {
+    match solved {
+        Ok(o) if o.cold => ReplanPath::Cold,
+        _ => ReplanPath::Warm,
+    }
 }
 
 /// How planned impact `m` of `plan` went at event `e`: its time against the

@@ -16,6 +16,7 @@
 //!   happens and no unplanned contact does.
 #![deny(unsafe_code)]
 
+mod ahead;
 pub mod closed_loop;
 mod error;
 pub mod estimate;
@@ -26,7 +27,9 @@ pub mod robustness;
 pub mod tvlqr;
 pub mod verdict;
 
-pub use closed_loop::{LoopProblem, LoopRun, LoopSettings, ReplanRecord, ReplanRule};
+pub use closed_loop::{
+    AheadRecord, LoopProblem, LoopRun, LoopSettings, ReplanPath, ReplanRecord, ReplanRule,
+};
 pub use error::ControlError;
 pub use replan::ActivePlan;
 pub use robustness::{Plant, Robustness, RobustnessSettings};

@@ -42,6 +42,12 @@ pub struct LoopSettings {
     pub replan: ReplanRule,
     /// Delay each new plan by its measured solve time (default false).
     pub realtime: bool,
+    /// Re-plan by the advanced step (default true, `crate::ahead`): each
+    /// re-plan is solved ahead for the state the plan predicts at its
+    /// instant, and corrected to the measured state by its parametric
+    /// sensitivity (one back-solve), with a warm IPOPT solve when the
+    /// correction is refused; false re-plans by a warm IPOPT solve only.
+    pub advanced_step: bool,
     /// Wall-clock budget of one re-plan, s (default 5): a re-plan that
     /// runs out of it (IPOPT `Time_Limit_Exceeded`) is recorded and the
     /// plan being tracked is kept, as an online re-planner must. Perturbed
@@ -65,6 +71,7 @@ impl Default for LoopSettings {
             control_rate: 200.0,
             replan: ReplanRule::Round,
             realtime: false,
+            advanced_step: true,
             replan_time_limit: 5.0,
             estimate_restitution: true,
             tvlqr: TvlqrSettings::default(),

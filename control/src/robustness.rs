@@ -214,6 +214,8 @@ pub struct Trial {
     pub seed: u64,
     /// Its run.
     pub run: LoopRun,
+    /// Wall-clock seconds of its run (0 for one cut off at its start).
+    pub seconds: f64,
 }
 
 impl Trial {
@@ -319,8 +321,10 @@ pub fn trials_with<T: Send>(
                 return Ok(keep(Trial {
                     seed,
                     run: cut_off_at_start(problem.task, &nominal.start),
+                    seconds: 0.0,
                 }));
             }
+            let clock = std::time::Instant::now();
             let plant = Plant::perturbed(nominal, settings, seed);
             let run = run(
                 LoopProblem {
@@ -329,7 +333,8 @@ pub fn trials_with<T: Send>(
                 },
                 first.clone(),
             )?;
-            Ok(keep(Trial { seed, run }))
+            let seconds = clock.elapsed().as_secs_f64();
+            Ok(keep(Trial { seed, run, seconds }))
         })
         .collect()
 }

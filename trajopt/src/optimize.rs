@@ -78,6 +78,10 @@ pub struct Outcome {
     /// what to change; when IPOPT converged, the status is then
     /// [`SolveStatus::ClearanceUnmet`] and `worst_constraint` its sentence.
     pub unmet: Option<Unmet>,
+    /// Whether its solve started from the physics guess (a first plan's
+    /// start, or a warm start that did not fit the problem), not from the
+    /// warm start or sequence guess it was given.
+    pub cold: bool,
 }
 
 impl Outcome {
@@ -244,12 +248,7 @@ pub fn optimize_from(
     start: Start<'_>,
 ) -> Result<Outcome, TrajoptError> {
     validate(task, impacts, settings)?;
-    let base = Layout::new(
-        settings.knots,
-        task.model.quads.len(),
-        task.model.balls.len(),
-        impacts,
-    );
+    let base = base_layout(task, impacts, settings);
     let candidates = clearance::candidates(task, &base.impacts, settings);
     let physics = || clearing_guess(task, &base, settings, &candidates);
     let (mut x, mut groups, mut duals, from_guess) = match start {
@@ -280,6 +279,7 @@ pub fn optimize_from(
         base: &base,
         candidates: &candidates,
         keep_last_good: !warm,
+        cold: from_guess,
     };
     let guess = x.clone();
     // The pairs in conflict at the start: their groups within the band.
@@ -322,6 +322,89 @@ pub fn optimize_from(
     Ok(totals(if better { second } else { first }, rounds))
 }
 
+/// The layout of the problem without clearance groups.
+fn base_layout(task: &Task, impacts: &[Impact], settings: &CollocationSettings) -> Layout {
+    Layout::new(
+        settings.knots,
+        task.model.quads.len(),
+        task.model.balls.len(),
+        impacts,
+    )
+}
+
+/// The outcome of a point that was found without IPOPT (a re-plan's
+/// sensitivity correction, [`crate::sensitivity::Sensitivity::correct`])
+/// for the problem of `task`, `impacts` and `settings` with the clearance
+/// `groups` (the point has their line variables): judged as a solve's last
+/// point is, its clearance at the asked margins included
+/// ([`SolveStatus::ClearanceUnmet`] when one is unmet, else
+/// [`SolveStatus::Solved`]), with 0 iterations, the given `seconds` and
+/// `violation` (the corrected point's worst constraint violation, within
+/// the correction's tolerance), and IPOPT's status name replaced by
+/// [`SENSITIVITY_STATUS`].
+///
+/// # Errors
+/// When the problem cannot be built, or the point does not fit it.
+pub fn outcome_at(
+    task: &Task,
+    impacts: &[Impact],
+    settings: &CollocationSettings,
+    groups: &[Group],
+    point: &crate::sensitivity::Point,
+    violation: f64,
+    seconds: f64,
+) -> Result<Outcome, TrajoptError> {
+    validate(task, impacts, settings)?;
+    let base = base_layout(task, impacts, settings);
+    let candidates = clearance::candidates(task, &base.impacts, settings);
+    let ipopt = IpoptSettings::default();
+    let ctx = Ctx {
+        task,
+        impacts,
+        settings,
+        ipopt: &ipopt,
+        base: &base,
+        candidates: &candidates,
+        keep_last_good: false,
+        cold: false,
+    };
+    let mut nlp = Transcription::with_groups(task, impacts, settings, groups, point.x.clone());
+    let (n, m) = (nlp.num_variables(), nlp.num_constraints());
+    if point.x.len() != n || point.lambda.len() != m {
+        return Err(TrajoptError::Invalid {
+            name: "corrected point".to_owned(),
+            value: format!(
+                "{} variables and {} multipliers",
+                point.x.len(),
+                point.lambda.len()
+            ),
+            expected: format!("{n} variables and {m} multipliers"),
+        });
+    }
+    let mut constraints = vec![0.0; m];
+    nlp.constraints(&point.x, &mut constraints);
+    let solution = Solution {
+        status: SolveStatus::Solved,
+        raw_status: 0,
+        status_name: SENSITIVITY_STATUS,
+        iterations: 0,
+        objective: nlp.objective(&point.x),
+        x: point.x.clone(),
+        lambda: point.lambda.clone(),
+        z_lower: point.z_lower.clone(),
+        z_upper: point.z_upper.clone(),
+        constraints,
+        max_violation: violation,
+        worst_constraint: None,
+        seconds,
+    };
+    Ok(ctx.finish(groups, &nlp, solution))
+}
+
+/// The status name of an [`outcome_at`]: a point corrected by the
+/// parametric sensitivity, not returned by IPOPT.
+pub const SENSITIVITY_STATUS: &str = "Sensitivity_Correction";
+
 /// What the rounds of [`optimize_from`] share.
 struct Ctx<'a> {
     task: &'a Task,
@@ -330,6 +413,8 @@ struct Ctx<'a> {
     ipopt: &'a IpoptSettings,
     base: &'a Layout,
     candidates: &'a [Group],
+    /// Whether the solves start from the physics guess ([`Outcome::cold`]).
+    cold: bool,
     /// Whether a pass whose last solve does not converge gives its last
     /// converged round (else that last solve).
     keep_last_good: bool,
@@ -482,6 +567,7 @@ impl Ctx<'_> {
             worst_constraint,
             groups: groups.to_vec(),
             rounds: Vec::new(),
+            cold: self.cold,
         }
     }
 }

@@ -55,6 +55,13 @@ pub struct SensitivitySettings {
     /// Threshold of the factorization's pivoting, in (0, 0.5] (default 1e-8,
     /// as IPOPT asks of MA27).
     pub pivot_threshold: f64,
+    /// Corrector back-solves after the first-order step, at most (default
+    /// 3): each evaluates the active rows at the corrected point and
+    /// projects it back onto them with the same factor (a simplified
+    /// Newton step of the feasibility conditions, the Jacobian frozen at
+    /// the base point), which removes the step's second-order violation;
+    /// they stop once the violation is below a tenth of `accept_violation`.
+    pub corrector_steps: usize,
 }
 
 impl Default for SensitivitySettings {
@@ -64,6 +71,7 @@ impl Default for SensitivitySettings {
             active_multiplier: 1e-6,
             accept_violation: 1e-5,
             pivot_threshold: 1e-8,
+            corrector_steps: 3,
         }
     }
 }
@@ -217,8 +225,6 @@ pub struct Sensitivity {
     hessian: Vec<(usize, usize, f64)>,
     /// The Jacobian at the base point.
     jacobian: Vec<(usize, usize, f64)>,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
     g_lower: Vec<f64>,
     g_upper: Vec<f64>,
     factor: KktFactor,
@@ -238,6 +244,27 @@ impl Sensitivity {
         parameters: &[usize],
         settings: &SensitivitySettings,
     ) -> Result<Self, SensitivityError> {
+        Self::holding(nlp, point, parameters, &[], settings)
+    }
+
+    /// [`Sensitivity::at`], with the variables `held` kept at their values
+    /// (treated as fixed: the step is the sensitivity of the problem in
+    /// which they are constants). A re-plan holds its time steps: the
+    /// optimum's time grid is a flat, ill-conditioned direction of the
+    /// variable-step NLP (a first-order step moves a step by several
+    /// times its size for a centimetre of start offset), while on a held
+    /// grid the step is well-conditioned and its corrected point still
+    /// meets every constraint.
+    ///
+    /// # Errors
+    /// As [`Sensitivity::at`].
+    pub fn holding(
+        nlp: &mut dyn Nlp,
+        point: &Point,
+        parameters: &[usize],
+        held: &[usize],
+        settings: &SensitivitySettings,
+    ) -> Result<Self, SensitivityError> {
         let (n, m) = (nlp.num_variables(), nlp.num_constraints());
         if point.x.len() != n
             || point.lambda.len() != m
@@ -255,7 +282,14 @@ impl Sensitivity {
         nlp.variable_bounds(&mut lower, &mut upper);
         let (mut g_lower, mut g_upper) = (vec![0.0; m], vec![0.0; m]);
         nlp.constraint_bounds(&mut g_lower, &mut g_upper);
-        let state = bound_states(point, parameters, &lower, &upper, settings)?;
+        let mut state = bound_states(point, parameters, &lower, &upper, settings)?;
+        for &i in held {
+            if let Some(st @ (BoundState::Free | BoundState::Lower | BoundState::Upper)) =
+                state.get_mut(i)
+            {
+                *st = BoundState::Fixed;
+            }
+        }
         let mut g = vec![0.0; m];
         nlp.constraints(&point.x, &mut g);
         let active_rows: Vec<bool> = (0..m)
@@ -265,8 +299,14 @@ impl Sensitivity {
         let active: Vec<usize> = (0..m).filter(|&r| active_rows[r]).collect();
         let free_pos = positions(n, &free);
         let active_pos = positions(m, &active);
-        let hessian = hessian_at(nlp, &point.x, &point.lambda);
+        let mut hessian = hessian_at(nlp, &point.x, &point.lambda);
         let jacobian = jacobian_at(nlp, &point.x);
+        hessian.extend(barrier_terms(
+            point,
+            (&state, &lower, &upper),
+            (&active_rows, &g, &g_lower, &g_upper),
+            &jacobian,
+        ));
         let factor = factor_system(
             &free_pos,
             &active_pos,
@@ -286,8 +326,6 @@ impl Sensitivity {
             active_pos,
             hessian,
             jacobian,
-            lower,
-            upper,
             g_lower,
             g_upper,
             factor,
@@ -332,6 +370,15 @@ impl Sensitivity {
                 rhs[nf + a] -= v * dx[c];
             }
         }
+        self.solved_step(rhs, dx)
+    }
+
+    /// The primal–dual step from a right-hand side of the active set's
+    /// system (free variables, then active rows) and `dx` holding the
+    /// parameters' steps: the back-solve, then the bound multipliers of
+    /// the active bounds.
+    fn solved_step(&mut self, mut rhs: Vec<f64>, mut dx: Vec<f64>) -> Option<Point> {
+        let (n, nf) = (self.base.x.len(), self.free.len());
         if !self.factor.solve(&mut rhs) {
             return None;
         }
@@ -370,21 +417,30 @@ impl Sensitivity {
 
     /// The corrected point for a parameter step `dp`, if it keeps the
     /// active set and is feasible to [`SensitivitySettings::accept_violation`]
-    /// (the constraints of `nlp`, the problem with the new parameters, are
-    /// evaluated there); else why not.
+    /// (the constraints and bounds of `nlp`, the problem with the new
+    /// parameters, are evaluated there: it may differ from the base problem
+    /// in its bounds too, e.g. a re-plan's shorter duration window, which
+    /// the step does not follow but the check catches); else why not.
     pub fn correct(&mut self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
         let step = self.step(dp).ok_or(Rejection::BadStep)?;
-        let add = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(a, b)| a + b).collect::<Vec<_>>();
-        let point = Point {
-            x: add(&self.base.x, &step.x),
-            lambda: add(&self.base.lambda, &step.lambda),
-            z_lower: add(&self.base.z_lower, &step.z_lower),
-            z_upper: add(&self.base.z_upper, &step.z_upper),
-        };
+        let (n, m) = (self.base.x.len(), self.base.lambda.len());
+        if nlp.num_variables() != n || nlp.num_constraints() != m {
+            return Err(Rejection::BadStep);
+        }
+        let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
+        nlp.variable_bounds(&mut lower, &mut upper);
+        let (mut g_lower, mut g_upper) = (vec![0.0; m], vec![0.0; m]);
+        nlp.constraint_bounds(&mut g_lower, &mut g_upper);
+        let mut point = self.base.clone();
+        add_step(&mut point, &step);
+        self.project(nlp, &mut point, (&g_lower, &g_upper));
         for (i, s) in self.state.iter().enumerate() {
             let x = point.x[i];
             match s {
-                BoundState::Free if x < self.lower[i] || x > self.upper[i] => {
+                BoundState::Free | BoundState::Lower | BoundState::Upper
+                    if x < lower[i] - self.settings.accept_violation
+                        || x > upper[i] + self.settings.accept_violation =>
+                {
                     return Err(Rejection::BoundCrossed { variable: i })
                 }
                 BoundState::Lower if point.z_lower[i] < 0.0 => {
@@ -412,12 +468,11 @@ impl Sensitivity {
                 });
             }
         }
-        let m = self.base.lambda.len();
         let mut g = vec![0.0; m];
         nlp.constraints(&point.x, &mut g);
         let mut violation: f64 = 0.0;
         for (r, &gr) in g.iter().enumerate() {
-            let over = (self.g_lower[r] - gr).max(gr - self.g_upper[r]).max(0.0);
+            let over = (g_lower[r] - gr).max(gr - g_upper[r]).max(0.0);
             if !over.is_finite() {
                 return Err(Rejection::Infeasible {
                     violation: f64::INFINITY,
@@ -433,6 +488,64 @@ impl Sensitivity {
         }
         Ok(Corrected { point, violation })
     }
+
+    /// Up to [`SensitivitySettings::corrector_steps`] corrector back-solves
+    /// of `point` onto the active rows of `nlp` (bounds `g_bounds`):
+    /// right-hand side zero on the free variables and minus each active
+    /// row's residual from its active bound. Stops early when the rows are
+    /// met to a tenth of the acceptance tolerance, or when a back-solve
+    /// fails or does not reduce the residual (the checks that follow then
+    /// judge the point as it is).
+    fn project(&mut self, nlp: &mut dyn Nlp, point: &mut Point, g_bounds: (&[f64], &[f64])) {
+        let (g_lower, g_upper) = g_bounds;
+        let (n, m, nf) = (self.base.x.len(), self.base.lambda.len(), self.free.len());
+        let target = |r: usize, g: f64| -> f64 {
+            // An equality's bounds are equal: either is its target.
+            if (g - g_lower[r]).abs() <= (g_upper[r] - g).abs() {
+                g_lower[r]
+            } else {
+                g_upper[r]
+            }
+        };
+        let mut g = vec![0.0; m];
+        let residual = |nlp: &mut dyn Nlp, x: &[f64], g: &mut [f64], active: &[usize]| {
+            nlp.constraints(x, g);
+            active
+                .iter()
+                .map(|&r| (g[r] - target(r, g[r])).abs())
+                .fold(0.0_f64, f64::max)
+        };
+        let mut worst = residual(nlp, &point.x, &mut g, &self.active);
+        for _ in 0..self.settings.corrector_steps {
+            if !worst.is_finite() || worst <= 0.1 * self.settings.accept_violation {
+                return;
+            }
+            let mut rhs = vec![0.0; nf + self.active.len()];
+            for (a, &r) in self.active.iter().enumerate() {
+                rhs[nf + a] = -(g[r] - target(r, g[r]));
+            }
+            let Some(step) = self.solved_step(rhs, vec![0.0; n]) else {
+                return;
+            };
+            let mut next = point.clone();
+            add_step(&mut next, &step);
+            let after = residual(nlp, &next.x, &mut g, &self.active);
+            if after.partial_cmp(&worst) != Some(std::cmp::Ordering::Less) {
+                return;
+            }
+            *point = next;
+            worst = after;
+        }
+    }
+}
+
+/// `point += step`, component-wise.
+fn add_step(point: &mut Point, step: &Point) {
+    let add = |a: &mut [f64], b: &[f64]| a.iter_mut().zip(b).for_each(|(a, b)| *a += b);
+    add(&mut point.x, &step.x);
+    add(&mut point.lambda, &step.lambda);
+    add(&mut point.z_lower, &step.z_lower);
+    add(&mut point.z_upper, &step.z_upper);
 }
 
 /// Each variable's state at the base point.
@@ -493,6 +606,64 @@ fn row_active(
     let near_upper = g_upper[r] - g[r] <= settings.active_distance;
     (near_lower && lambda[r] < -settings.active_multiplier)
         || (near_upper && lambda[r] > settings.active_multiplier)
+}
+
+/// The primal–dual barrier terms of IPOPT's KKT matrix at its last point,
+/// condensed onto the variables, for what the active set leaves out
+/// (both triangles, to be added to the Hessian): `z_L/(x − l) + z_U/(u − x)`
+/// on the diagonal of each free variable, and `|λ_r| / s_r · J_rᵀ J_r` for
+/// each inactive inequality row `r` at distance `s_r` from its nearer
+/// bound (its slack's barrier term, the slack eliminated). At a solution
+/// these are what keeps a weakly active bound or row (a tiny multiplier at
+/// a tiny distance) from leaving a direction of negative curvature in the
+/// free space; far from every bound they vanish. sIPOPT factors the same
+/// matrix.
+fn barrier_terms(
+    point: &Point,
+    (state, lower, upper): (&[BoundState], &[f64], &[f64]),
+    (active_rows, g, g_lower, g_upper): (&[bool], &[f64], &[f64], &[f64]),
+    jacobian: &[(usize, usize, f64)],
+) -> Vec<(usize, usize, f64)> {
+    /// The smallest distance a barrier term divides by.
+    const FLOOR: f64 = 1e-12;
+    let mut terms = Vec::new();
+    for (i, st) in state.iter().enumerate() {
+        if *st != BoundState::Free {
+            continue;
+        }
+        let mut sigma = 0.0;
+        if lower[i].is_finite() {
+            sigma += point.z_lower[i] / (point.x[i] - lower[i]).max(FLOOR);
+        }
+        if upper[i].is_finite() {
+            sigma += point.z_upper[i] / (upper[i] - point.x[i]).max(FLOOR);
+        }
+        if sigma > 0.0 && sigma.is_finite() {
+            terms.push((i, i, sigma));
+        }
+    }
+    let mut by_row: Vec<Vec<(usize, f64)>> = vec![Vec::new(); g.len()];
+    for &(r, c, v) in jacobian {
+        if !active_rows[r] && g_lower[r] < g_upper[r] {
+            by_row[r].push((c, v));
+        }
+    }
+    for (r, entries) in by_row.iter().enumerate() {
+        if entries.is_empty() {
+            continue;
+        }
+        let s = (g[r] - g_lower[r]).min(g_upper[r] - g[r]).max(FLOOR);
+        let sigma = point.lambda[r].abs() / s;
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            continue;
+        }
+        for &(a, va) in entries {
+            for &(b, vb) in entries {
+                terms.push((a, b, sigma * va * vb));
+            }
+        }
+    }
+    terms
 }
 
 /// `pos[i]` = the position of `i` in `items`.

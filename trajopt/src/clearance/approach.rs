@@ -67,7 +67,10 @@ pub fn approach(
     group: &Group,
 ) -> Approach {
     let k = group.interval;
-    let h = x[l.step(k)];
+    // A point off its bounds (or a non-finite one IPOPT gave back after an
+    // evaluation error) still gets an answer: a step below zero, or NaN,
+    // counts as zero.
+    let h = x[l.step(k)].max(0.0);
     let margin = margin(task, impacts, settings, group).unwrap_or(0.0);
     let model = &task.model;
     let world = &model.world;
