@@ -1,0 +1,150 @@
+//! Advanced-step re-plans (issue 23): a re-plan solved ahead and corrected
+//! by its sensitivity is physical, and the closed loop that re-plans so,
+//! with every re-plan charged in simulated time (`realtime`), achieves the
+//! paper tasks from perturbed starts.
+//! These run the optimizer: use `--release`.
+
+#[path = "../../trajopt/tests/common.rs"]
+mod common;
+#[path = "../../trajopt/tests/recheck/mod.rs"]
+mod recheck;
+
+use control::closed_loop::run;
+use control::robustness::{trials, Plant};
+use control::{ActivePlan, LoopProblem, LoopSettings, ReplanPath, RobustnessSettings};
+use recheck::{recheck, Tolerances};
+use trajopt::{CollocationSettings, ContactMode, IpoptSettings, SolveStatus, Task};
+
+fn central() -> CollocationSettings {
+    CollocationSettings {
+        contact: ContactMode::Center,
+        ..CollocationSettings::default()
+    }
+}
+
+/// A corrected point meets the rows to the correction's tolerance (1e-5),
+/// not IPOPT's: the exact checks get that much room.
+const CORRECTED: Tolerances = Tolerances {
+    exact: 2e-5,
+    rk4: 2e-3,
+    goal_fraction: 1.0,
+};
+
+/// The paper's single-ball task from a start 2 cm off in the ball's height
+/// and 1 cm in the quad's x: the re-plans are corrections of the ones
+/// solved ahead (no IPOPT iteration at their instant), and each corrected
+/// plan passes the independent re-check of physics.md (ballistic balls,
+/// the reset law at each impact, quads consistent with RK4 of their
+/// inputs, bounds and goals). The run is achieved.
+#[test]
+fn corrected_replans_pass_the_independent_recheck() {
+    let (task, impacts) = common::single_ball(0.05);
+    let collocation = central();
+    let first = common::solved(&task, &impacts, &collocation);
+    let mut world = task.clone();
+    world.start.balls[0][1] += 0.02;
+    world.start.quads[0][0] += 0.01;
+    let plant = Plant {
+        start: world.start.clone(),
+        ..Plant::nominal(&task)
+    };
+    let ipopt = IpoptSettings::default();
+    let settings = LoopSettings::default();
+    let problem = LoopProblem {
+        plant: Some(&plant),
+        ..LoopProblem::new(&task, &collocation, &ipopt, &settings)
+    };
+    let run = run(problem, ActivePlan::new(&first, &impacts, 0.0)).expect("runs");
+    assert!(run.verdict.achieved, "{:?}", run.verdict.failure);
+    let corrected: Vec<_> = run
+        .replans
+        .iter()
+        .filter(|r| r.path == ReplanPath::Sensitivity)
+        .collect();
+    assert!(
+        !corrected.is_empty(),
+        "no re-plan was corrected: {:?}",
+        run.replans
+            .iter()
+            .map(|r| (r.t, r.path, r.refused.clone()))
+            .collect::<Vec<_>>()
+    );
+    for r in corrected {
+        assert_eq!(r.status, SolveStatus::Solved);
+        assert_eq!(r.iterations, 0);
+        let ahead = r.ahead.as_ref().expect("solved ahead");
+        assert!(ahead.iterations > 0 && ahead.seconds.is_finite());
+        let tr = r.trajectory.as_ref().expect("a tracked re-plan");
+        let worst = recheck(&task, tr, &CORRECTED);
+        println!("re-plan at {:.3} s: RK4 mismatch {worst:.2e}", r.t);
+    }
+}
+
+/// Runs `n` default-perturbed worlds of `task`'s plan with `settings`;
+/// returns (achieved, re-plans, re-plans corrected).
+fn perturbed(
+    task: &Task,
+    impacts: &[trajopt::Impact],
+    collocation: &CollocationSettings,
+    settings: &LoopSettings,
+    n: usize,
+) -> (usize, usize, usize) {
+    let first = common::solved(task, impacts, collocation);
+    let ipopt = IpoptSettings::default();
+    let problem = LoopProblem::new(task, collocation, &ipopt, settings);
+    let worlds = RobustnessSettings {
+        trials: n,
+        seed: 1,
+        ..RobustnessSettings::default()
+    };
+    let first = ActivePlan::new(&first, impacts, 0.0);
+    let runs = trials(problem, &Plant::nominal(task), &first, &worlds).expect("runs");
+    let achieved = runs.iter().filter(|t| t.run.verdict.achieved).count();
+    let replans = runs.iter().map(|t| t.run.replans.len()).sum();
+    let corrected = runs
+        .iter()
+        .flat_map(|t| &t.run.replans)
+        .filter(|r| r.path == ReplanPath::Sensitivity)
+        .count();
+    (achieved, replans, corrected)
+}
+
+/// With `realtime` (each re-plan takes effect after its measured time at
+/// its instant: the correction's, or the fallback solve's) the advanced
+/// step achieves the paper tasks in default-perturbed worlds (start
+/// offsets, thrust noise, restitution and mass errors), with most re-plans
+/// corrected, and at least as often as re-plans solved at their instant.
+/// Measured here: single ball 8/8, 30 of 32 re-plans corrected; two by
+/// two 7/8 with the advanced step (24 of 31 corrected), 4/8 solving at
+/// the instant (and 18/20 against 14/20 in `volley evaluate --realtime
+/// --trials 20`). The bound leaves one trial of room: `realtime` makes a
+/// run depend on measured times.
+#[test]
+fn realtime_advanced_step_achieves_the_paper_tasks_in_perturbed_worlds() {
+    let realtime = LoopSettings {
+        realtime: true,
+        ..LoopSettings::default()
+    };
+    let solve_at_instant = LoopSettings {
+        advanced_step: false,
+        ..realtime.clone()
+    };
+    let (single, single_impacts) = common::single_ball(0.05);
+    let (achieved, replans, corrected) =
+        perturbed(&single, &single_impacts, &central(), &realtime, 8);
+    println!("single ball: {achieved}/8 achieved, {corrected} of {replans} re-plans corrected");
+    assert_eq!(achieved, 8);
+    assert!(2 * corrected >= replans, "{corrected} of {replans}");
+
+    let (two, two_impacts) = common::two_by_two(0.05);
+    let collocation = common::settings(80, true);
+    let (achieved, replans, corrected) = perturbed(&two, &two_impacts, &collocation, &realtime, 8);
+    let (without, ..) = perturbed(&two, &two_impacts, &collocation, &solve_at_instant, 8);
+    println!(
+        "two by two: {achieved}/8 achieved ({without}/8 solving at the instant), \
+         {corrected} of {replans} re-plans corrected"
+    );
+    assert!(achieved >= 6, "{achieved}/8");
+    assert!(achieved >= without, "{achieved} < {without}");
+    assert!(2 * corrected >= replans, "{corrected} of {replans}");
+}
