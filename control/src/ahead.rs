@@ -29,13 +29,14 @@
 use crate::closed_loop::{replan_due_after, ReplanRule};
 use crate::reference::QuadReference;
 use crate::replan::{shift, ActivePlan, Shift};
+use crate::tvlqr::Tracker;
 use sim::dynamics::ball_flight;
 use sim::SceneState;
 use trajopt::layout::Layout;
-use trajopt::nlp::Nlp;
-use trajopt::optimize::{outcome_at, Outcome, WarmStart};
+use trajopt::optimize::{outcome_at, Outcome};
 use trajopt::sensitivity::{Point, Sensitivity, SensitivitySettings};
 use trajopt::transcription::Transcription;
+use trajopt::Trajectory;
 use trajopt::{CollocationSettings, Group, Impact, Task};
 
 /// The next re-plan as a plan predicts it: when it is due, the plan with
@@ -165,27 +166,34 @@ pub(crate) struct Ahead {
     pub seconds: f64,
     /// IPOPT iterations of the solve.
     pub iterations: usize,
+    /// The tracker of its solution (its gain schedule, computed ahead:
+    /// a corrected plan on the same grid reuses it).
+    pub tracker: Tracker,
 }
 
 /// What a correction gave.
 pub(crate) enum Corrected {
     /// The corrected plan, kept: its outcome.
     Taken(Box<Outcome>),
-    /// Refused (why, in words), with the warm start for the fallback
-    /// solve: the corrected point where one was formed, else the ahead
-    /// solution's with the measured start.
-    Refused(String, Box<WarmStart>),
+    /// Refused: why, in words. The fallback solve warm-starts from the
+    /// shifted plan, as a re-plan without the advanced step does: from a
+    /// refused corrected point (a step the linearization got wrong) IPOPT
+    /// took longer (20 perturbed trials of paper-two-by-two: 13.8 s
+    /// against 5.7 s, the slowest re-plan 5.0 s against 1.3 s).
+    Refused(String),
 }
 
 impl Ahead {
     /// Solves the re-plan `due` predicts, with `solve` (the loop's re-plan
     /// tries, returning the outcome, whether its goals were soft and the
-    /// settings of its last try); `None` when there is nothing to re-plan
+    /// settings of its last try), and computes its tracker with `track`;
+    /// `None` when there is nothing to re-plan
     /// at that time, or the solve or the factorization fails.
     pub fn solve(
         due: &Due,
         collocation: &CollocationSettings,
         solve: impl FnOnce(&Shift) -> (Option<Outcome>, bool, CollocationSettings),
+        track: impl FnOnce(&Trajectory) -> Tracker,
     ) -> Option<Self> {
         let clock = std::time::Instant::now();
         let predicted = predicted_state(&due.plan, &due.task, due.t);
@@ -216,6 +224,7 @@ impl Ahead {
             &SensitivitySettings::default(),
         )
         .ok()?;
+        let tracker = track(&out.trajectory);
         Some(Self {
             knot: next.knot,
             impacts: next.impacts,
@@ -227,6 +236,7 @@ impl Ahead {
             sens,
             seconds: clock.elapsed().as_secs_f64(),
             iterations: out.solution.iterations,
+            tracker,
         })
     }
 
@@ -259,7 +269,7 @@ impl Ahead {
                 &next.task,
                 &next.impacts,
                 &self.settings,
-                &self.groups,
+                &mut nlp,
                 &c.point,
                 c.violation,
                 clock.elapsed().as_secs_f64(),
@@ -273,53 +283,6 @@ impl Ahead {
             },
             Err(r) => r.to_string(),
         };
-        // The fallback's warm start: the step's point, else the solution's,
-        // with the measured start.
-        let step = self.sens.step(&dp);
-        let add = |a: &[f64], d: Option<&[f64]>| match d {
-            Some(d) => a.iter().zip(d).map(|(a, d)| a + d).collect(),
-            None => a.to_vec(),
-        };
-        // Projected into the measured problem's bounds (a step may push a
-        // time step below its floor); a value the step made non-finite
-        // keeps the solution's.
-        let mut x = add(&self.point.x, step.as_ref().map(|s| &s.x[..]));
-        let n = nlp.num_variables();
-        let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
-        nlp.variable_bounds(&mut lower, &mut upper);
-        for (i, v) in x.iter_mut().enumerate() {
-            if !v.is_finite() {
-                *v = self.point.x[i];
-            }
-            *v = v.max(lower[i]).min(upper[i]);
-        }
-        let finite = |v: Vec<f64>, base: &[f64]| -> Vec<f64> {
-            v.into_iter()
-                .zip(base)
-                .map(|(v, b)| if v.is_finite() { v } else { *b })
-                .collect()
-        };
-        let layout = &nlp.layout;
-        let (nq, nb) = (next.task.model.quads.len(), next.task.model.balls.len());
-        for (i, v) in parameters(layout, nq, nb).into_iter().zip(&measured) {
-            x[i] = *v;
-        }
-        let warm = WarmStart {
-            x,
-            lambda: finite(
-                add(&self.point.lambda, step.as_ref().map(|s| &s.lambda[..])),
-                &self.point.lambda,
-            ),
-            z_lower: add(&self.point.z_lower, step.as_ref().map(|s| &s.z_lower[..]))
-                .into_iter()
-                .map(|z| if z.is_finite() { z.max(0.0) } else { 0.0 })
-                .collect(),
-            z_upper: add(&self.point.z_upper, step.as_ref().map(|s| &s.z_upper[..]))
-                .into_iter()
-                .map(|z| if z.is_finite() { z.max(0.0) } else { 0.0 })
-                .collect(),
-            groups: self.groups.clone(),
-        };
-        Corrected::Refused(why, Box::new(warm))
+        Corrected::Refused(why)
     }
 }

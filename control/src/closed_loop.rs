@@ -480,10 +480,15 @@ impl<'a> Loop<'a> {
         let due = self.due.take().filter(|_| settings.advanced_step);
         let ahead = due.as_ref().and_then(|due| {
             let deadline = deadline_from(std::time::Instant::now());
-            Ahead::solve(due, self.problem.collocation, |next| {
-                let (solved, soft, tried) = solve_replan(next, ipopt, deadline);
-                (solved.ok(), soft, tried)
-            })
+            Ahead::solve(
+                due,
+                self.problem.collocation,
+                |next| {
+                    let (solved, soft, tried) = solve_replan(next, ipopt, deadline);
+                    (solved.ok(), soft, tried)
+                },
+                |tr| Tracker::new(&due.task.model, tr, due.t, self.dt, &settings.tvlqr),
+            )
         });
         // The re-plan at its instant starts here.
         let clock = std::time::Instant::now();
@@ -508,15 +513,18 @@ impl<'a> Loop<'a> {
             });
         let mut refused = None;
         let mut wait = 0.0;
+        let mut ahead_tracker = None;
         let (solved, soft_goals, path) = match ahead {
             Some(mut a) if a.fits(&next) => {
                 // A solve ahead that is not ready by now is waited for.
                 wait = record.map_or(0.0, |r| (-r.slack).max(0.0));
                 match a.correct(&next) {
-                    Corrected::Taken(out) => (Ok(*out), a.soft_goals, ReplanPath::Sensitivity),
-                    Corrected::Refused(why, warm) => {
+                    Corrected::Taken(out) => {
+                        ahead_tracker = Some(a.tracker);
+                        (Ok(*out), a.soft_goals, ReplanPath::Sensitivity)
+                    }
+                    Corrected::Refused(why) => {
                         refused = Some(why);
-                        let _ = warm;
                         let (solved, soft, _) = solve_replan(&next, ipopt, deadline);
                         let path = path_of(&solved);
                         (solved, soft, path)
@@ -554,14 +562,22 @@ impl<'a> Loop<'a> {
         // used, the new plan's gains; not IPOPT alone.
         // A re-plan whose clearance is unmet is tracked too (module
         // documentation).
+        // A corrected plan reuses the gains computed ahead for the plan it
+        // corrects ([`Tracker::with_gains_of`]).
         let tracker = out.converged().then(|| {
-            Tracker::new(
-                &self.planning.model,
-                &out.trajectory,
-                t_r,
-                self.dt,
-                &settings.tvlqr,
-            )
+            ahead_tracker
+                .and_then(|a| {
+                    Tracker::with_gains_of(&a, &self.planning.model, &out.trajectory, t_r)
+                })
+                .unwrap_or_else(|| {
+                    Tracker::new(
+                        &self.planning.model,
+                        &out.trajectory,
+                        t_r,
+                        self.dt,
+                        &settings.tvlqr,
+                    )
+                })
         });
         let latency = clock.elapsed().as_secs_f64();
         self.replans.push(ReplanRecord {

@@ -255,6 +255,39 @@ impl Tracker {
         }
     }
 
+    /// A tracker of trajectory `tr` (planned from time `t0`) that reuses
+    /// the gain schedule of `other`, a tracker of a nearby trajectory on
+    /// the same time grid from the same `t0` (an advanced-step re-plan's
+    /// corrected plan and the plan solved ahead): the references are
+    /// `tr`'s, the gains `other`'s, which differ from `tr`'s own to first
+    /// order in the distance between the two (the Riccati sweep is smooth
+    /// in its linearization). `None` when the two do not share the grid
+    /// (start, period, end, or the quads' branch counts), so that the
+    /// caller computes the gains.
+    pub fn with_gains_of(other: &Tracker, model: &Model, tr: &Trajectory, t0: f64) -> Option<Self> {
+        let references: Vec<QuadReference> = (0..model.quads.len())
+            .map(|i| QuadReference::new(tr, i, &model.quads[i], &model.world, t0))
+            .collect();
+        let t_end = t0 + tr.t.last().copied()?;
+        let len = other.gains.first().map(|g| g.k.len())?;
+        let samples = (((t_end - t0) / other.dt).ceil() as usize).max(1);
+        let same_grid = (other.t0 - t0).abs() < 1e-12
+            && samples + 1 == len
+            && references.len() == other.references.len()
+            && references
+                .iter()
+                .zip(&other.references)
+                .all(|(a, b)| a.branches.len() == b.branches.len());
+        same_grid.then(|| Self {
+            branch: vec![0; references.len()],
+            references,
+            gains: other.gains.clone(),
+            t0,
+            dt: other.dt,
+            thrust_max: model.quads.iter().map(|q| q.thrust_max).collect(),
+        })
+    }
+
     /// How many of its planned impacts quad `i` has had.
     pub fn branch(&self, i: usize) -> usize {
         self.branch[i]

@@ -334,8 +334,8 @@ fn base_layout(task: &Task, impacts: &[Impact], settings: &CollocationSettings) 
 
 /// The outcome of a point that was found without IPOPT (a re-plan's
 /// sensitivity correction, [`crate::sensitivity::Sensitivity::correct`])
-/// for the problem of `task`, `impacts` and `settings` with the clearance
-/// `groups` (the point has their line variables): judged as a solve's last
+/// for the problem `nlp` of `task`, `impacts` and `settings` with its
+/// clearance groups (the point has their line variables): judged as a solve's last
 /// point is, its clearance at the asked margins included
 /// ([`SolveStatus::ClearanceUnmet`] when one is unmet, else
 /// [`SolveStatus::Solved`]), with 0 iterations, the given `seconds` and
@@ -349,7 +349,7 @@ pub fn outcome_at(
     task: &Task,
     impacts: &[Impact],
     settings: &CollocationSettings,
-    groups: &[Group],
+    nlp: &mut Transcription,
     point: &crate::sensitivity::Point,
     violation: f64,
     seconds: f64,
@@ -368,7 +368,7 @@ pub fn outcome_at(
         keep_last_good: false,
         cold: false,
     };
-    let mut nlp = Transcription::with_groups(task, impacts, settings, groups, point.x.clone());
+    let groups = nlp.layout.groups().to_vec();
     let (n, m) = (nlp.num_variables(), nlp.num_constraints());
     if point.x.len() != n || point.lambda.len() != m {
         return Err(TrajoptError::Invalid {
@@ -398,7 +398,7 @@ pub fn outcome_at(
         worst_constraint: None,
         seconds,
     };
-    Ok(ctx.finish(groups, &nlp, solution))
+    Ok(ctx.finish(&groups, nlp, solution))
 }
 
 /// The status name of an [`outcome_at`]: a point corrected by the
