@@ -99,10 +99,13 @@ fn the_replan_delay_is_applied_in_simulated_time() {
     let collocation = central();
     let first = solved(&task, &impacts, &collocation);
     let ipopt = IpoptSettings::default();
+    // Re-plans solved at their instant: a correction of one solved ahead
+    // takes less than a control period, and leaves no sample to check.
     let go = |replan: ReplanRule, realtime: bool| {
         let settings = LoopSettings {
             replan,
             realtime,
+            advanced_step: false,
             ..LoopSettings::default()
         };
         let problem = LoopProblem::new(&task, &collocation, &ipopt, &settings);
