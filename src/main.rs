@@ -521,11 +521,17 @@ fn candidate_line(rank: usize, c: &volley::pipeline::Ranked) -> String {
         )
     });
     let trials = c.robustness().map_or(String::new(), |r| {
-        let cut = if r.cut_off > 0 {
+        let mut cut = if r.cut_off > 0 {
             format!("; {} cut off by the time limit", r.cut_off)
         } else {
             String::new()
         };
+        if r.stopped > 0 {
+            cut.push_str(&format!(
+                "; {} stopped by the race: it cannot be the best",
+                r.stopped
+            ));
+        }
         format!(
             ", trials {}/{} (lower bound {:.2}{cut})",
             r.achieved, r.trials, r.lower_bound

@@ -47,7 +47,8 @@
 
 use std::time::{Duration, Instant};
 
-use control::robustness::{trials_with, Plant, Robustness, Trial};
+use control::race::{race, RaceSettings};
+use control::robustness::{trials_in, Plant, Robustness, Trial};
 use control::{ActivePlan, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
 use rayon::prelude::*;
 use task::{Impact, SequenceGuess, Task};
@@ -86,6 +87,8 @@ pub struct PipelineSettings {
     pub ipopt: IpoptSettings,
     /// The perturbed trials of achieved candidates.
     pub robustness: RobustnessSettings,
+    /// How the achieved candidates race through their trials.
+    pub race: RaceSettings,
     /// The wall-clock budget of the whole evaluation, s.
     pub time_limit: f64,
 }
@@ -226,10 +229,12 @@ impl Progress for () {}
 /// 1. every candidate's NLP and nominal closed loop, concurrently; an NLP
 ///    gets at most its share of half the budget (`time_limit · threads /
 ///    (2 · candidates)`), so that one slow solve cannot starve the others;
-/// 2. the perturbed trials of the achieved candidates, one candidate at a
-///    time (its trials on every core), best nominal first, each with an
-///    equal share of what is left (time a candidate does not use passes to
-///    the next).
+/// 2. the perturbed trials of the achieved candidates, raced
+///    ([`control::race`]): in batches, the candidates in turn (best
+///    nominal first, each batch on every core), until the deadline; a
+///    candidate whose Wilson upper bound falls below the leader's lower
+///    bound is stopped, its remaining trials counted in
+///    `robustness.stopped`; the leader runs all its trials.
 pub fn evaluate(
     task: &Task,
     proposals: Vec<Proposal>,
@@ -247,17 +252,8 @@ pub fn evaluate(
         .map(|(k, proposal)| nominal(task, proposal, k, settings, deadline, nlp_share))
         .collect();
     sort(&mut candidates, |c| &c.0);
-    let mut waiting = candidates
-        .iter()
-        .filter(|(c, first)| first.is_some() && c.achieved() && !c.clearance_unmet())
-        .count();
-    for (k, (c, first)) in candidates.iter_mut().enumerate() {
-        if let (Some(first), true) = (first.take(), c.achieved() && !c.clearance_unmet()) {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let share = Instant::now() + left / waiting.max(1) as u32;
-            waiting -= 1;
-            add_trials(task, c, &first, settings, share.min(deadline));
-        }
+    add_trials(task, &mut candidates, settings, deadline);
+    for (k, (c, _)) in candidates.iter().enumerate() {
         progress.finished(k, c);
     }
     let mut candidates: Vec<Ranked> = candidates.into_iter().map(|(c, _)| c).collect();
@@ -294,35 +290,81 @@ fn loop_problem<'a>(
     }
 }
 
-/// Runs the perturbed trials of an achieved candidate until `deadline`
-/// and sets its robustness and score.
+/// Races the achieved candidates (those with a plan to track and no unmet
+/// clearance) through their perturbed trials until `deadline`, and sets
+/// their robustness and score.
 fn add_trials(
     task: &Task,
-    c: &mut Ranked,
-    first: &ActivePlan,
+    candidates: &mut [(Ranked, Option<ActivePlan>)],
     settings: &PipelineSettings,
     deadline: Instant,
 ) {
     if settings.robustness.trials == 0 {
         return;
     }
+    let entrants: Vec<usize> = (0..candidates.len())
+        .filter(|&k| {
+            let (c, first) = &candidates[k];
+            first.is_some() && c.achieved() && !c.clearance_unmet()
+        })
+        .collect();
     let problem = loop_problem(task, settings, deadline);
+    let nominal = Plant::nominal(task);
     // Only each trial's verdict is kept (not its samples): memory stays
     // bounded with 10,000 trials.
-    let robustness = trials_with(
-        problem,
-        &Plant::nominal(task),
-        first,
-        &settings.robustness,
-        Trial::without_samples,
-    )
-    .ok()
-    .map(|t| Robustness::of(&t));
-    if let Stage::Evaluated { robustness: r, .. } = &mut c.stage {
-        *r = robustness;
-    }
-    if let Some(r) = robustness {
-        c.score = -r.lower_bound;
+    let mut kept: Vec<Option<Vec<Trial>>> = vec![Some(Vec::new()); entrants.len()];
+    let lanes = race(
+        entrants.len(),
+        settings.robustness.trials,
+        &settings.race,
+        |lane, range| {
+            let Some(first) = candidates[entrants[lane]].1.as_ref() else {
+                return Vec::new();
+            };
+            let ran = trials_in(
+                problem,
+                &nominal,
+                first,
+                &settings.robustness,
+                range,
+                Trial::without_samples,
+            );
+            match ran {
+                Ok(trials) => {
+                    let results = trials
+                        .iter()
+                        .map(|t| {
+                            t.run
+                                .out_of_time
+                                .is_none()
+                                .then_some(t.run.verdict.achieved)
+                        })
+                        .collect();
+                    if let Some(all) = kept[lane].as_mut() {
+                        all.extend(trials);
+                    }
+                    results
+                }
+                // A closed loop that cannot run at all: no robustness.
+                Err(_) => {
+                    kept[lane] = None;
+                    Vec::new()
+                }
+            }
+        },
+    );
+    for ((lane, trials), &k) in lanes.iter().zip(kept).zip(&entrants) {
+        let c = &mut candidates[k].0;
+        let robustness = trials.map(|t| Robustness {
+            stopped: lane.stopped,
+            ..Robustness::of(&t)
+        });
+        if let Stage::Evaluated { robustness: r, .. } = &mut c.stage {
+            *r = robustness;
+        }
+        if let Some(r) = robustness {
+            c.score = -r.lower_bound;
+        }
     }
 }
 

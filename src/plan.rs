@@ -297,6 +297,7 @@ pub fn pipeline_settings(
         closed_loop: closed_loop.clone(),
         ipopt: ipopt.clone(),
         robustness: scenario.robustness,
+        race: control::RaceSettings::default(),
         time_limit: scenario.plan.time_limit,
     };
     let planning = PlanningDoc {

@@ -21,6 +21,7 @@ pub mod closed_loop;
 mod error;
 pub mod estimate;
 pub mod loop_settings;
+pub mod race;
 pub mod reference;
 pub mod replan;
 pub mod robustness;
@@ -31,6 +32,7 @@ pub use closed_loop::{
     AheadRecord, LoopProblem, LoopRun, LoopSettings, ReplanPath, ReplanRecord, ReplanRule,
 };
 pub use error::ControlError;
+pub use race::RaceSettings;
 pub use replan::ActivePlan;
 pub use robustness::{Plant, Robustness, RobustnessSettings};
 pub use tvlqr::{Tracker, TvlqrSettings};

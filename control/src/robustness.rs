@@ -195,16 +195,25 @@ impl<C: Controller> Controller for Noisy<'_, C> {
 /// The lower bound of the Wilson score interval of `k` successes in `n`
 /// trials at 95 % (`z = 1.96`); 0 for `n = 0`.
 pub fn wilson_lower_bound(k: usize, n: usize) -> f64 {
+    wilson_interval(k, n, 1.959_963_984_540_054).0
+}
+
+/// The Wilson score interval `(lower, upper)` of `k` successes in `n`
+/// trials at normal quantile `z` (`(0, 1)` for `n = 0`).
+pub fn wilson_interval(k: usize, n: usize, z: f64) -> (f64, f64) {
     if n == 0 {
-        return 0.0;
+        return (0.0, 1.0);
     }
-    let z = 1.959_963_984_540_054_f64;
     let (k, n) = (k as f64, n as f64);
     let p = k / n;
     let z2 = z * z;
     let centre = p + z2 / (2.0 * n);
     let spread = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
-    ((centre - spread) / (1.0 + z2 / n)).max(0.0)
+    let scale = 1.0 + z2 / n;
+    (
+        ((centre - spread) / scale).max(0.0),
+        ((centre + spread) / scale).min(1.0),
+    )
 }
 
 /// One perturbed closed-loop run.
@@ -254,6 +263,11 @@ pub struct Robustness {
     /// Trials stopped by the deadline before their end (not counted).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub cut_off: usize,
+    /// Trials a race stopped because the candidate could no longer be the
+    /// best ([`crate::race`]; never run, not counted; an extra key, absent
+    /// when 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub stopped: usize,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -273,6 +287,7 @@ impl Robustness {
             rate: if n == 0 { 0.0 } else { k as f64 / n as f64 },
             lower_bound: wilson_lower_bound(k, n),
             cut_off: cut.len(),
+            stopped: 0,
         }
     }
 }
@@ -309,8 +324,25 @@ pub fn trials_with<T: Send>(
     settings: &RobustnessSettings,
     keep: impl Fn(Trial) -> T + Sync,
 ) -> Result<Vec<T>, ControlError> {
+    trials_in(problem, nominal, first, settings, 0..settings.trials, keep)
+}
+
+/// [`trials_with`] for the trials of indices `range` only (their seeds
+/// are [`RobustnessSettings::trial_seed`] of each index, as in the full
+/// set): a race runs its lanes' trials in batches.
+///
+/// # Errors
+/// The first trial whose closed loop could not run at all.
+pub fn trials_in<T: Send>(
+    problem: LoopProblem<'_>,
+    nominal: &Plant,
+    first: &ActivePlan,
+    settings: &RobustnessSettings,
+    range: std::ops::Range<usize>,
+    keep: impl Fn(Trial) -> T + Sync,
+) -> Result<Vec<T>, ControlError> {
     settings.validate()?;
-    (0..settings.trials)
+    range
         .into_par_iter()
         .map(|k| {
             let seed = settings.trial_seed(k);
