@@ -7,6 +7,10 @@
 //!   balls side by side, the paper-two-by-two pattern);
 //! * the closed loop of paper-two-by-two: re-plan latency (median, max)
 //!   and the run's total wall time;
+//! * 20 perturbed trials of paper-two-by-two and of four-quad-crossing
+//!   (four quads, two balls that cross), with and without the advanced
+//!   step: trials per second and re-plan latency (median, p95, max, by
+//!   path);
 //! * the simulator's real-time factor (3 quads + 3 balls, 10 s at 200 Hz).
 
 use crate::scenario::{self, Scenario};
@@ -255,53 +259,125 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
     }
     rows.extend(batch_rows(&two));
     rows.extend(sequencer_rows(&two));
-    rows.extend(trial_rows(&two)?);
+    rows.extend(trial_rows("paper-two-by-two", &two)?);
+    let crossing = scenario::load(&root.join("scenarios/four-quad-crossing.toml"))?;
+    rows.extend(trial_rows("four-quad-crossing", &crossing)?);
     rows.extend(simulator_rows()?);
     Ok(rows)
 }
 
-/// Perturbed closed-loop trials of paper-two-by-two's plan ([robustness]
-/// defaults: 2 cm, 5 cm/s, 5 %, 2 %), 40 of them on every core, re-plans
-/// included: trials per second.
-fn trial_rows(two: &Scenario) -> anyhow::Result<Vec<Row>> {
-    let impacts = two.sequence.clone().unwrap_or_default();
-    let collocation = two.plan.collocation();
+/// Perturbed closed-loop trials of a task's plan ([robustness] defaults:
+/// 2 cm, 5 cm/s, 5 %, 2 %), 20 of them on every core, re-plans included,
+/// with the advanced step (re-plans solved ahead and corrected) and
+/// without it (each re-plan a warm IPOPT solve at its instant): trials
+/// per second, success, and re-plan latency (median, p95, max, overall
+/// and by path) over every trial's re-plans.
+fn trial_rows(name: &str, s: &Scenario) -> anyhow::Result<Vec<Row>> {
+    let collocation = s.plan.collocation();
     let ipopt = IpoptSettings::default();
-    let first = optimize(&two.task, &impacts, &collocation, &ipopt, None)?;
-    let settings = two.plan.closed_loop();
-    let problem = LoopProblem {
-        task: &two.task,
-        collocation: &collocation,
-        ipopt: &ipopt,
-        settings: &settings,
-        deadline: None,
-        plant: None,
+    // The fixed sequence, else the first of the sequencer's candidates
+    // whose NLP solves.
+    let list = match &s.sequence {
+        Some(seq) => vec![seq.clone()],
+        None => crate::plan::proposals(s)?
+            .list
+            .into_iter()
+            .map(|p| p.sequence)
+            .collect(),
     };
-    let robustness = control::RobustnessSettings {
-        trials: 40,
-        ..two.robustness
+    let Some((impacts, first)) = list.into_iter().find_map(|impacts| {
+        optimize(&s.task, &impacts, &collocation, &ipopt, None)
+            .ok()
+            .filter(trajopt::Outcome::solved)
+            .map(|o| (impacts, o))
+    }) else {
+        return Ok(vec![Row {
+            case: format!("perturbed closed-loop trials, {name}"),
+            seconds: f64::NAN,
+            iterations: None,
+            note: "no sequence solved".into(),
+        }]);
     };
-    let started = Instant::now();
-    let trials = control::robustness::trials(
-        problem,
-        &control::Plant::nominal(&two.task),
-        &control::ActivePlan::new(&first, &impacts, 0.0),
-        &robustness,
-    )?;
-    let wall = started.elapsed().as_secs_f64();
-    let r = control::Robustness::of(&trials);
-    Ok(vec![Row {
-        case: "perturbed closed-loop trials, paper-two-by-two (40 on every core)".into(),
-        seconds: wall,
-        iterations: None,
-        note: format!(
-            "{:.1} trials/s; {} of {} achieved (Wilson lower bound {:.2})",
-            r.trials as f64 / wall.max(1e-12),
-            r.achieved,
-            r.trials,
-            r.lower_bound
-        ),
-    }])
+    let mut rows = Vec::new();
+    for advanced_step in [true, false] {
+        let settings = control::LoopSettings {
+            advanced_step,
+            ..s.plan.closed_loop()
+        };
+        let problem = LoopProblem {
+            task: &s.task,
+            collocation: &collocation,
+            ipopt: &ipopt,
+            settings: &settings,
+            deadline: None,
+            plant: None,
+        };
+        let robustness = control::RobustnessSettings {
+            trials: 20,
+            ..s.robustness
+        };
+        let started = Instant::now();
+        let trials = control::robustness::trials_with(
+            problem,
+            &control::Plant::nominal(&s.task),
+            &control::ActivePlan::new(&first, &impacts, 0.0),
+            &robustness,
+            control::robustness::Trial::without_samples,
+        )?;
+        let wall = started.elapsed().as_secs_f64();
+        let r = control::Robustness::of(&trials);
+        let label = if advanced_step {
+            "advanced step"
+        } else {
+            "re-plans solved at their instant"
+        };
+        rows.push(Row {
+            case: format!("perturbed closed-loop trials, {name} (20 on every core, {label})"),
+            seconds: wall,
+            iterations: None,
+            note: format!(
+                "{:.1} trials/s; {} of {} achieved (Wilson lower bound {:.2})",
+                r.trials as f64 / wall.max(1e-12),
+                r.achieved,
+                r.trials,
+                r.lower_bound
+            ),
+        });
+        let replans: Vec<&control::ReplanRecord> =
+            trials.iter().flat_map(|t| &t.run.replans).collect();
+        let mut paths: Vec<Option<control::ReplanPath>> = vec![None];
+        for r in &replans {
+            if !paths.contains(&Some(r.path)) {
+                paths.push(Some(r.path));
+            }
+        }
+        for path in paths {
+            let mut lat: Vec<f64> = replans
+                .iter()
+                .filter(|r| path.is_none_or(|p| r.path == p))
+                .map(|r| r.seconds)
+                .collect();
+            if lat.is_empty() {
+                continue;
+            }
+            lat.sort_by(f64::total_cmp);
+            let n = lat.len();
+            let p95 = lat[((n as f64 * 0.95).ceil() as usize).clamp(1, n) - 1];
+            let max = lat[n - 1];
+            let med = median(&mut lat);
+            let which = path.map_or("all".to_owned(), |p| format!("{p:?}").to_lowercase());
+            rows.push(Row {
+                case: format!("re-plan latency, {name} ({label}; {which})"),
+                seconds: med,
+                iterations: None,
+                note: format!(
+                    "median of {n} re-plans of 20 trials; p95 {:.4} s, max {:.4} s",
+                    p95, max
+                ),
+            });
+        }
+    }
+    Ok(rows)
 }
 
 /// The sequencer alone (`sequencer::bench::rows`: graph search on 1×1×4,

@@ -355,8 +355,11 @@ fn add_trials(
     );
     for ((lane, trials), &k) in lanes.iter().zip(kept).zip(&entrants) {
         let c = &mut candidates[k].0;
+        // The race's count of cut-off trials: those after the first one
+        // the deadline cut were never asked for.
         let robustness = trials.map(|t| Robustness {
             stopped: lane.stopped,
+            cut_off: lane.cut_off,
             ..Robustness::of(&t)
         });
         if let Stage::Evaluated { robustness: r, .. } = &mut c.stage {

@@ -140,6 +140,22 @@ fn a_world_with_restitution_0_8_fails_and_says_which_impact_went_wrong() {
     assert_eq!(ev["trials"][0]["achieved"], true);
 }
 
+/// `v` without its `seconds` keys, at any depth.
+fn without_seconds(v: &serde_json::Value) -> serde_json::Value {
+    match v {
+        serde_json::Value::Object(m) => serde_json::Value::Object(
+            m.iter()
+                .filter(|(k, _)| k.as_str() != "seconds")
+                .map(|(k, v)| (k.clone(), without_seconds(v)))
+                .collect(),
+        ),
+        serde_json::Value::Array(a) => {
+            serde_json::Value::Array(a.iter().map(without_seconds).collect())
+        }
+        other => other.clone(),
+    }
+}
+
 #[test]
 fn seeded_trials_are_reproducible_and_seeds_differ() {
     let dir = tmp("seeds");
@@ -158,7 +174,13 @@ fn seeded_trials_are_reproducible_and_seeds_differ() {
         doc
     };
     let (a, b, c) = (run(11, "a"), run(11, "b"), run(12, "c"));
-    assert_eq!(a["trials"], b["trials"], "the same seed, the same outcomes");
+    // Wall-clock seconds (each trial's, each re-plan's) are measured, not
+    // drawn: everything else is the same.
+    assert_eq!(
+        without_seconds(&a["trials"]),
+        without_seconds(&b["trials"]),
+        "the same seed, the same outcomes"
+    );
     let seeds: Vec<u64> = a["trials"]
         .as_array()
         .expect("trials")
@@ -171,7 +193,10 @@ fn seeded_trials_are_reproducible_and_seeds_differ() {
         "different seeds, different worlds"
     );
     // Trial k of seed s is the world of seed s + k: any trial re-runs alone.
-    assert_eq!(a["trials"][1], c["trials"][0]);
+    assert_eq!(
+        without_seconds(&a["trials"][1]),
+        without_seconds(&c["trials"][0])
+    );
     let n = a["trials"].as_array().map_or(0, Vec::len);
     let k = a["achieved"].as_u64().expect("achieved") as usize;
     assert!((a["rate"].as_f64().expect("rate") - k as f64 / n as f64).abs() < 1e-15);
