@@ -642,11 +642,25 @@ impl Checker<'_> {
         sequence: &[Impact],
         chosen: usize,
     ) -> Result<Trajectory, EvaluateError> {
+        self.trajectory_sizes(value, (task, collocation), (sequence, chosen))?;
+        let tr: Trajectory = self.typed(value, "trajectory")?;
+        self.knot_times(&tr, task, collocation)?;
+        self.samples(&tr, task)?;
+        self.trajectory_impacts(&tr, task, sequence, chosen)?;
+        Ok(tr)
+    }
+
+    /// The trajectory's array sizes, checked before the typed read so that
+    /// it holds no more than the task's grid.
+    fn trajectory_sizes(
+        &self,
+        value: &Value,
+        (task, collocation): (&Task, &CollocationSettings),
+        (sequence, chosen): (&[Impact], usize),
+    ) -> Result<(), EvaluateError> {
         let at = "trajectory";
         let n = collocation.knots;
         let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
-        // Sizes first, so that the typed read below holds no more than the
-        // task's grid.
         let t = self.array(self.key(value, at, "t")?, "trajectory.t", n + 1)?;
         if t.len() != n + 1 {
             return Err(self.invalid(
@@ -692,8 +706,18 @@ impl Checker<'_> {
                 ),
             ));
         }
-        let tr: Trajectory = self.typed(value, at)?;
-        // Knot times: from 0, increasing, within the task's window.
+        Ok(())
+    }
+
+    /// Knot times: from 0, increasing, each step within the grid's bounds,
+    /// within the task's window.
+    fn knot_times(
+        &self,
+        tr: &Trajectory,
+        task: &Task,
+        collocation: &CollocationSettings,
+    ) -> Result<(), EvaluateError> {
+        let n = collocation.knots;
         if tr.t[0] != 0.0 {
             return Err(self.invalid("trajectory.t[0]", fmt_num(tr.t[0]), "0"));
         }
@@ -743,6 +767,11 @@ impl Checker<'_> {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// Every state in range, every input within its thrust bounds.
+    fn samples(&self, tr: &Trajectory, task: &Task) -> Result<(), EvaluateError> {
         for (i, xs) in tr.quads.iter().enumerate() {
             for (k, x) in xs.iter().enumerate() {
                 self.state(
@@ -776,7 +805,18 @@ impl Checker<'_> {
                 }
             }
         }
-        // Its impacts are the chosen sequence's, in knot order.
+        Ok(())
+    }
+
+    /// Its impacts are the chosen sequence's, in knot order, at their
+    /// knots' times, on the top face, with states in range.
+    fn trajectory_impacts(
+        &self,
+        tr: &Trajectory,
+        task: &Task,
+        sequence: &[Impact],
+        chosen: usize,
+    ) -> Result<(), EvaluateError> {
         let mut sorted = sequence.to_vec();
         sorted.sort_by_key(|m| m.knot);
         for (m, (rec, want)) in tr.impacts.iter().zip(&sorted).enumerate() {
@@ -840,7 +880,7 @@ impl Checker<'_> {
                 &ranges::BALL_STATE,
             )?;
         }
-        Ok(tr)
+        Ok(())
     }
 
     fn state(&self, field: &str, values: &[f64], rules: &[Rule]) -> Result<(), EvaluateError> {

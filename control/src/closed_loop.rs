@@ -511,32 +511,14 @@ impl<'a> Loop<'a> {
                 iterations: a.iterations,
                 slack: t_r - (due.from + a.seconds),
             });
-        let mut refused = None;
-        let mut wait = 0.0;
-        let mut ahead_tracker = None;
-        let (solved, soft_goals, path) = match ahead {
-            Some(mut a) if a.fits(&next) => {
-                // A solve ahead that is not ready by now is waited for.
-                wait = record.map_or(0.0, |r| (-r.slack).max(0.0));
-                match a.correct(&next) {
-                    Corrected::Taken(out) => {
-                        ahead_tracker = Some(a.tracker);
-                        (Ok(*out), a.soft_goals, ReplanPath::Sensitivity)
-                    }
-                    Corrected::Refused(why) => {
-                        refused = Some(why);
-                        let (solved, soft, _) = solve_replan(&next, ipopt, deadline);
-                        let path = path_of(&solved);
-                        (solved, soft, path)
-                    }
-                }
-            }
-            _ => {
-                let (solved, soft, _) = solve_replan(&next, ipopt, deadline);
-                let path = path_of(&solved);
-                (solved, soft, path)
-            }
-        };
+        let Made {
+            solved,
+            soft_goals,
+            path,
+            refused,
+            wait,
+            ahead_tracker,
+        } = make(ahead, record.as_ref(), &next, ipopt, deadline);
         let out = match solved {
             Ok(out) => out,
             Err(e) => {
@@ -700,6 +682,64 @@ pub(crate) fn replan_due_after(
             }
         }
         ReplanRule::Never => false,
+    }
+}
+
+/// A re-plan made at its instant ([`make`]).
+struct Made {
+    /// The outcome (or why there is none).
+    solved: Result<Outcome, TrajoptError>,
+    /// Whether its goals were soft.
+    soft_goals: bool,
+    /// How it was made.
+    path: ReplanPath,
+    /// Why a correction was refused, if one was.
+    refused: Option<String>,
+    /// Simulated seconds waited for a solve ahead not ready in time.
+    wait: f64,
+    /// The tracker of the plan solved ahead, when its correction was taken.
+    ahead_tracker: Option<Tracker>,
+}
+
+/// Makes the re-plan `next` at its instant: the correction of the plan
+/// solved ahead when it is `next`'s problem and the correction is taken
+/// (waiting, under `record`'s slack, for one not ready in time), else a
+/// warm IPOPT solve by [`solve_replan`] until `deadline`.
+fn make(
+    ahead: Option<Ahead>,
+    record: Option<&AheadRecord>,
+    next: &Shift,
+    ipopt: &IpoptSettings,
+    deadline: std::time::Instant,
+) -> Made {
+    let solve = |refused: Option<String>, wait: f64| {
+        let (solved, soft_goals, _) = solve_replan(next, ipopt, deadline);
+        Made {
+            path: path_of(&solved),
+            solved,
+            soft_goals,
+            refused,
+            wait,
+            ahead_tracker: None,
+        }
+    };
+    match ahead {
+        Some(mut a) if a.fits(next) => {
+            // A solve ahead that is not ready by now is waited for.
+            let wait = record.map_or(0.0, |r| (-r.slack).max(0.0));
+            match a.correct(next) {
+                Corrected::Taken(out) => Made {
+                    solved: Ok(*out),
+                    soft_goals: a.soft_goals,
+                    path: ReplanPath::Sensitivity,
+                    refused: None,
+                    wait,
+                    ahead_tracker: Some(a.tracker),
+                },
+                Corrected::Refused(why) => solve(Some(why), wait),
+            }
+        }
+        _ => solve(None, 0.0),
     }
 }
 
