@@ -230,11 +230,11 @@ impl Progress for () {}
 ///    gets at most its share of half the budget (`time_limit · threads /
 ///    (2 · candidates)`), so that one slow solve cannot starve the others;
 /// 2. the perturbed trials of the achieved candidates, raced
-///    ([`control::race`]): in batches, the candidates in turn (best
-///    nominal first, each batch on every core), until the deadline; a
-///    candidate whose Wilson upper bound falls below the leader's lower
-///    bound is stopped, its remaining trials counted in
-///    `robustness.stopped`; the leader runs all its trials.
+///    ([`control::race`]) until the deadline, each batch on every core:
+///    the leader (at first the best nominal) runs all its trials first,
+///    then the others in turn; a candidate whose Wilson upper bound falls
+///    below the leader's lower bound is stopped, its remaining trials
+///    counted in `robustness.stopped`.
 pub fn evaluate(
     task: &Task,
     proposals: Vec<Proposal>,

@@ -2,13 +2,17 @@
 //! candidate that can no longer be the best.
 //!
 //! Every candidate (a *lane*) runs the same trials (the same seeds, so the
-//! worlds are common to all), in batches of [`RaceSettings::batch`], the
-//! lanes in turn. After each round, the *leader* is the lane with the
-//! largest Wilson lower bound of its success rate (at
-//! [`RaceSettings::z`]), the first lane on ties; a lane whose Wilson upper
-//! bound falls below the leader's lower bound is stopped, its remaining
-//! trials recorded as `stopped`. The leader always runs all its trials
-//! (its rate is what the plan reports), and so does a lone lane.
+//! worlds are common to all), in batches of [`RaceSettings::batch`]. The
+//! *leader* is the lane with the largest Wilson lower bound of its success
+//! rate (at [`RaceSettings::z`]), the first lane (the best nominal) on
+//! ties. The leader runs to its end first: its lower bound is then as
+//! tight as the trials make it, and its rate is what the plan reports
+//! (under a deadline, the leader's trials come first, as when candidates
+//! took their trials one by one). Then the other lanes run a batch each,
+//! in turn; after each round a lane whose Wilson upper bound falls below
+//! the leader's lower bound is stopped, its remaining trials recorded as
+//! `stopped`, and a lane whose lower bound passes the leader's becomes
+//! the leader and runs to its end.
 //!
 //! # Error rate
 //!
@@ -24,7 +28,7 @@
 //! leader differed from the one of 20 trials each in none of 2000 races
 //! for each of the rate pairs (0.95, 0.85), (0.9, 0.75), (0.9, 0.6) and
 //! (0.8, 0.5), and in none of 1000 for (0.95, 0.5, 0.3), where the race
-//! ran 76 % of the trials. With 20 trials a statistically sound race
+//! ran 64 % of the trials. With 20 trials a statistically sound race
 //! saves little unless the candidates differ clearly: the candidates a
 //! race stops are the clearly weaker ones.
 
@@ -96,16 +100,22 @@ pub fn race(
     let batch = settings.batch.max(1);
     let mut out = vec![Lane::default(); lanes];
     loop {
-        let mut ran = false;
-        for (l, lane) in out.iter_mut().enumerate() {
+        // The leader runs to its end first: its lower bound is what the
+        // others race against, and its rate is what the plan reports.
+        let leader = leader_of(&out, settings.z).filter(|&l| out[l].settled() < trials);
+        let turn: Vec<usize> = match leader {
+            Some(l) => vec![l],
+            None => (0..lanes).filter(|&l| out[l].settled() < trials).collect(),
+        };
+        if turn.is_empty() {
+            return out;
+        }
+        for l in turn {
+            let lane = &mut out[l];
             let from = lane.settled();
-            if from >= trials {
-                continue;
-            }
             let range = from..(from + batch).min(trials);
             let asked = range.len();
             let results = run(l, range);
-            ran = true;
             for r in results.iter().take(asked) {
                 match r {
                     Some(true) => {
@@ -121,19 +131,15 @@ pub fn race(
                 lane.cut_off += trials - lane.settled();
             }
         }
-        if !ran {
-            return out;
-        }
         if settings.enabled {
             stop_losers(&mut out, trials, settings.z);
         }
     }
 }
 
-/// Stops every unfinished lane whose upper bound is below the leader's
-/// lower bound.
-fn stop_losers(lanes: &mut [Lane], trials: usize, z: f64) {
-    let Some((leader, lower)) = lanes
+/// The lane with the largest Wilson lower bound at `z`, the first on ties.
+fn leader_of(lanes: &[Lane], z: f64) -> Option<usize> {
+    lanes
         .iter()
         .enumerate()
         .map(|(l, lane)| (l, lane.interval(z).0))
@@ -141,9 +147,16 @@ fn stop_losers(lanes: &mut [Lane], trials: usize, z: f64) {
             Some((_, bb)) if bb >= b => best,
             _ => Some((l, b)),
         })
-    else {
+        .map(|(l, _)| l)
+}
+
+/// Stops every unfinished lane whose upper bound is below the leader's
+/// lower bound.
+fn stop_losers(lanes: &mut [Lane], trials: usize, z: f64) {
+    let Some(leader) = leader_of(lanes, z) else {
         return;
     };
+    let lower = lanes[leader].interval(z).0;
     for (l, lane) in lanes.iter_mut().enumerate() {
         if l != leader && lane.settled() < trials && lane.interval(z).1 < lower {
             lane.stopped = trials - lane.settled();
@@ -207,7 +220,7 @@ mod tests {
     /// the race stops the weak ones early and chooses the leader that 20
     /// trials each would have chosen, in at least 97 % of 1000 races
     /// (measured: all), and saves at least a fifth of the trials
-    /// (measured: 24 %).
+    /// (measured: 36 %).
     #[test]
     fn races_pick_the_leader_of_full_trials() {
         let mut mix = Mix(7);
