@@ -582,19 +582,7 @@ mod tests {
 
     #[test]
     fn replan_serialises_as_the_spec_says() {
-        let r = ReplanRecord {
-            t: 0.7,
-            seconds: 0.03,
-            status: trajopt::SolveStatus::IterationLimit,
-            iterations: 12,
-            error: None,
-            worst_constraint: None,
-            trajectory: None,
-            soft_goals: false,
-            path: control::closed_loop::ReplanPath::Warm,
-            refused: None,
-            ahead: None,
-        };
+        let r = ReplanRecord::new(0.7, 0.03, trajopt::SolveStatus::IterationLimit, 12);
         let v = serde_json::to_value(r).expect("serialise");
         assert_eq!(
             v,

@@ -533,19 +533,7 @@ mod tests {
     use sim::hybrid::{SimLog, SimStatus};
 
     fn replan(t: f64, seconds: f64, status: trajopt::SolveStatus) -> ReplanRecord {
-        ReplanRecord {
-            t,
-            seconds,
-            status,
-            iterations: 3,
-            error: None,
-            worst_constraint: None,
-            trajectory: None,
-            soft_goals: false,
-            path: control::closed_loop::ReplanPath::Warm,
-            refused: None,
-            ahead: None,
-        }
+        ReplanRecord::new(t, seconds, status, 3)
     }
 
     #[test]

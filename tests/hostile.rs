@@ -82,6 +82,18 @@ fn mutated(path: &str, value: Value) -> Value {
     doc
 }
 
+/// `volley evaluate PLAN --scenario SCENARIO --out OUT`.
+fn evaluate(plan: &Path, out: &Path) -> Output {
+    volley(&[
+        "evaluate",
+        plan.to_str().expect("utf-8"),
+        "--scenario",
+        SCENARIO,
+        "--out",
+        out.to_str().expect("utf-8"),
+    ])
+}
+
 /// Writes `doc` to `dir/case.json`, evaluates it, and asserts a bad-input
 /// exit with exactly `error: <file>: <message>`, nothing on standard
 /// output and no output directory.
@@ -90,14 +102,7 @@ fn refused(case: &str, doc: &Value, message: &str) {
     let file = dir.join(format!("{case}.json"));
     std::fs::write(&file, doc.to_string()).expect("write");
     let out = dir.join("out");
-    let o = volley(&[
-        "evaluate",
-        file.to_str().expect("utf-8"),
-        "--scenario",
-        SCENARIO,
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = evaluate(&file, &out);
     let stderr = text(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{case}: {stderr}");
     assert_eq!(
@@ -322,14 +327,7 @@ fn ipopt_options_in_a_plan_are_allow_listed_and_never_files() {
     let file = dir.join("tol.json");
     std::fs::write(&file, doc.to_string()).expect("write");
     let out = dir.join("out");
-    let o = volley(&[
-        "evaluate",
-        file.to_str().expect("utf-8"),
-        "--scenario",
-        SCENARIO,
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = evaluate(&file, &out);
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
@@ -357,14 +355,7 @@ fn huge_files_and_fifos_are_refused_at_once() {
         .and_then(|f| f.set_len(200 << 20))
         .expect("a sparse 200 MB file");
     let out = dir.join("out");
-    let o = volley(&[
-        "evaluate",
-        big.to_str().expect("utf-8"),
-        "--scenario",
-        SCENARIO,
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = evaluate(&big, &out);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         text(&o.stderr),
@@ -382,14 +373,7 @@ fn huge_files_and_fifos_are_refused_at_once() {
     let huge = dir.join("huge.json");
     std::fs::write(&huge, doc.to_string()).expect("write");
     let size = doc["point"].to_string().len();
-    let o = volley(&[
-        "evaluate",
-        huge.to_str().expect("utf-8"),
-        "--scenario",
-        SCENARIO,
-        "--out",
-        out.to_str().expect("utf-8"),
-    ]);
+    let o = evaluate(&huge, &out);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         text(&o.stderr),
@@ -824,14 +808,7 @@ fn bad_out_paths_are_refused_before_any_work() {
     // The directory of the plan evaluated would be replaced: refused.
     let plan_dir = planned().parent().expect("dir");
     let before = snapshot(plan_dir);
-    let o = volley(&[
-        "evaluate",
-        planned().to_str().expect("utf-8"),
-        "--scenario",
-        SCENARIO,
-        "--out",
-        plan_dir.to_str().expect("utf-8"),
-    ]);
+    let o = evaluate(planned(), plan_dir);
     assert_eq!(o.status.code(), Some(2));
     assert_eq!(
         text(&o.stderr),

@@ -90,6 +90,27 @@ pub struct ReplanRecord {
     pub ahead: Option<AheadRecord>,
 }
 
+impl ReplanRecord {
+    /// The record of a re-plan at `t` that took `seconds` and ended with
+    /// `status` after `iterations` IPOPT iterations, warm-started, with
+    /// no error, trajectory, soft goals, refusal or solve ahead.
+    pub fn new(t: f64, seconds: f64, status: SolveStatus, iterations: usize) -> Self {
+        Self {
+            t,
+            seconds,
+            status,
+            iterations,
+            error: None,
+            worst_constraint: None,
+            trajectory: None,
+            soft_goals: false,
+            path: ReplanPath::Warm,
+            refused: None,
+            ahead: None,
+        }
+    }
+}
+
 /// How a re-plan was found (a re-plan record's `path`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -523,17 +544,12 @@ impl<'a> Loop<'a> {
             Ok(out) => out,
             Err(e) => {
                 self.replans.push(ReplanRecord {
-                    t: t_r,
-                    seconds: clock.elapsed().as_secs_f64(),
-                    status: SolveStatus::Error,
-                    iterations: 0,
                     error: Some(e.to_string()),
-                    worst_constraint: None,
-                    trajectory: None,
                     soft_goals,
                     path,
                     refused,
                     ahead: record,
+                    ..ReplanRecord::new(t_r, clock.elapsed().as_secs_f64(), SolveStatus::Error, 0)
                 });
                 self.set_due();
                 return;
@@ -563,11 +579,6 @@ impl<'a> Loop<'a> {
         });
         let latency = clock.elapsed().as_secs_f64();
         self.replans.push(ReplanRecord {
-            t: t_r,
-            seconds: latency,
-            status: out.solution.status,
-            iterations: out.solution.iterations,
-            error: None,
             worst_constraint: (!out.solved())
                 .then(|| out.worst_constraint.clone())
                 .flatten(),
@@ -576,6 +587,7 @@ impl<'a> Loop<'a> {
             path,
             refused,
             ahead: record,
+            ..ReplanRecord::new(t_r, latency, out.solution.status, out.solution.iterations)
         });
         let Some(tracker) = tracker else {
             // The plan being tracked is kept: its next re-plan, from now.
