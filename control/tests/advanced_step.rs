@@ -1,7 +1,6 @@
 //! Advanced-step re-plans (issue 23): a re-plan solved ahead and corrected
-//! by its sensitivity is physical, and the closed loop that re-plans so,
-//! with every re-plan charged in simulated time (`realtime`), achieves the
-//! paper tasks from perturbed starts.
+//! by its sensitivity is physical, and the closed loop that re-plans so
+//! achieves the paper tasks from perturbed starts.
 //! These run the optimizer: use `--release`.
 
 #[path = "../../trajopt/tests/common.rs"]
@@ -115,41 +114,38 @@ fn perturbed(
     (achieved, replans, corrected)
 }
 
-/// With `realtime` (each re-plan takes effect after its measured time at
-/// its instant: the correction's, or the fallback solve's) the advanced
-/// step achieves the paper tasks from perturbed starts (the default 2 cm
-/// and 5 cm/s), with most re-plans corrected, and at least as often as
-/// re-plans solved at their instant. Measured here over four runs: single
-/// ball 8/8 (27–31 of 32 re-plans corrected); two by two 6–7/8 with the
-/// advanced step, 2–5/8 solving at the instant, whose late re-plans miss
-/// the last impacts. The bound leaves room: `realtime` makes a run depend
-/// on measured times, and so on the machine's load.
+/// From perturbed starts (the default 2 cm and 5 cm/s), re-plans by the
+/// advanced step achieve the paper tasks, most of them corrected, and at
+/// least as often as re-plans solved at their instant (measured: 8/8 and
+/// 8/8 achieved, 32 of 32 re-plans corrected on each). Without
+/// `realtime`, so that the outcome does not depend on the machine's load:
+/// with it, a run depends on measured times (with two busy loops beside
+/// the suite, two by two fell to 3/8, and 0/8 solving at the instant);
+/// the realtime comparison is measured by `volley evaluate --realtime
+/// [--no-advanced-step] --trials 20` (README, Benchmarks).
 #[test]
-fn realtime_advanced_step_achieves_the_paper_tasks_in_perturbed_worlds() {
-    let realtime = LoopSettings {
-        realtime: true,
-        ..LoopSettings::default()
-    };
+fn the_advanced_step_achieves_the_paper_tasks_from_perturbed_starts() {
+    let advanced = LoopSettings::default();
     let solve_at_instant = LoopSettings {
         advanced_step: false,
-        ..realtime.clone()
+        ..LoopSettings::default()
     };
     let (single, single_impacts) = common::single_ball(0.05);
     let (achieved, replans, corrected) =
-        perturbed(&single, &single_impacts, &central(), &realtime, 8);
+        perturbed(&single, &single_impacts, &central(), &advanced, 8);
     println!("single ball: {achieved}/8 achieved, {corrected} of {replans} re-plans corrected");
     assert_eq!(achieved, 8);
     assert!(2 * corrected >= replans, "{corrected} of {replans}");
 
     let (two, two_impacts) = common::two_by_two(0.05);
     let collocation = common::settings(80, true);
-    let (achieved, replans, corrected) = perturbed(&two, &two_impacts, &collocation, &realtime, 8);
+    let (achieved, replans, corrected) = perturbed(&two, &two_impacts, &collocation, &advanced, 8);
     let (without, ..) = perturbed(&two, &two_impacts, &collocation, &solve_at_instant, 8);
     println!(
         "two by two: {achieved}/8 achieved ({without}/8 solving at the instant), \
          {corrected} of {replans} re-plans corrected"
     );
-    assert!(achieved >= 6, "{achieved}/8");
+    assert_eq!(achieved, 8);
     assert!(achieved >= without, "{achieved} < {without}");
     assert!(2 * corrected >= replans, "{corrected} of {replans}");
 }
