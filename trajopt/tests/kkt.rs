@@ -273,3 +273,51 @@ fn a_front_grown_past_its_bound_is_refused() {
     let again = LdlSolver::factor(&mut f, &v, 0.5).expect("factors");
     assert_eq!(again.negative, inertia.negative);
 }
+
+/// faer 0.22's AMD compared supervariables past the end of a shorter
+/// list and indexed with whatever its workspace held there: with a used
+/// (non-zero) workspace, as the allocator may hand back, it panicked on
+/// KKT patterns such as these (a CI run hit one). The workspace here is
+/// filled with such bytes; every ordering must come back a permutation.
+#[test]
+fn amd_reads_only_what_it_wrote() {
+    use faer::dyn_stack::MemStack;
+    use faer::sparse::linalg::amd;
+    use faer::sparse::SymbolicSparseColMatRef;
+    use std::mem::MaybeUninit;
+    for (n, m, seed, density) in [
+        (5, 4, 71_866u64, 0.325),
+        (15, 4, 96_381, 0.16),
+        (13, 3, 103_629, 0.325),
+    ] {
+        let a = kkt(n, m, seed.wrapping_mul(0x9E37), 1.0, 0.0, density);
+        let dim = n + m;
+        let (mut ptr, mut row) = (vec![0usize], Vec::new());
+        for j in 0..dim {
+            row.extend((0..dim).filter(|&i| a[(i, j)] != 0.0 || i == j));
+            ptr.push(row.len());
+        }
+        let bytes = amd::order_scratch::<usize>(dim, row.len()).size_bytes() + 64;
+        let used = 0x3FC2_0000_0000_0001u64.to_le_bytes();
+        let mut buf: Vec<MaybeUninit<u8>> =
+            (0..bytes).map(|k| MaybeUninit::new(used[k % 8])).collect();
+        let (mut perm, mut inv) = (vec![0usize; dim], vec![0usize; dim]);
+        let pattern = SymbolicSparseColMatRef::new_checked(dim, dim, &ptr, None, &row);
+        amd::order(
+            &mut perm,
+            &mut inv,
+            pattern,
+            amd::Control::default(),
+            MemStack::new(&mut buf),
+        )
+        .expect("ordering");
+        let mut seen = vec![false; dim];
+        for (k, &p) in perm.iter().enumerate() {
+            assert!(
+                !seen[p] && inv[p] == k,
+                "n = {n}: not a permutation: {perm:?}"
+            );
+            seen[p] = true;
+        }
+    }
+}
