@@ -454,6 +454,7 @@ fn plan(
     let volley::plan::Proposals {
         list: proposals,
         cut_by_time,
+        why,
     } = volley::plan::proposals(&scenario).context("the sequencer could not run")?;
     let sequenced = started.elapsed().as_secs_f64();
     let bar = Bar(indicatif::ProgressBar::new(proposals.len() as u64));
@@ -466,6 +467,14 @@ fn plan(
         candidates,
     } = volley::plan::run_proposals(&scenario, proposals, &ipopt, realtime, started, &bar);
     doc.sequencer_cut_by_time = cut_by_time;
+    if let Some(why) = &why {
+        if doc.achieved != Some(true) {
+            doc.failure = Some(match &doc.failure {
+                Some(f) => format!("{f}; {why}"),
+                None => why.clone(),
+            });
+        }
+    }
     bar.0.finish_and_clear();
     output::write_json(&dir.dir().join("plan.json"), &doc)?;
     let best_run = candidates.first().and_then(volley::pipeline::Ranked::run);
@@ -562,6 +571,8 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
     let proposed =
         sequencer::propose(&scenario.task, &settings).context("the sequencer could not run")?;
     let found = &proposed.candidates;
+    let why = volley::plan::nothing_proposed(&scenario.task, &settings, found)
+        .context("the sequencer's diagnosis could not run")?;
     if json {
         #[derive(serde::Serialize)]
         struct Entry<'a> {
@@ -573,6 +584,8 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
         struct Doc<'a> {
             candidates: Vec<Entry<'a>>,
             cut_by_time: bool,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            why: Option<&'a str>,
         }
         let doc = Doc {
             candidates: found
@@ -584,6 +597,7 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
                 })
                 .collect(),
             cut_by_time: proposed.cut_by_time,
+            why: why.as_deref(),
         };
         output::check_finite(&doc)?;
         say(&serde_json::to_string(&doc).context("serialising the candidates")?)?;
@@ -609,6 +623,9 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
                 c.abstract_cost,
                 impacts.join(" ")
             ))?;
+        }
+        if let Some(why) = &why {
+            say(&format!("  {why}"))?;
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -360,6 +360,32 @@ pub struct Proposals {
     /// before its work bounds did: the candidates then depend on the
     /// machine's speed and load.
     pub cut_by_time: bool,
+    /// When the sequencer proposed no MILP or graph candidate, why
+    /// ([`nothing_proposed`]).
+    pub why: Option<String>,
+}
+
+/// When `candidates` hold no MILP or graph candidate, why the search
+/// found none ([`sequencer::diagnose`]: the balls to blame and the binding
+/// limit), as a sentence for `sequence`'s output and `plan`'s failure.
+///
+/// # Errors
+/// The diagnosis's probes could not run (CBC failing).
+pub fn nothing_proposed(
+    task: &task::Task,
+    settings: &sequencer::SequencerSettings,
+    candidates: &[sequencer::Candidate],
+) -> Result<Option<String>, sequencer::SequencerError> {
+    if candidates
+        .iter()
+        .any(|c| matches!(c.source, Source::Milp | Source::Graph))
+    {
+        return Ok(None);
+    }
+    let why = sequencer::diagnose(task, settings)?;
+    Ok(Some(format!(
+        "the sequencer proposed no MILP or graph candidate: {why}"
+    )))
 }
 
 /// The proposals for a scenario: its fixed `[sequence]`, or the sequencer's
@@ -379,12 +405,16 @@ pub fn proposals(
                 guess: None,
             }],
             cut_by_time: false,
+            why: None,
         });
     }
-    let found = sequencer::propose(&scenario.task, &sequencer_settings(scenario))?;
+    let settings = sequencer_settings(scenario);
+    let found = sequencer::propose(&scenario.task, &settings)?;
+    let why = nothing_proposed(&scenario.task, &settings, &found.candidates)?;
     Ok(Proposals {
         list: found.candidates.into_iter().map(Proposal::from).collect(),
         cut_by_time: found.cut_by_time,
+        why,
     })
 }
 

@@ -512,3 +512,58 @@ fn an_unclearable_crossing_is_reported_clearance_unmet_with_its_pair() {
     assert!(doc["simulation"].is_object(), "the closed loop is recorded");
     assert!(c.get("robustness").is_none());
 }
+
+/// `volley sequence --json` on a task it proposes nothing for says why,
+/// naming the balls and the binding limit; on one quad with three balls
+/// arriving 0.11–0.14 s apart (the finer fallback models) it proposes a
+/// graph or MILP candidate and has nothing to explain.
+#[test]
+fn sequence_says_why_nothing_was_proposed() {
+    let dir = tmp("sequence-why");
+    let path = dir.join("budget.toml");
+    std::fs::write(
+        &path,
+        "name = \"budget\"\n\
+         [[quads]]\nstart = [-1.0, 0.5, 0.0, 0.0, 0.0, 0.0]\n\
+         [[quads]]\nstart = [1.0, 0.5, 0.0, 0.0, 0.0, 0.0]\n\
+         [[balls]]\nstart = [-1.0, 1.2, 0.0, 0.0]\ngoal = [-1.0, 1.3]\ntolerance = 0.1\n\
+         [[balls]]\nstart = [1.0, 1.2, 0.0, 0.0]\ngoal = [1.0, 1.3]\ntolerance = 0.1\n\
+         [task]\nduration_max = 3.0\n[plan]\nmax_impacts = 1\n",
+    )
+    .expect("write");
+    let json = |p: &Path| -> Value {
+        let o = Command::new(bin())
+            .args(["sequence", "--json"])
+            .arg(p)
+            .output()
+            .expect("runs");
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).expect("json")
+    };
+    let doc = json(&path);
+    let sources: Vec<&str> = doc["candidates"]
+        .as_array()
+        .expect("candidates")
+        .iter()
+        .filter_map(|c| c["source"].as_str())
+        .collect();
+    assert!(sources.iter().all(|&s| s == "round-robin"), "{sources:?}");
+    assert_eq!(
+        doc["why"],
+        "the sequencer proposed no MILP or graph candidate: every ball can be served alone, \
+         but not all together: leaving out any one of ball 0, ball 1 lets the others be served; \
+         the binding limit: the impact budget: max_impacts"
+    );
+    let doc = json(Path::new("scenarios/one-quad-three-balls.toml"));
+    assert!(doc.get("why").is_none(), "{doc}");
+    assert!(doc["candidates"]
+        .as_array()
+        .expect("candidates")
+        .iter()
+        .any(|c| c["source"] == "graph" || c["source"] == "milp"));
+}

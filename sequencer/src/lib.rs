@@ -171,6 +171,17 @@
 //! structure, at most `graph_evaluations` LPs. Its costs are therefore the
 //! same model's costs as the MILP's.
 //!
+//! # More balls than quads: finer models, and why nothing was found
+//!
+//! A model that yields no candidate is searched again on finer ones
+//! ([`SequencerSettings::refinements`]): a third of `quad_gap`, slots half
+//! and then a quarter as long. One quad alternating between balls whose
+//! first contacts come 0.11–0.14 s apart (`scenarios/one-quad-three-balls`,
+//! `two-quads-four-balls`, `three-quads-five-balls`) has no sequence on the
+//! default model and one on the finer ones. When even they yield nothing,
+//! [`diagnose`] says which ball is to blame and which limit binds, by
+//! relaxing balls and limits one at a time.
+//!
 //! # Slots to knots
 //!
 //! [`knots_for_times`]: the N knot intervals are shared among the segments
@@ -219,6 +230,7 @@
 
 pub mod bench;
 mod candidate;
+mod diagnose;
 mod error;
 mod eval;
 mod graph;
@@ -230,6 +242,7 @@ mod settings;
 mod watch;
 
 pub use candidate::{knots_for_times, Candidate, Source};
+pub use diagnose::{diagnose, Culprit, Diagnosis, Limit};
 pub use error::SequencerError;
 pub use graph::{GraphReport, GraphSearch};
 pub use milp::{Milp, MilpReport, MilpSolve};
@@ -329,25 +342,13 @@ pub struct Proposals {
 /// the MILP's candidates, warm-started from the graph's, within the safety
 /// net `time_limit` together; merged, one per structure (the cheaper), the
 /// best `candidates` by abstract cost; then the round-robin baseline, last.
+/// When the model yields no graph or MILP candidate, the search runs again
+/// on the finer models of [`SequencerSettings::refinements`], in turn.
 pub fn propose(task: &Task, settings: &SequencerSettings) -> Result<Proposals, SequencerError> {
     settings.validate()?;
     let watch = Watch::new(settings.time_limit);
     let mut out = Proposals::default();
-    let mut all = Vec::new();
-    if let Some(ctx) = model::Ctx::new(task, settings)? {
-        let (graph, report) = GraphSearch.run_in(&ctx, &watch);
-        out.graph = report;
-        all.clone_from(&graph);
-        if Milp::binaries_of(&ctx) <= settings.milp_max_binaries {
-            if watch.left() > 0.05 {
-                let (milp, report) = Milp.run_in(&ctx, &graph, &watch)?;
-                all.extend(milp);
-                out.milp = Some(report);
-            } else {
-                watch.mark();
-            }
-        }
-    }
+    let mut all = search_refining(task, settings, &watch, &mut out, false)?;
     all.sort_by(|a, b| a.abstract_cost.total_cmp(&b.abstract_cost));
     let nb = task.model.balls.len();
     let mut seen = HashSet::new();
@@ -362,6 +363,56 @@ pub fn propose(task: &Task, settings: &SequencerSettings) -> Result<Proposals, S
     }
     out.cut_by_time = watch.cut() || rr_watch.cut();
     Ok(out)
+}
+
+/// The graph search's and the MILP's candidates on `settings`' model,
+/// with their reports in `out`; with `graph_only`, the graph search's
+/// alone (a diagnosis's probes: see [`diagnose`]).
+fn search(
+    task: &Task,
+    settings: &SequencerSettings,
+    watch: &Watch,
+    out: &mut Proposals,
+    graph_only: bool,
+) -> Result<Vec<Candidate>, SequencerError> {
+    let mut all = Vec::new();
+    if let Some(ctx) = model::Ctx::new(task, settings)? {
+        let (graph, report) = GraphSearch.run_in(&ctx, watch);
+        out.graph = report;
+        all.clone_from(&graph);
+        if graph_only {
+            return Ok(all);
+        }
+        if Milp::binaries_of(&ctx) <= settings.milp_max_binaries {
+            if watch.left() > 0.05 {
+                let (milp, report) = Milp.run_in(&ctx, &graph, watch)?;
+                all.extend(milp);
+                out.milp = Some(report);
+            } else {
+                watch.mark();
+            }
+        }
+    }
+    Ok(all)
+}
+
+/// [`search`] on `settings`' model and, while it yields nothing and time
+/// is left, on the finer models of [`SequencerSettings::refinements`].
+pub(crate) fn search_refining(
+    task: &Task,
+    settings: &SequencerSettings,
+    watch: &Watch,
+    out: &mut Proposals,
+    graph_only: bool,
+) -> Result<Vec<Candidate>, SequencerError> {
+    let mut all = search(task, settings, watch, out, graph_only)?;
+    for finer in settings.refinements() {
+        if !all.is_empty() || watch.left() <= 0.05 {
+            break;
+        }
+        all = search(task, &finer, watch, out, graph_only)?;
+    }
+    Ok(all)
 }
 
 /// The candidates of [`propose`] alone.

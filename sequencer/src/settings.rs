@@ -177,6 +177,26 @@ impl SequencerSettings {
         }
     }
 
+    /// The finer models [`crate::propose`] falls back to, in turn, when
+    /// this one yields no candidate: a third of `quad_gap`, with slots half
+    /// as long, then a quarter as long (as many more allowed). Both are the
+    /// abstract model's own approximations, not physical limits:
+    /// `quad_gap` reserves a full swing between the tilt bounds between any
+    /// two hits of a quad, which one quad alternating between balls that
+    /// arrive 0.1 s apart, with kicks that need no such swing, cannot
+    /// afford; and 0.2 s slots cannot time such hits. The NLP checks the
+    /// real pitch, rate and thrust bounds of the plan it is given.
+    /// `impact_gap` (a ball's shortest flight) and every physical limit stay.
+    pub fn refinements(&self) -> [Self; 2] {
+        let finer = |k: u32| Self {
+            slot: self.slot / f64::from(k),
+            max_slots: self.max_slots.saturating_mul(k as usize),
+            quad_gap: self.quad_gap / 3.0,
+            ..self.clone()
+        };
+        [finer(2), finer(4)]
+    }
+
     /// Checks every field's range: the keys shared with the scenario and
     /// the NLP by their [`keys`], the sequencer's own here.
     pub fn validate(&self) -> Result<(), SequencerError> {
