@@ -210,3 +210,90 @@ fn milp_matches_brute_force_on_small_instances() {
         "too few feasible instances to be a test"
     );
 }
+
+/// More balls than quads: one quad, three balls dropped close together at
+/// staggered heights (seeded jitter), one impact per ball, their first
+/// contacts 0.1–0.2 s apart. On a model with a quad's hits `quad_gap` =
+/// 0.05 s apart (the finer models' value), wherever the enumerator finds a
+/// feasible choice the MILP's best has its cost and
+/// [`sequencer::propose`] proposes a MILP or graph candidate. On the
+/// default gap (0.15 s) the enumerator finds none on some instances, and
+/// the MILP agrees; `propose` still proposes one there, from its finer
+/// fallback models.
+#[test]
+fn one_quad_three_balls_match_brute_force() {
+    let mut feasible = 0;
+    let mut rescued = 0;
+    for seed in 0..4u64 {
+        let mut r = Rng(seed.wrapping_mul(0x9E3779B97F4A7C15) ^ 0x2545F4914F6CDD1D);
+        let balls: Vec<[f64; 4]> = (0..3)
+            .map(|j| {
+                let j = j as f64;
+                [
+                    -0.2 + 0.2 * j + r.range(-0.05, 0.05),
+                    1.0 + 0.6 * j + r.range(-0.1, 0.1),
+                    0.0,
+                    0.0,
+                ]
+            })
+            .collect();
+        let goals: Vec<(f64, f64)> = balls
+            .iter()
+            .map(|b| (2.0 * b[0] + r.range(-0.1, 0.1), r.range(0.9, 1.2)))
+            .collect();
+        let task = common::task(&[(0.0, 0.4)], &balls, &goals, 0.15, 2.1);
+        for quad_gap in [0.05, 0.15] {
+            let set = SequencerSettings {
+                slot: 0.3,
+                max_slots: 5,
+                max_impacts: 3,
+                max_impacts_per_ball: 1,
+                quad_gap,
+                candidates: 1,
+                time_limit: 60.0,
+                milp_nodes: 10_000_000,
+                keep_apart: false,
+                ..Default::default()
+            };
+            let best = enumerate(&task, &set)
+                .iter()
+                .filter_map(|c| choice_cost(&task, &set, c).expect("lp"))
+                .fold(f64::INFINITY, f64::min);
+            let (cands, report) = Milp.run(&task, &set, &[]).expect("milp");
+            assert!(
+                report.solves.iter().all(|s| s.optimal),
+                "seed {seed}: a solve hit its limit"
+            );
+            let found = sequencer::propose(&task, &set)
+                .expect("runs")
+                .candidates
+                .iter()
+                .any(|c| matches!(c.source, sequencer::Source::Milp | sequencer::Source::Graph));
+            let milp = cands.first().map(|c| c.abstract_cost);
+            println!("seed {seed}, quad_gap {quad_gap}: brute force {best}, MILP {milp:?}, proposed {found}");
+            if best.is_finite() {
+                let milp = milp.unwrap_or(f64::INFINITY);
+                assert!(
+                    (milp - best).abs() <= 1e-5 * best.abs().max(1.0),
+                    "seed {seed}: MILP {milp} vs brute force {best}"
+                );
+                assert!(found, "seed {seed}: the oracle has a choice, propose none");
+                feasible += usize::from(quad_gap < 0.1);
+            } else {
+                assert!(
+                    milp.is_none(),
+                    "seed {seed}: the MILP found what the oracle did not"
+                );
+                rescued += usize::from(found);
+            }
+        }
+    }
+    assert!(
+        feasible >= 2,
+        "only {feasible} feasible instances at 0.05 s: not a test"
+    );
+    assert!(
+        rescued >= 1,
+        "no instance needed the finer fallback: not a test of it"
+    );
+}
