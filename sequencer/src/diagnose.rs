@@ -136,8 +136,8 @@ pub struct Diagnosis {
     /// The limits whose relaxation, each on its own, lets the search serve
     /// the failing balls (empty: no single limit does).
     pub binding: Vec<Limit>,
-    /// Whether a probe ran out of the wall-clock budget (then a probe that
-    /// failed might have succeeded with more time).
+    /// Whether the clock cut a probe before it found a candidate: its
+    /// answer is unknown, so it blamed no ball and named no limit.
     pub cut_by_time: bool,
 }
 
@@ -183,37 +183,44 @@ fn only_balls(task: &Task, keep: &[usize]) -> Task {
     t
 }
 
-/// Whether the graph search finds a candidate, within `limit` seconds;
-/// and whether the clock cut it.
-fn found(task: &Task, set: &SequencerSettings, limit: f64) -> Result<(bool, bool), SequencerError> {
+/// Whether the graph search finds a candidate within `limit` seconds:
+/// `None` when the clock cut it before it found one (unknown).
+fn found(task: &Task, set: &SequencerSettings, limit: f64) -> Result<Option<bool>, SequencerError> {
     let mut set = set.clone();
     set.candidates = 1;
     set.time_limit = limit;
     let watch = Watch::new(limit);
-    let found = search_refining(task, &set, &watch, &mut Proposals::default(), true)?;
-    Ok((!found.is_empty(), watch.cut()))
+    let found = !search_refining(task, &set, &watch, &mut Proposals::default(), true)?.is_empty();
+    Ok((found || !watch.cut()).then_some(found))
 }
 
 /// Why the search finds nothing for `task`: the balls to blame and the
-/// binding limits (see the module docs). Each probe, bounded by the
-/// search's work limits like [`crate::propose`], has a quarter of
-/// `settings.time_limit` as its safety net.
+/// binding limits (see the module docs). Each probe is bounded by the
+/// search's work limits like [`crate::propose`]; as a safety net, the
+/// probes together end by `settings.time_limit`, each by a quarter of it.
+/// A probe the clock cut before it found a candidate counts as unknown:
+/// it blames no ball and names no limit, and `cut_by_time` says so.
 ///
 /// # Errors
 /// As [`crate::propose`].
 pub fn diagnose(task: &Task, settings: &SequencerSettings) -> Result<Diagnosis, SequencerError> {
     settings.validate()?;
     let nb = task.model.balls.len();
-    let limit = settings.time_limit / 4.0;
+    let total = Watch::new(settings.time_limit);
     let mut cut = false;
-    let mut probe = |t: &Task, s: &SequencerSettings| -> Result<bool, SequencerError> {
-        let (ok, c) = found(t, s, limit)?;
-        cut |= c;
+    let mut probe = |t: &Task, s: &SequencerSettings| -> Result<Option<bool>, SequencerError> {
+        let limit = total.left().min(settings.time_limit / 4.0);
+        let ok = if limit > 0.05 {
+            found(t, s, limit)?
+        } else {
+            None
+        };
+        cut |= ok.is_none();
         Ok(ok)
     };
     let mut alone = Vec::new();
     for b in 0..nb {
-        if !probe(&only_balls(task, &[b]), settings)? {
+        if probe(&only_balls(task, &[b]), settings)? == Some(false) {
             alone.push(b);
         }
     }
@@ -221,7 +228,7 @@ pub fn diagnose(task: &Task, settings: &SequencerSettings) -> Result<Diagnosis, 
         let mut together = Vec::new();
         for b in 0..nb {
             let rest: Vec<usize> = (0..nb).filter(|&k| k != b).collect();
-            if nb > 1 && probe(&only_balls(task, &rest), settings)? {
+            if nb > 1 && probe(&only_balls(task, &rest), settings)? == Some(true) {
                 together.push(b);
             }
         }
@@ -237,7 +244,7 @@ pub fn diagnose(task: &Task, settings: &SequencerSettings) -> Result<Diagnosis, 
     let mut binding = Vec::new();
     for l in Limit::ALL {
         let (t, s) = l.relax(&failing, settings);
-        if probe(&t, &s)? {
+        if probe(&t, &s)? == Some(true) {
             binding.push(l);
         }
     }

@@ -115,3 +115,19 @@ fn a_ball_no_quad_can_serve_is_named_alone() {
         "{why}"
     );
 }
+
+/// A diagnosis the clock cuts blames no ball and names no limit on the
+/// probes it could not finish, and says it was cut.
+#[test]
+fn a_cut_diagnosis_blames_nothing_it_did_not_probe() {
+    let task = one_quad_three_balls();
+    let set = SequencerSettings {
+        time_limit: 0.01,
+        ..Default::default()
+    };
+    let why = diagnose(&task, &set).expect("runs");
+    assert!(why.cut_by_time, "{why}");
+    assert_eq!(why.culprit, Culprit::All, "{why}");
+    assert!(why.binding.is_empty(), "{why}");
+    assert!(why.to_string().ends_with("(some probes ran out of time)"), "{why}");
+}
