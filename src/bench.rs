@@ -235,6 +235,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             settings: &s.plan.closed_loop(),
             deadline: None,
             plant: None,
+            lead: 0.0,
         };
         let r = run(problem, control::ActivePlan::new(&first, &seq(&s), 0.0))?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
@@ -311,6 +312,7 @@ fn trial_rows(name: &str, s: &Scenario) -> anyhow::Result<Vec<Row>> {
             settings: &settings,
             deadline: None,
             plant: None,
+            lead: 0.0,
         };
         let robustness = control::RobustnessSettings {
             trials: 20,

@@ -298,6 +298,7 @@ pub fn evaluate(
         settings: &loop_settings,
         deadline: Some(deadline),
         plant: Some(&world),
+        lead: 0.0,
     };
     let runs: Vec<Trial> = if trials_wanted <= 1 {
         let clock = std::time::Instant::now();

@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod evaluate;
 pub mod input;
+pub mod juggle;
 pub mod outdir;
 pub mod output;
 pub mod pipeline;

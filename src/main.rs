@@ -103,6 +103,30 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Keep the scenario's ball in the air for T seconds, every apex inside
+    /// its station (its goal box), by receding-horizon windows planned
+    /// ahead and tracked in closed loop in real time; write DIR/juggle.json
+    /// and the plots of the run.
+    ///
+    /// Exit status: 0 when it held for T, 1 when not (the document is still
+    /// written, `failure` names which body, what, when), 2 for bad input.
+    Juggle {
+        /// The scenario (TOML, with an optional [juggle] table).
+        scenario: PathBuf,
+        /// How long to hold, s (finite, > 0 and <= 3600).
+        #[arg(long, value_name = "T", allow_negative_numbers = true)]
+        duration: f64,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Run the world as given (no start noise, restitution as given, no
+        /// rotor noise) instead of one drawn per [robustness].
+        #[arg(long)]
+        nominal: bool,
+        /// An IPOPT option `key=value`, passed through (repeatable).
+        #[arg(long = "ipopt", value_name = "KEY=VALUE")]
+        ipopt: Vec<String>,
+    },
     /// Run the chosen plan of a plan.json in the world a scenario describes
     /// (its bodies and starts; the planner keeps the plan's own task and
     /// settings), or in N worlds drawn around it per its [robustness]
@@ -277,6 +301,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             steps,
         } => plan(&scenario, &out, &ipopt, realtime, steps.into()),
         Command::Sequence { scenario, json } => sequence(&scenario, json),
+        Command::Juggle {
+            scenario,
+            duration,
+            out,
+            nominal,
+            ipopt,
+        } => juggle(&scenario, duration, &out, nominal, &ipopt),
         Command::Evaluate {
             plan,
             scenario,
@@ -631,6 +662,111 @@ fn sequence(path: &Path, json: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--duration`: finite, > 0 and at most [`MAX_DURATION`].
+fn check_duration(duration: f64) -> Result<()> {
+    if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
+        return Err(UsageError {
+            flag: "--duration",
+            value: format!("{duration:?}"),
+            expected: format!("a finite time > 0 and <= {MAX_DURATION} s"),
+        }
+        .into());
+    }
+    Ok(())
+}
+
+/// `volley juggle`: the run, juggle.json and the plots.
+fn juggle(
+    path: &Path,
+    duration: f64,
+    out: &Path,
+    nominal: bool,
+    options: &[String],
+) -> Result<ExitCode> {
+    check_duration(duration)?;
+    let scenario = scenario::load(path)?;
+    if scenario.task.model.balls.len() != 1 {
+        return Err(UsageError {
+            flag: "<SCENARIO>",
+            value: format!(
+                "{} ({} balls)",
+                path.display(),
+                scenario.task.model.balls.len()
+            ),
+            expected: "a scenario with exactly one ball: juggle's windows end at the apex of the \
+                       ball they hit, and the NLP has no apex row yet for another ball in flight"
+                .into(),
+        }
+        .into());
+    }
+    let mut ipopt = ipopt_settings(options)?;
+    ipopt.ipopt_max_cpu_time = Some(scenario.juggle.horizon);
+    check_environment(&ipopt)?;
+    let target = output_dir(out)?;
+    let dir = open_out(target)?;
+    let started = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::new((duration * 1000.0) as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} held {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let run = volley::juggle::run(&scenario, &ipopt, duration, nominal, &mut |held, n| {
+        bar.set_position((held * 1000.0) as u64);
+        bar.set_message(format!("{held:.1} s, {n} impacts"));
+    })
+    .context("the juggle could not run")?;
+    bar.finish_and_clear();
+    let doc = volley::juggle::JuggleDoc::of(&scenario.name, 1, &run);
+    output::write_json(&dir.dir().join("juggle.json"), &doc)?;
+    let loop_run = control::LoopRun {
+        log: run.log.clone(),
+        status: sim::hybrid::SimStatus::ReachedEnd,
+        replans: Vec::new(),
+        impacts: Vec::new(),
+        verdict: control::Verdict {
+            achieved: run.completed(),
+            failure: run.failure.clone(),
+            ball_errors: Vec::new(),
+            goal_margin: 0.0,
+        },
+        out_of_time: None,
+    };
+    let settings = scenario.plan.closed_loop();
+    let plots = volley::plots::PlotInput {
+        name: &scenario.name,
+        task: &scenario.task,
+        plan: None,
+        run: Some(volley::plots::PlotRun {
+            run: &loop_run,
+            settings: &settings,
+        }),
+        achieved: Some(run.completed()),
+        failure: run.failure.as_deref(),
+    };
+    volley::plots::write_plots(&plots, dir.dir()).context("writing the plots")?;
+    dir.commit()?;
+    let wall = started.elapsed().as_secs_f64();
+    let r = &doc.replans;
+    say(&format!(
+        "{}: held {:.2} of {duration} s, {} impacts, re-plans median {:.4} s p95 {:.4} s max {:.4} s, worst slack {}, wall {wall:.1} s",
+        scenario.name,
+        doc.held,
+        doc.impacts.len(),
+        r.median_s,
+        r.p95_s,
+        r.max_s,
+        r.worst_slack_s.map_or("-".to_owned(), |s| format!("{s:.3} s")),
+    ))?;
+    if let Some(f) = &doc.failure {
+        say(&format!("  failure: {f}"))?;
+    }
+    Ok(if doc.completed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
 /// `volley optimize`: load, optimize the fixed sequence, write plan.json.
 fn optimize(
     path: &Path,
@@ -756,14 +892,7 @@ fn evaluate(
 
 /// `volley simulate`: validate, load, run hover, judge, write, summarise.
 fn simulate(path: &Path, duration: f64, out: &Path) -> Result<ExitCode> {
-    if !(duration.is_finite() && duration > 0.0 && duration <= MAX_DURATION) {
-        return Err(UsageError {
-            flag: "--duration",
-            value: format!("{duration:?}"),
-            expected: format!("a finite time > 0 and <= {MAX_DURATION} s"),
-        }
-        .into());
-    }
+    check_duration(duration)?;
     let scenario = scenario::load(path)?;
     let rate = scenario.plan.control_rate;
     let task = &scenario.task;

@@ -28,6 +28,7 @@ pub const OUTPUT_FILES: &[&str] = &[
     "plan.json",
     "evaluation.json",
     "simulation.json",
+    "juggle.json",
     "ball_paths.svg",
     "quad_states.svg",
     "inputs.svg",

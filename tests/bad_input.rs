@@ -870,3 +870,32 @@ fn non_regular_files_are_refused() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+// ----- [juggle] ---------------------------------------------------------------
+
+#[test]
+fn juggle_horizon_out_of_range() {
+    bad(
+        "juggle_horizon",
+        &format!("{BASE}\n[juggle]\nhorizon = 0.0\n"),
+        &["juggle.horizon = 0.0: expected a number in [0.1, 60] s"],
+    );
+}
+
+#[test]
+fn juggle_arena_reversed() {
+    bad(
+        "juggle_arena",
+        &format!("{BASE}\n[juggle]\narena = [2.0, -2.0]\n"),
+        &["juggle.arena = [2.0, -2.0]: expected [x_min, x_max] with x_min < x_max"],
+    );
+}
+
+#[test]
+fn juggle_unknown_key() {
+    bad(
+        "juggle_key",
+        &format!("{BASE}\n[juggle]\nstations = 2\n"),
+        &["unknown key `stations`"],
+    );
+}

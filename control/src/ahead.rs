@@ -89,13 +89,14 @@ impl Due {
     }
 
     /// The re-plan at the first control step: the world starts elsewhere
-    /// than the plan did, which the plan predicts as its own start.
-    pub fn first_step(plan: &ActivePlan, task: &Task, dt: f64) -> Self {
+    /// than the plan did, which the plan predicts as its own start; its
+    /// solve ahead could start `lead` seconds before `t = 0`.
+    pub fn first_step(plan: &ActivePlan, task: &Task, dt: f64, lead: f64) -> Self {
         Self {
             t: dt,
             plan: plan.clone(),
             task: task.clone(),
-            from: 0.0,
+            from: -lead.max(0.0),
         }
     }
 }

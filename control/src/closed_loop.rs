@@ -204,6 +204,12 @@ pub struct LoopProblem<'a> {
     /// model, start and rotor noise, [`crate::robustness`]); the planner
     /// still plans with the task's model, from the measured state.
     pub plant: Option<&'a Plant>,
+    /// How long before `t = 0` the first plan was ready, s (default 0):
+    /// the first control step's solve made ahead (a world that starts
+    /// elsewhere than the plan) could start that much earlier, and its
+    /// slack counts from then. A juggle's window, planned at the last
+    /// window's impact, has that plan's slack as its lead.
+    pub lead: f64,
 }
 
 impl<'a> LoopProblem<'a> {
@@ -222,6 +228,7 @@ impl<'a> LoopProblem<'a> {
             settings,
             deadline: None,
             plant: None,
+            lead: 0.0,
         }
     }
 }
@@ -324,7 +331,7 @@ impl<'a> Loop<'a> {
         let thrust_max = world.quads.iter().map(|q| q.thrust_max).collect();
         let tracker = Tracker::new(&task.model, &first.trajectory, 0.0, dt, &settings.tvlqr);
         let due = if initial_replan {
-            Some(Due::first_step(&first, task, dt))
+            Some(Due::first_step(&first, task, dt, problem.lead))
         } else {
             Due::of(&first, task, (settings.replan, &[]), dt, 0.0)
         };

@@ -20,6 +20,7 @@ mod ahead;
 pub mod closed_loop;
 mod error;
 pub mod estimate;
+pub mod juggle;
 pub mod loop_settings;
 pub mod race;
 pub mod reference;
@@ -32,6 +33,7 @@ pub use closed_loop::{
     AheadRecord, LoopProblem, LoopRun, LoopSettings, ReplanPath, ReplanRecord, ReplanRule,
 };
 pub use error::ControlError;
+pub use juggle::{juggle, JuggleProblem, JuggleRun, JuggleSettings};
 pub use race::RaceSettings;
 pub use replan::ActivePlan;
 pub use robustness::{Plant, Robustness, RobustnessSettings};

@@ -129,5 +129,8 @@ fn a_cut_diagnosis_blames_nothing_it_did_not_probe() {
     assert!(why.cut_by_time, "{why}");
     assert_eq!(why.culprit, Culprit::All, "{why}");
     assert!(why.binding.is_empty(), "{why}");
-    assert!(why.to_string().ends_with("(some probes ran out of time)"), "{why}");
+    assert!(
+        why.to_string().ends_with("(some probes ran out of time)"),
+        "{why}"
+    );
 }

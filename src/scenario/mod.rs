@@ -81,6 +81,8 @@ pub struct Scenario {
     /// A fixed impact sequence (the seed paper's mode); `None` = the
     /// sequencer chooses.
     pub sequence: Option<Vec<Impact>>,
+    /// The `[juggle]` table (`volley juggle`; defaults when absent).
+    pub juggle: control::JuggleSettings,
 }
 
 /// Solver knobs (`[plan]`), all optional in the file.

@@ -19,7 +19,9 @@ const TOP_KEYS: &[&str] = &[
     "plan",
     "robustness",
     "sequence",
+    "juggle",
 ];
+const JUGGLE_KEYS: &[&str] = &["horizon", "arena"];
 const WORLD_KEYS: &[&str] = &["gravity", "ground"];
 const QUAD_PARAM_KEYS: &[&str] = &[
     "mass",
@@ -93,6 +95,14 @@ pub(super) struct RawScenario {
     pub(super) plan: Option<RawPlan>,
     pub(super) robustness: Option<RawRobustness>,
     pub(super) sequence: Option<RawSequence>,
+    pub(super) juggle: Option<RawJuggle>,
+}
+
+/// The `[juggle]` table.
+#[derive(Default)]
+pub(super) struct RawJuggle {
+    pub(super) horizon: Option<f64>,
+    pub(super) arena: Option<Vec<f64>>,
 }
 
 pub(super) struct RawWorld {
@@ -278,6 +288,15 @@ pub(super) fn read(src: Source<'_>, doc: &DeTable<'_>) -> Result<RawScenario, Sc
             })
         })
         .transpose()?;
+    let juggle = top
+        .table("juggle", JUGGLE_KEYS)?
+        .map(|t| -> Result<_, ScenarioError> {
+            Ok(RawJuggle {
+                horizon: t.number("horizon")?,
+                arena: t.numbers("arena")?,
+            })
+        })
+        .transpose()?;
     let sequence = match top.table("sequence", SEQUENCE_KEYS)? {
         Some(t) => {
             let mut impacts = Vec::new();
@@ -309,5 +328,6 @@ pub(super) fn read(src: Source<'_>, doc: &DeTable<'_>) -> Result<RawScenario, Sc
         plan,
         robustness,
         sequence,
+        juggle,
     })
 }

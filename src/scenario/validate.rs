@@ -13,8 +13,8 @@ use sim::{BallParams, BallState, Model, QuadParams, QuadState, SceneState, World
 use task::{BallGoal, ContactMode, Impact, Task};
 
 use super::raw::{
-    RawBallParams, RawPlan, RawQuadParams, RawRobustness, RawScenario, RawSequence, RawTask,
-    RawWorld,
+    RawBallParams, RawJuggle, RawPlan, RawQuadParams, RawRobustness, RawScenario, RawSequence,
+    RawTask, RawWorld,
 };
 use super::reader::Integer;
 use super::{
@@ -220,6 +220,7 @@ impl Validator<'_> {
         )?;
         self.contact_margin(&plan, &model)?;
         let robustness = self.robustness(&raw.robustness.unwrap_or_default())?;
+        let juggle = self.juggle(&raw.juggle.unwrap_or_default())?;
         let sequence = match &raw.sequence {
             Some(seq) => Some(self.sequence(seq, &plan, &model)?),
             None => None,
@@ -249,6 +250,31 @@ impl Validator<'_> {
             plan,
             robustness,
             sequence,
+            juggle,
+        })
+    }
+
+    fn juggle(&self, raw: &RawJuggle) -> Result<control::JuggleSettings, ScenarioError> {
+        let d = control::JuggleSettings::default();
+        let horizon = self.optional("juggle.horizon", raw.horizon, d.horizon, JUGGLE_HORIZON)?;
+        let arena = match &raw.arena {
+            None => d.arena,
+            Some(v) => {
+                let a = self.array("juggle.arena", v, "[x_min, x_max]", &[COORDINATE; 2])?;
+                if a[0] >= a[1] {
+                    return Err(self.invalid(
+                        "juggle.arena",
+                        Some(fmt_array(v)),
+                        "[x_min, x_max] with x_min < x_max",
+                    ));
+                }
+                a
+            }
+        };
+        Ok(control::JuggleSettings {
+            horizon,
+            arena,
+            ..d
         })
     }
 

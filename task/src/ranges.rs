@@ -150,6 +150,8 @@ pub const SIGMA_POSITION: Rule = Rule::closed(0.0, 1.0, "m");
 pub const SIGMA_VELOCITY: Rule = Rule::closed(0.0, 10.0, "m/s");
 /// A perturbed world's relative σ (restitution, thrust).
 pub const SIGMA_RELATIVE: Rule = Rule::closed(0.0, 1.0, "");
+/// `[juggle] horizon`: how far ahead a juggle window looks.
+pub const JUGGLE_HORIZON: Rule = Rule::closed(0.1, 60.0, "s");
 /// A pinned contact offset along a top face.
 pub const OFFSET: Rule = Rule::closed(-10.0, 10.0, "m");
 

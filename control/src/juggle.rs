@@ -1,0 +1,649 @@
+//! The endurance mode (`volley juggle`): keep a ball in the air, every
+//! apex inside its station, by receding-horizon windows.
+//!
+//! **Windows.** Each window plans the ball's next impact and ends at the
+//! apex after it: a [`Task`] from the window's start state whose ball goal
+//! is the station box with a velocity box around rest (`vy = 0` is the
+//! apex, `vx = 0` the next fall straight down), each quad back home at the end (hovering, level, where the task started
+//! it), the final time free within `[juggle] horizon`. The impact goes to the
+//! quad that can be under the ball soonest (the nearest one in x); its knot
+//! splits the window's knots in proportion to the ball's fall to it and
+//! its rise to the station. The window is tracked by the closed loop
+//! ([`crate::closed_loop::run`]: TVLQR, the re-plan after the impact by the
+//! advanced step, restitution identified from the impact), in real time:
+//! its re-plans take effect after their measured solve time.
+//!
+//! **Ahead.** The next window's plan is made while the current one runs:
+//! from the state the current plan predicts at its end, as soon as the
+//! window's impact has happened. Its *slack* is the time from its being
+//! ready (the impact time plus its measured solve time) to the window's
+//! end, when it must take over; a plan with no slack is a failure, named as
+//! such. The next window's closed loop starts from the measured state and
+//! corrects the plan made ahead at its first control step.
+//!
+//! **The rules** (scenario-format.md, `[juggle]`): the run holds while no
+//! body touches the ground, no contact happens that the plan in effect did
+//! not have, every body stays inside the arena, and every apex (from each
+//! impact's `ball_post`: `x + vx·vy/g`, `y + vy²/2g`) lies inside its
+//! station box. [`check_window`] applies them to a window's log.
+//!
+//! One ball: a window ends at the apex of the ball it hits, so with several
+//! balls the others' apexes would fall outside every window's end and be
+//! left unconstrained; the NLP has no apex row for a ball in flight at a
+//! window's end. [`juggle`] refuses more than one ball with
+//! [`ControlError::Invalid`].
+
+use crate::closed_loop::{self, LoopProblem, LoopRun, ReplanRecord};
+use crate::robustness::{Plant, ThrustNoise};
+use crate::{ActivePlan, ControlError, LoopSettings};
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+use sim::hybrid::{Body, EventKind, SimLog};
+use sim::SceneState;
+use task::{BallGoal, Impact, Task};
+use trajopt::{optimize, CollocationSettings, IpoptSettings, Outcome};
+
+/// The `[juggle]` table: how far each window looks, and the arena.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct JuggleSettings {
+    /// How far ahead each window's plan looks, s (default 1.5): its final
+    /// time is at most this.
+    pub horizon: f64,
+    /// The x range every quad and ball must stay inside, m (default [−3, 3]).
+    pub arena: [f64; 2],
+    /// Speed tolerance of the apex at a window's end, m/s (default 0.3):
+    /// the window's ball goal has velocity `(0, 0)` within it.
+    pub apex_speed: f64,
+    /// Knot intervals of a window's NLP (default 40).
+    pub knots: usize,
+    /// Real time (default true, as `volley juggle` always runs): a plan
+    /// takes effect after its measured solve time, and a window's plan
+    /// not ready by its window's start is a failure. Off, plans take
+    /// effect at once and slack is only recorded, so that a run does not
+    /// depend on the machine's load (the tests).
+    pub realtime: bool,
+}
+
+impl Default for JuggleSettings {
+    fn default() -> Self {
+        Self {
+            horizon: 1.5,
+            arena: [-3.0, 3.0],
+            apex_speed: 0.3,
+            knots: 32,
+            realtime: true,
+        }
+    }
+}
+
+/// One impact of a juggle, as `juggle.json` has it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JuggleImpact {
+    /// Time, s.
+    pub t: f64,
+    /// Quad index.
+    pub quad: usize,
+    /// Ball index.
+    pub ball: usize,
+    /// Contact point along the quad's top face, m (body x).
+    pub offset: f64,
+    /// The ball's state just after it, `[x, y, ẋ, ẏ]`.
+    pub ball_post: [f64; 4],
+    /// The apex of the flight after it, `[x, y]` (`None` when the ball
+    /// leaves downwards: it has none).
+    pub apex: Option<[f64; 2]>,
+}
+
+/// A window's plan timing: when it was known, how long it took, its slack.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WindowPlan {
+    /// When the window it plans begins, s.
+    pub t: f64,
+    /// Its measured solve time, s.
+    pub seconds: f64,
+    /// From its being ready to its use, s (> 0 is real time).
+    pub slack: f64,
+    /// IPOPT iterations.
+    pub iterations: usize,
+}
+
+/// The record of a juggle.
+#[derive(Debug, Clone)]
+pub struct JuggleRun {
+    /// Asked duration, s.
+    pub duration: f64,
+    /// Time held: until the end or the first failure, s.
+    pub held: f64,
+    /// What failed first (which body, what, when), or `None` when completed.
+    pub failure: Option<String>,
+    /// Every impact, in time order.
+    pub impacts: Vec<JuggleImpact>,
+    /// Every window's plan made ahead.
+    pub windows: Vec<WindowPlan>,
+    /// Every re-plan inside the windows (times on the juggle's clock).
+    pub replans: Vec<ReplanRecord>,
+    /// The whole run's samples and events (every `thin`-th sample kept).
+    pub log: SimLog,
+}
+
+impl JuggleRun {
+    /// Whether it held for the whole duration.
+    pub fn completed(&self) -> bool {
+        self.failure.is_none()
+    }
+}
+
+/// What a juggle needs: the task (bodies, start, each ball's station as
+/// its goal), the world it runs in, and how to plan and track.
+#[derive(Debug, Clone, Copy)]
+pub struct JuggleProblem<'a> {
+    /// The task: its start, and each ball's goal box as its station.
+    pub task: &'a Task,
+    /// The true world (its model and start; its rotor noise's σ and seed,
+    /// the seed advanced per window).
+    pub plant: &'a Plant,
+    /// Collocation settings of the windows (their knots are `juggle.knots`).
+    pub collocation: &'a CollocationSettings,
+    /// IPOPT settings.
+    pub ipopt: &'a IpoptSettings,
+    /// Closed-loop settings (`realtime` is the juggle's).
+    pub settings: &'a LoopSettings,
+    /// The `[juggle]` table.
+    pub juggle: &'a JuggleSettings,
+    /// How long to hold, s.
+    pub duration: f64,
+    /// Keep every this-many-th sample in the run's log (≥ 1).
+    pub thin: usize,
+}
+
+/// The apex of a ball's flight from `x` (`None` when it is not rising).
+pub fn apex(gravity: f64, x: &[f64; 4]) -> Option<[f64; 2]> {
+    (x[3] > 0.0).then(|| {
+        let t = x[3] / gravity;
+        [x[0] + x[2] * t, x[1] + x[3] * t - 0.5 * gravity * t * t]
+    })
+}
+
+/// A quad's home: hovering level and at rest where it started (a window
+/// ends there, so every window is the same problem from nearly the same
+/// state, and the next window's plan warm-starts from the last's).
+fn home(start: &sim::QuadState) -> sim::QuadState {
+    sim::QuadState::new(start[0], start[1], 0.0, 0.0, 0.0, 0.0)
+}
+
+/// The window task from `start`: the one ball's goal is its station box
+/// with a velocity box around rest; each quad ends at its home
+/// ([`home`]); the final time within the horizon.
+fn window_task(task: &Task, start: &SceneState, juggle: &JuggleSettings) -> Task {
+    Task {
+        start: start.clone(),
+        quad_goals: task.start.quads.iter().map(|q| Some(home(q))).collect(),
+        ball_goals: task
+            .ball_goals
+            .iter()
+            .map(|g| BallGoal {
+                velocity: Some(Vector2::zeros()),
+                velocity_tolerance: juggle.apex_speed,
+                ..g.clone()
+            })
+            .collect(),
+        duration_min: 0.0,
+        duration_max: juggle.horizon,
+        model: task.model.clone(),
+    }
+}
+
+/// The window's impact: the quad nearest the ball in x, at the knot that
+/// splits the window in proportion to the ball's fall to that quad's
+/// contact height and its rise from there to the station. `None` when the
+/// ball never comes down to the quad or the window is too short for both.
+fn window_impact(task: &Task, juggle: &JuggleSettings) -> Result<Impact, String> {
+    let ball = task.start.balls[0];
+    let quad = (0..task.model.quads.len())
+        .min_by(|&a, &b| {
+            let d = |q: usize| (task.start.quads[q][0] - ball[0]).abs();
+            d(a).total_cmp(&d(b))
+        })
+        .ok_or("no quad")?;
+    let q = &task.model.quads[quad];
+    let b = &task.model.balls[0];
+    let yc = sim::geometry::contact_height(q, task.start.quads[quad][1], b);
+    let world = &task.model.world;
+    let fall = sim::dynamics::ball_time_to_height(world, &ball, yc)
+        .ok_or_else(|| format!("ball 0 never comes down to quad {quad}'s contact height"))?;
+    let rise_h = (task.ball_goals[0].position[1] - yc).max(0.0);
+    let rise = (2.0 * rise_h / world.gravity).sqrt();
+    if fall + rise > juggle.horizon {
+        return Err(format!(
+            "the horizon ({} s) is shorter than ball 0's fall to quad {quad} and rise to its station ({:.2} s)",
+            juggle.horizon,
+            fall + rise
+        ));
+    }
+    let n = juggle.knots;
+    let knot = ((n as f64 * fall / (fall + rise)).round() as usize).clamp(3, n - 3);
+    Ok(Impact::new(quad, 0, knot))
+}
+
+/// The most IPOPT iterations of a window's warm-started solve before the
+/// cold one: in the default perturbed world most warm windows take 3–50,
+/// and one that went astray ran 468 to its limit in 1.5 s, where the cold
+/// solve from the physics guess took 41. At 100 a window cut there and
+/// solved cold took 0.40 s, past its 0.39 s slack; at 50 a 400 s run held
+/// (546 impacts, slowest window 0.31 s).
+pub const WARM_MAX_ITER: usize = 50;
+
+/// A window's plan: the state it was made from, its outcome and impacts,
+/// and its solve time.
+struct Planned {
+    start: SceneState,
+    outcome: Outcome,
+    impacts: Vec<Impact>,
+    seconds: f64,
+}
+
+/// The last state of per-body sample lists (a plan's trajectory, a log).
+fn last_state(quads: &[Vec<sim::QuadState>], balls: &[Vec<sim::BallState>]) -> Option<SceneState> {
+    Some(SceneState {
+        quads: quads
+            .iter()
+            .map(|xs| xs.last().copied())
+            .collect::<Option<_>>()?,
+        balls: balls
+            .iter()
+            .map(|xs| xs.last().copied())
+            .collect::<Option<_>>()?,
+    })
+}
+
+/// Plans a window from `start`: warm-started from the last window's
+/// solution (`last`: the same layout, one bounce cycle earlier), else (or
+/// when that does not solve) from the physics guess.
+fn plan_window(
+    problem: &JuggleProblem<'_>,
+    start: &SceneState,
+    collocation: &CollocationSettings,
+    last: Option<&Planned>,
+) -> Result<Planned, String> {
+    let task = window_task(problem.task, start, problem.juggle);
+    // The first window's knot for all: every window is then the same
+    // layout, and warm-starts from the last.
+    let impact = match last.and_then(|p| p.impacts.first()) {
+        Some(m) => {
+            window_impact(&task, problem.juggle)?;
+            *m
+        }
+        None => window_impact(&task, problem.juggle)?,
+    };
+    let clock = std::time::Instant::now();
+    // A warm start that goes astray is cut at WARM_MAX_ITER iterations for
+    // the cold solve, which then has the time.
+    let warm_ipopt = IpoptSettings {
+        ipopt_max_iter: WARM_MAX_ITER.min(problem.ipopt.ipopt_max_iter),
+        ..problem.ipopt.clone()
+    };
+    let solve = |warm: Option<&trajopt::WarmStart>| {
+        let ipopt = if warm.is_some() {
+            &warm_ipopt
+        } else {
+            problem.ipopt
+        };
+        optimize(&task, &[impact], collocation, ipopt, warm)
+            .map_err(|e| format!("the window's NLP could not run: {e}"))
+    };
+    let warm = last.map(|p| p.outcome.point());
+    let mut outcome = solve(warm.as_ref())?;
+    if warm.is_some() && !outcome.solved() {
+        outcome = solve(None)?;
+    }
+    let seconds = clock.elapsed().as_secs_f64();
+    if !outcome.solved() {
+        return Err(format!(
+            "the window's NLP did not solve ({}, worst constraint {})",
+            outcome.solution.status.as_str(),
+            outcome.worst_constraint.as_deref().unwrap_or("none")
+        ));
+    }
+    Ok(Planned {
+        start: start.clone(),
+        outcome,
+        impacts: vec![impact],
+        seconds,
+    })
+}
+
+/// The first failure of a window's log against the rules, with its time
+/// on the juggle's clock (`t0` + the log's): a ground or quad–quad or
+/// ball–ball contact, a quad–ball contact other than `planned` (how many
+/// quad–ball impacts the plan had), a body outside `arena`, or an apex
+/// outside its station. `impacts` receives the window's impacts.
+pub fn check_window(
+    task: &Task,
+    log: &SimLog,
+    t0: f64,
+    planned: usize,
+    arena: [f64; 2],
+    impacts: &mut Vec<JuggleImpact>,
+) -> Option<(f64, String)> {
+    let g = task.model.world.gravity;
+    let mut hits = 0;
+    let mut first: Option<(f64, String)> = None;
+    let mut fail = |t: f64, why: String| {
+        if first.as_ref().is_none_or(|(t1, _)| t < *t1) {
+            first = Some((t, why));
+        }
+    };
+    for e in &log.events {
+        let t = t0 + e.t;
+        let name = |b: &Body| match b {
+            Body::Quad(q) => format!("quad {q}"),
+            Body::Ball(b) => format!("ball {b}"),
+        };
+        match (e.kind, &e.bodies[..]) {
+            (EventKind::Ground, [b]) => {
+                fail(t, format!("{} touched the ground at t = {t:.3} s", name(b)));
+            }
+            (EventKind::QuadBall, [Body::Quad(q), Body::Ball(b)]) => {
+                hits += 1;
+                if hits > planned {
+                    fail(
+                        t,
+                        format!("unplanned contact of quad {q} and ball {b} at t = {t:.3} s"),
+                    );
+                }
+                let at = |v: &[sim::hybrid::EventState], body: usize, i: usize| {
+                    v.get(body)
+                        .and_then(|x| x.get(i))
+                        .copied()
+                        .unwrap_or(f64::NAN)
+                };
+                let post: [f64; 4] = std::array::from_fn(|i| at(&e.post, 1, i));
+                let theta = at(&e.pre, 0, 2);
+                let d = [
+                    at(&e.pre, 1, 0) - at(&e.pre, 0, 0),
+                    at(&e.pre, 1, 1) - at(&e.pre, 0, 1),
+                ];
+                let offset = d[0] * theta.cos() + d[1] * theta.sin();
+                let top = apex(g, &post);
+                let station = &task.ball_goals[*b];
+                match top {
+                    Some(a) if station.margin(Vector2::new(a[0], a[1])) >= 0.0 => {}
+                    Some(a) => fail(
+                        t,
+                        format!(
+                            "ball {b}'s apex after its impact at t = {t:.3} s, ({:.3}, {:.3}), is outside its station ({:.3} ± {:.3}, {:.3} ± {:.3})",
+                            a[0], a[1], station.position[0], station.tolerance, station.position[1], station.tolerance
+                        ),
+                    ),
+                    None => fail(t, format!("ball {b} leaves its impact at t = {t:.3} s downwards: no apex")),
+                }
+                impacts.push(JuggleImpact {
+                    t,
+                    quad: *q,
+                    ball: *b,
+                    offset,
+                    ball_post: post,
+                    apex: top,
+                });
+            }
+            (kind, bodies) => {
+                let names: Vec<String> = bodies.iter().map(name).collect();
+                fail(
+                    t,
+                    format!(
+                        "{} contact of {} at t = {t:.3} s",
+                        kind.as_str(),
+                        names.join(" and ")
+                    ),
+                );
+            }
+        }
+    }
+    let outside = |x: f64| x < arena[0] || x > arena[1];
+    for (k, &t) in log.t.iter().enumerate() {
+        let quads = log
+            .quads
+            .iter()
+            .enumerate()
+            .map(|(i, xs)| (format!("quad {i}"), xs.get(k).map(|x| x[0])));
+        let balls = log
+            .balls
+            .iter()
+            .enumerate()
+            .map(|(i, xs)| (format!("ball {i}"), xs.get(k).map(|x| x[0])));
+        if let Some((who, x)) = quads
+            .chain(balls)
+            .find_map(|(w, x)| x.filter(|&x| outside(x)).map(|x| (w, x)))
+        {
+            fail(
+                t0 + t,
+                format!(
+                    "{who} left the arena [{}, {}] at t = {:.3} s (x = {x:.3})",
+                    arena[0],
+                    arena[1],
+                    t0 + t
+                ),
+            );
+            break;
+        }
+    }
+    first
+}
+
+/// Appends `window` (on its own clock from 0) to `all` at `t0`, keeping
+/// every `thin`-th sample.
+fn append_log(all: &mut SimLog, window: &SimLog, t0: f64, thin: usize) {
+    let skip_first = usize::from(!all.t.is_empty());
+    for k in (skip_first..window.t.len()).step_by(thin.max(1)) {
+        all.t.push(t0 + window.t[k]);
+        for (dst, src) in all.quads.iter_mut().zip(&window.quads) {
+            dst.push(src[k]);
+        }
+        for (dst, src) in all.inputs.iter_mut().zip(&window.inputs) {
+            if let Some(u) = src.get(k) {
+                dst.push(*u);
+            }
+        }
+        for (dst, src) in all.balls.iter_mut().zip(&window.balls) {
+            dst.push(src[k]);
+        }
+    }
+    all.events
+        .extend(window.events.iter().cloned().map(|mut e| {
+            e.t += t0;
+            e
+        }));
+}
+
+/// Runs the juggle: windows planned ahead and tracked in closed loop, in
+/// real time, until `duration` or the first failure (module docs).
+/// `progress` is told the held time and the impact count after each window.
+///
+/// # Errors
+/// [`ControlError::Invalid`] for a task with other than one ball or
+/// settings out of range; the simulator's errors. A juggle that drops the
+/// ball is an `Ok` whose `failure` says so.
+pub fn juggle(
+    problem: &JuggleProblem<'_>,
+    progress: &mut dyn FnMut(f64, usize),
+) -> Result<JuggleRun, ControlError> {
+    let invalid = |name: &str, value: String, expected: &str| ControlError::Invalid {
+        name: name.into(),
+        value,
+        expected: expected.into(),
+    };
+    let task = problem.task;
+    if task.model.balls.len() != 1 {
+        return Err(invalid(
+            "balls",
+            task.model.balls.len().to_string(),
+            "exactly one ball: a juggle window ends at the apex of the ball it hits, and the NLP has no apex row for another ball in flight",
+        ));
+    }
+    let j = problem.juggle;
+    let rule = task::ranges::JUGGLE_HORIZON;
+    if !rule.holds(j.horizon) {
+        return Err(invalid(
+            "juggle.horizon",
+            j.horizon.to_string(),
+            &rule.expected(),
+        ));
+    }
+    if !(j.knots >= 8 && j.knots <= 400) {
+        return Err(invalid("juggle.knots", j.knots.to_string(), "in 8..=400"));
+    }
+    let collocation = CollocationSettings {
+        knots: j.knots,
+        ..problem.collocation.clone()
+    };
+    let settings = LoopSettings {
+        realtime: j.realtime,
+        ..problem.settings.clone()
+    };
+    let nq = task.model.quads.len();
+    let mut run = JuggleRun {
+        duration: problem.duration,
+        held: 0.0,
+        failure: None,
+        impacts: Vec::new(),
+        windows: Vec::new(),
+        replans: Vec::new(),
+        log: SimLog {
+            quads: vec![Vec::new(); nq],
+            inputs: vec![Vec::new(); nq],
+            balls: vec![Vec::new(); 1],
+            ..SimLog::default()
+        },
+    };
+    let mut truth = problem.plant.start.clone();
+    let mut t0 = 0.0;
+    // The restitution identified from every impact so far: each window is
+    // planned with it (the closed loop identifies within a window too).
+    let mut estimate = crate::estimate::RestitutionEstimate::new(1);
+    let mut planning = task.clone();
+    // The juggle's clock starts once the first window is planned, from
+    // the world's measured start.
+    let mut next = match plan_window(problem, &problem.plant.start, &collocation, None) {
+        Ok(p) => p,
+        Err(why) => {
+            run.failure = Some(format!("the first window was not planned: {why}"));
+            return Ok(run);
+        }
+    };
+    run.windows.push(WindowPlan {
+        t: 0.0,
+        seconds: next.seconds,
+        slack: f64::INFINITY,
+        iterations: next.outcome.solution.iterations,
+    });
+    let mut index: u64 = 0;
+    while t0 < problem.duration {
+        let planned = next;
+        let wtask = window_task(&planning, &planned.start, j);
+        let plant = Plant {
+            model: problem.plant.model.clone(),
+            start: truth.clone(),
+            thrust_noise: problem.plant.thrust_noise.map(|n| ThrustNoise {
+                seed: n.seed.wrapping_add(index),
+                ..n
+            }),
+        };
+        let lead = run.windows.last().map_or(0.0, |w| w.slack.min(1e3));
+        let lp = LoopProblem {
+            plant: Some(&plant),
+            lead,
+            ..LoopProblem::new(&wtask, &collocation, problem.ipopt, &settings)
+        };
+        let first = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
+        let window: LoopRun = closed_loop::run(lp, first)?;
+        let end = window.log.t.last().copied().unwrap_or(0.0);
+        let failure = check_window(
+            task,
+            &window.log,
+            t0,
+            planned.impacts.len(),
+            j.arena,
+            &mut run.impacts,
+        );
+        append_log(&mut run.log, &window.log, t0, problem.thin);
+        run.replans
+            .extend(window.replans.iter().cloned().map(|mut r| {
+                r.t += t0;
+                r
+            }));
+        if let Some((t, why)) = failure {
+            run.held = t.max(0.0);
+            run.failure = Some(why);
+            break;
+        }
+        if let sim::hybrid::SimStatus::Terminated { t, reason } = &window.status {
+            run.held = t0 + t;
+            run.failure = Some(format!(
+                "the window from t = {t0:.3} s ended early at t = {:.3} s: {reason:?}",
+                t0 + t
+            ));
+            break;
+        }
+        let impact_t = window.impacts.first().map_or(end, |m| m.t);
+        t0 += end;
+        run.held = t0.min(problem.duration);
+        progress(run.held, run.impacts.len());
+        if t0 >= problem.duration {
+            break;
+        }
+        if settings.estimate_restitution {
+            for e in &window.log.events {
+                estimate.observe(&task.model, e);
+            }
+            planning = task.clone();
+            estimate.apply(&mut planning.model);
+        }
+        let Some(state) = last_state(&window.log.quads, &window.log.balls) else {
+            run.failure = Some(format!(
+                "the window ending at t = {t0:.3} s has no final state"
+            ));
+            break;
+        };
+        truth = state;
+        // The next window, planned ahead from the state this window's plan
+        // predicted at its end, known at this window's impact.
+        let predicted = window
+            .replans
+            .iter()
+            .rev()
+            .find_map(|r| r.trajectory.as_ref())
+            .or(Some(&planned.outcome.trajectory))
+            .and_then(|t| last_state(&t.quads, &t.balls))
+            .unwrap_or_else(|| truth.clone());
+        let ahead = JuggleProblem {
+            task: &planning,
+            ..*problem
+        };
+        next = match plan_window(&ahead, &predicted, &collocation, Some(&planned)) {
+            Ok(p) => p,
+            Err(why) => {
+                run.failure = Some(format!(
+                    "the window from t = {t0:.3} s was not planned: {why}"
+                ));
+                break;
+            }
+        };
+        let slack = end - impact_t - next.seconds;
+        run.windows.push(WindowPlan {
+            t: t0,
+            seconds: next.seconds,
+            slack,
+            iterations: next.outcome.solution.iterations,
+        });
+        if slack <= 0.0 && j.realtime {
+            run.failure = Some(format!(
+                "the window from t = {t0:.3} s was not ready in time: its plan took {:.3} s, {:.3} s after it was due",
+                next.seconds, -slack
+            ));
+            break;
+        }
+        index += 1;
+    }
+    Ok(run)
+}
