@@ -234,6 +234,11 @@ fn window_impact(task: &Task, juggle: &JuggleSettings) -> Result<Impact, String>
 /// (546 impacts, slowest window 0.31 s).
 pub const WARM_MAX_ITER: usize = 50;
 
+/// The shortest window that counts as progress, s: a window ends at the
+/// apex after an impact, so one shorter than this has none, and the loop
+/// stops rather than spin.
+const MIN_WINDOW: f64 = 0.05;
+
 /// A window's plan: the state it was made from, its outcome and impacts,
 /// and its solve time.
 struct Planned {
@@ -258,13 +263,15 @@ fn last_state(quads: &[Vec<sim::QuadState>], balls: &[Vec<sim::BallState>]) -> O
 }
 
 /// Plans a window from `start`: warm-started from the last window's
-/// solution (`last`: the same layout, one bounce cycle earlier), else (or
-/// when that does not solve) from the physics guess.
+/// solution (`last`: the same layout, one bounce cycle earlier), then from
+/// the first window's (`first`: the orbit before any drift), each cut at
+/// [`WARM_MAX_ITER`], and last from the physics guess.
 fn plan_window(
     problem: &JuggleProblem<'_>,
     start: &SceneState,
     collocation: &CollocationSettings,
     last: Option<&Planned>,
+    first: Option<&trajopt::WarmStart>,
 ) -> Result<Planned, String> {
     let task = window_task(problem.task, start, problem.juggle);
     // The first window's knot for all: every window is then the same
@@ -292,11 +299,22 @@ fn plan_window(
         optimize(&task, &[impact], collocation, ipopt, warm)
             .map_err(|e| format!("the window's NLP could not run: {e}"))
     };
-    let warm = last.map(|p| p.outcome.point());
-    let mut outcome = solve(warm.as_ref())?;
-    if warm.is_some() && !outcome.solved() {
-        outcome = solve(None)?;
+    let mut outcome = None;
+    let warms = last
+        .map(|p| p.outcome.point())
+        .into_iter()
+        .chain(first.cloned());
+    for warm in warms {
+        let o = solve(Some(&warm))?;
+        if o.solved() {
+            outcome = Some(o);
+            break;
+        }
     }
+    let outcome = match outcome {
+        Some(o) => o,
+        None => solve(None)?,
+    };
     let seconds = clock.elapsed().as_secs_f64();
     if !outcome.solved() {
         return Err(format!(
@@ -524,13 +542,14 @@ pub fn juggle(
     let mut planning = task.clone();
     // The juggle's clock starts once the first window is planned, from
     // the world's measured start.
-    let mut next = match plan_window(problem, &problem.plant.start, &collocation, None) {
+    let mut next = match plan_window(problem, &problem.plant.start, &collocation, None, None) {
         Ok(p) => p,
         Err(why) => {
             run.failure = Some(format!("the first window was not planned: {why}"));
             return Ok(run);
         }
     };
+    let first_point = next.outcome.point();
     run.windows.push(WindowPlan {
         t: 0.0,
         seconds: next.seconds,
@@ -585,6 +604,13 @@ pub fn juggle(
             ));
             break;
         }
+        if end < MIN_WINDOW {
+            run.held = t0;
+            run.failure = Some(format!(
+                "the window from t = {t0:.3} s ended after {end:.3} s, before its impact"
+            ));
+            break;
+        }
         let impact_t = window.impacts.first().map_or(end, |m| m.t);
         t0 += end;
         run.held = t0.min(problem.duration);
@@ -620,7 +646,13 @@ pub fn juggle(
             task: &planning,
             ..*problem
         };
-        next = match plan_window(&ahead, &predicted, &collocation, Some(&planned)) {
+        next = match plan_window(
+            &ahead,
+            &predicted,
+            &collocation,
+            Some(&planned),
+            Some(&first_point),
+        ) {
             Ok(p) => p,
             Err(why) => {
                 run.failure = Some(format!(
