@@ -474,28 +474,18 @@ fn append_log(all: &mut SimLog, window: &SimLog, t0: f64, thin: usize) {
         }));
 }
 
-/// Runs the juggle: windows planned ahead and tracked in closed loop, in
-/// real time, until `duration` or the first failure (module docs).
-/// `progress` is told the held time and the impact count after each window.
-///
-/// # Errors
-/// [`ControlError::Invalid`] for a task with other than one ball or
-/// settings out of range; the simulator's errors. A juggle that drops the
-/// ball is an `Ok` whose `failure` says so.
-pub fn juggle(
-    problem: &JuggleProblem<'_>,
-    progress: &mut dyn FnMut(f64, usize),
-) -> Result<JuggleRun, ControlError> {
+/// Checks what [`juggle`] can run: one ball, the horizon and the knots.
+fn check_problem(problem: &JuggleProblem<'_>) -> Result<(), ControlError> {
     let invalid = |name: &str, value: String, expected: &str| ControlError::Invalid {
         name: name.into(),
         value,
         expected: expected.into(),
     };
-    let task = problem.task;
-    if task.model.balls.len() != 1 {
+    let balls = problem.task.model.balls.len();
+    if balls != 1 {
         return Err(invalid(
             "balls",
-            task.model.balls.len().to_string(),
+            balls.to_string(),
             "exactly one ball: a juggle window ends at the apex of the ball it hits, and the NLP has no apex row for another ball in flight",
         ));
     }
@@ -508,19 +498,16 @@ pub fn juggle(
             &rule.expected(),
         ));
     }
-    if !(j.knots >= 8 && j.knots <= 400) {
+    if !(8..=400).contains(&j.knots) {
         return Err(invalid("juggle.knots", j.knots.to_string(), "in 8..=400"));
     }
-    let collocation = CollocationSettings {
-        knots: j.knots,
-        ..problem.collocation.clone()
-    };
-    let settings = LoopSettings {
-        realtime: j.realtime,
-        ..problem.settings.clone()
-    };
-    let nq = task.model.quads.len();
-    let mut run = JuggleRun {
+    Ok(())
+}
+
+/// An empty run of `problem`.
+fn empty_run(problem: &JuggleProblem<'_>) -> JuggleRun {
+    let nq = problem.task.model.quads.len();
+    JuggleRun {
         duration: problem.duration,
         held: 0.0,
         failure: None,
@@ -533,7 +520,124 @@ pub fn juggle(
             balls: vec![Vec::new(); 1],
             ..SimLog::default()
         },
+    }
+}
+
+/// How a window is run: its planning task (the restitution identified so
+/// far), the plan made ahead for it, the true state at its start, the
+/// lead of that plan, and the window's index (its rotor-noise stream).
+struct WindowRun<'a> {
+    planning: &'a Task,
+    planned: &'a Planned,
+    truth: &'a SceneState,
+    lead: f64,
+    index: u64,
+}
+
+/// Tracks one window in closed loop in the true world, from its true start.
+fn track_window(
+    problem: &JuggleProblem<'_>,
+    w: &WindowRun<'_>,
+    collocation: &CollocationSettings,
+    settings: &LoopSettings,
+) -> Result<LoopRun, ControlError> {
+    let wtask = window_task(w.planning, &w.planned.start, problem.juggle);
+    let plant = Plant {
+        model: problem.plant.model.clone(),
+        start: w.truth.clone(),
+        thrust_noise: problem.plant.thrust_noise.map(|n| ThrustNoise {
+            seed: n.seed.wrapping_add(w.index),
+            ..n
+        }),
     };
+    let lp = LoopProblem {
+        plant: Some(&plant),
+        lead: w.lead,
+        ..LoopProblem::new(&wtask, collocation, problem.ipopt, settings)
+    };
+    let first = ActivePlan::new(&w.planned.outcome, &w.planned.impacts, 0.0);
+    closed_loop::run(lp, first)
+}
+
+/// Records a window that began at `t0` into `run` (impacts, samples,
+/// re-plans) and returns its first failure, if any, with the time held.
+fn record_window(
+    problem: &JuggleProblem<'_>,
+    run: &mut JuggleRun,
+    window: &LoopRun,
+    planned: usize,
+    t0: f64,
+) -> Option<(f64, String)> {
+    let end = window.log.t.last().copied().unwrap_or(0.0);
+    let failure = check_window(
+        problem.task,
+        &window.log,
+        t0,
+        planned,
+        problem.juggle.arena,
+        &mut run.impacts,
+    );
+    append_log(&mut run.log, &window.log, t0, problem.thin);
+    run.replans
+        .extend(window.replans.iter().cloned().map(|mut r| {
+            r.t += t0;
+            r
+        }));
+    if failure.is_some() {
+        return failure;
+    }
+    if let sim::hybrid::SimStatus::Terminated { t, reason } = &window.status {
+        return Some((
+            t0 + t,
+            format!(
+                "the window from t = {t0:.3} s ended early at t = {:.3} s: {reason:?}",
+                t0 + t
+            ),
+        ));
+    }
+    (end < MIN_WINDOW).then(|| {
+        (
+            t0,
+            format!("the window from t = {t0:.3} s ended after {end:.3} s, before its impact"),
+        )
+    })
+}
+
+/// The state the plan in effect at a window's end predicts there: the
+/// last re-plan's, else the window's own plan's.
+fn predicted_end(window: &LoopRun, planned: &Planned) -> Option<SceneState> {
+    window
+        .replans
+        .iter()
+        .rev()
+        .find_map(|r| r.trajectory.as_ref())
+        .or(Some(&planned.outcome.trajectory))
+        .and_then(|t| last_state(&t.quads, &t.balls))
+}
+
+/// Runs the juggle: windows planned ahead and tracked in closed loop, in
+/// real time, until `duration` or the first failure (module docs).
+/// `progress` is told the held time and the impact count after each window.
+///
+/// # Errors
+/// [`ControlError::Invalid`] for a task with other than one ball or
+/// settings out of range; the simulator's errors. A juggle that drops the
+/// ball is an `Ok` whose `failure` says so.
+pub fn juggle(
+    problem: &JuggleProblem<'_>,
+    progress: &mut dyn FnMut(f64, usize),
+) -> Result<JuggleRun, ControlError> {
+    check_problem(problem)?;
+    let (task, j) = (problem.task, problem.juggle);
+    let collocation = CollocationSettings {
+        knots: j.knots,
+        ..problem.collocation.clone()
+    };
+    let settings = LoopSettings {
+        realtime: j.realtime,
+        ..problem.settings.clone()
+    };
+    let mut run = empty_run(problem);
     let mut truth = problem.plant.start.clone();
     let mut t0 = 0.0;
     // The restitution identified from every impact so far: each window is
@@ -559,58 +663,21 @@ pub fn juggle(
     let mut index: u64 = 0;
     while t0 < problem.duration {
         let planned = next;
-        let wtask = window_task(&planning, &planned.start, j);
-        let plant = Plant {
-            model: problem.plant.model.clone(),
-            start: truth.clone(),
-            thrust_noise: problem.plant.thrust_noise.map(|n| ThrustNoise {
-                seed: n.seed.wrapping_add(index),
-                ..n
-            }),
+        let w = WindowRun {
+            planning: &planning,
+            planned: &planned,
+            truth: &truth,
+            lead: run.windows.last().map_or(0.0, |w| w.slack.min(1e3)),
+            index,
         };
-        let lead = run.windows.last().map_or(0.0, |w| w.slack.min(1e3));
-        let lp = LoopProblem {
-            plant: Some(&plant),
-            lead,
-            ..LoopProblem::new(&wtask, &collocation, problem.ipopt, &settings)
-        };
-        let first = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
-        let window: LoopRun = closed_loop::run(lp, first)?;
-        let end = window.log.t.last().copied().unwrap_or(0.0);
-        let failure = check_window(
-            task,
-            &window.log,
-            t0,
-            planned.impacts.len(),
-            j.arena,
-            &mut run.impacts,
-        );
-        append_log(&mut run.log, &window.log, t0, problem.thin);
-        run.replans
-            .extend(window.replans.iter().cloned().map(|mut r| {
-                r.t += t0;
-                r
-            }));
-        if let Some((t, why)) = failure {
+        let window = track_window(problem, &w, &collocation, &settings)?;
+        if let Some((t, why)) = record_window(problem, &mut run, &window, planned.impacts.len(), t0)
+        {
             run.held = t.max(0.0);
             run.failure = Some(why);
             break;
         }
-        if let sim::hybrid::SimStatus::Terminated { t, reason } = &window.status {
-            run.held = t0 + t;
-            run.failure = Some(format!(
-                "the window from t = {t0:.3} s ended early at t = {:.3} s: {reason:?}",
-                t0 + t
-            ));
-            break;
-        }
-        if end < MIN_WINDOW {
-            run.held = t0;
-            run.failure = Some(format!(
-                "the window from t = {t0:.3} s ended after {end:.3} s, before its impact"
-            ));
-            break;
-        }
+        let end = window.log.t.last().copied().unwrap_or(0.0);
         let impact_t = window.impacts.first().map_or(end, |m| m.t);
         t0 += end;
         run.held = t0.min(problem.duration);
@@ -634,14 +701,7 @@ pub fn juggle(
         truth = state;
         // The next window, planned ahead from the state this window's plan
         // predicted at its end, known at this window's impact.
-        let predicted = window
-            .replans
-            .iter()
-            .rev()
-            .find_map(|r| r.trajectory.as_ref())
-            .or(Some(&planned.outcome.trajectory))
-            .and_then(|t| last_state(&t.quads, &t.balls))
-            .unwrap_or_else(|| truth.clone());
+        let predicted = predicted_end(&window, &planned).unwrap_or_else(|| truth.clone());
         let ahead = JuggleProblem {
             task: &planning,
             ..*problem
