@@ -157,11 +157,13 @@ pub struct JuggleProblem<'a> {
     pub thin: usize,
 }
 
-/// The apex of a ball's flight from `x` (`None` when it is not rising).
-pub fn apex(gravity: f64, x: &[f64; 4]) -> Option<[f64; 2]> {
-    (x[3] > 0.0).then(|| {
-        let t = x[3] / gravity;
-        [x[0] + x[2] * t, x[1] + x[3] * t - 0.5 * gravity * t * t]
+/// The apex of a ball's flight from `x` in `world` (`None` when it is
+/// not rising): [`sim::dynamics::ball_flight`] to `vy = 0`.
+pub fn apex(world: &sim::World, x: &[f64; 4]) -> Option<[f64; 2]> {
+    (x[3] > 0.0 && world.gravity > 0.0).then(|| {
+        let top =
+            sim::dynamics::ball_flight(world, &sim::BallState::from(*x), x[3] / world.gravity);
+        [top[0], top[1]]
     })
 }
 
@@ -278,6 +280,7 @@ fn plan_window(
     // layout, and warm-starts from the last.
     let impact = match last.and_then(|p| p.impacts.first()) {
         Some(m) => {
+            // Still checked: the ball must come down, within the horizon.
             window_impact(&task, problem.juggle)?;
             *m
         }
@@ -344,7 +347,7 @@ pub fn check_window(
     arena: [f64; 2],
     impacts: &mut Vec<JuggleImpact>,
 ) -> Option<(f64, String)> {
-    let g = task.model.world.gravity;
+    let world = &task.model.world;
     let mut hits = 0;
     let mut first: Option<(f64, String)> = None;
     let mut fail = |t: f64, why: String| {
@@ -377,13 +380,10 @@ pub fn check_window(
                         .unwrap_or(f64::NAN)
                 };
                 let post: [f64; 4] = std::array::from_fn(|i| at(&e.post, 1, i));
-                let theta = at(&e.pre, 0, 2);
-                let d = [
-                    at(&e.pre, 1, 0) - at(&e.pre, 0, 0),
-                    at(&e.pre, 1, 1) - at(&e.pre, 0, 1),
-                ];
-                let offset = d[0] * theta.cos() + d[1] * theta.sin();
-                let top = apex(g, &post);
+                let pre_q = sim::QuadState::from_fn(|i, _| at(&e.pre, 0, i));
+                let pre_b = sim::BallState::from_fn(|i, _| at(&e.pre, 1, i));
+                let offset = sim::geometry::face_offset(&pre_q, &pre_b);
+                let top = apex(world, &post);
                 let station = &task.ball_goals[*b];
                 match top {
                     Some(a) if station.margin(Vector2::new(a[0], a[1])) >= 0.0 => {}

@@ -99,7 +99,7 @@ fn an_apex_outside_its_station_is_named() {
         why,
         "ball 0's apex after its impact at t = 2.050 s, (0.020, 1.600), is outside its station (0.000 ± 0.150, 1.300 ± 0.150)"
     );
-    assert_eq!(apex(g, &[0.0, 1.0, 0.0, -1.0]), None);
+    assert_eq!(apex(&task.model.world, &[0.0, 1.0, 0.0, -1.0]), None);
 }
 
 /// A drop (a ground contact), an unplanned hit and a body outside the
@@ -185,10 +185,9 @@ fn check_held(task: &Task, r: &control::JuggleRun, min_impacts: usize) {
         "{} impacts",
         r.impacts.len()
     );
-    let g = task.model.world.gravity;
     let station = &task.ball_goals[0];
     for m in &r.impacts {
-        let a = apex(g, &m.ball_post).expect("rising");
+        let a = apex(&task.model.world, &m.ball_post).expect("rising");
         assert!(
             station.margin(nalgebra::Vector2::new(a[0], a[1])) >= 0.0,
             "{m:?}"
