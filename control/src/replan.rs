@@ -157,7 +157,7 @@ pub fn shift(
     }
     let (nq, nb) = (task.model.quads.len(), task.model.balls.len());
     let tie = settings.steps == StepMode::PerSegment;
-    let old = Layout::new(n, nq, nb, &plan.impacts)
+    let old = Layout::of_task(&task, n, &plan.impacts)
         .with_step_ties(tie)
         .with_groups(&plan.point.groups);
     // The clearance groups of the intervals that remain, moved down by s.
@@ -171,7 +171,7 @@ pub fn shift(
             ..*g
         })
         .collect();
-    let new = Layout::new(n_new, nq, nb, &shifted)
+    let new = Layout::of_task(&task, n_new, &shifted)
         .with_step_ties(tie)
         .with_groups(&groups);
     let (var_map, row_map) = new.shift_map(&old, s);

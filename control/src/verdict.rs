@@ -168,6 +168,7 @@ mod tests {
             tolerance: 0.05,
             velocity,
             velocity_tolerance: 0.5,
+            apex: false,
         };
         Task {
             model: Model {

@@ -156,6 +156,7 @@ fn the_riccati_jump_matches_a_finite_difference_propagation_through_the_reset() 
             tolerance: 0.05,
             velocity: None,
             velocity_tolerance: 0.5,
+            apex: false,
         }],
         duration_min: 0.0,
         duration_max: 4.0,

@@ -41,6 +41,7 @@ pub fn transport_task(nq: usize, nb: usize, duration_max: f64) -> Task {
                 tolerance: 0.05,
                 velocity: None,
                 velocity_tolerance: 0.5,
+                apex: false,
             })
             .collect(),
         duration_min: 0.0,

@@ -209,6 +209,7 @@ impl Validator<'_> {
                 tolerance,
                 velocity,
                 velocity_tolerance,
+                apex: false,
             });
         }
 

@@ -20,6 +20,14 @@ pub struct BallGoal {
     pub velocity: Option<Vector2<f64>>,
     /// Half-width of the velocity box, m/s (scenario default 0.5; unused without `velocity`).
     pub velocity_tolerance: f64,
+    /// The box holds the apex of the flight after each of this ball's
+    /// planned impacts instead of its final state (a juggle window's
+    /// station, `volley juggle`): the NLP puts every such apex, `x⁺ +
+    /// ẋ⁺ẏ⁺/g` and `y⁺ + ẏ⁺²/2g` from the post-impact state, inside the box
+    /// with `ẏ⁺ ≥ 0`, and leaves the final state free (no velocity box
+    /// either). Default false; scenarios never set it.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub apex: bool,
 }
 
 impl BallGoal {

@@ -336,6 +336,7 @@ fn ball_arcs(
                 let k_next = layout.impacts[m2].knot;
                 arc_velocity(g, points[m], points[m2], times[k_next] - times[k])
             }
+            (None, Last::ToGoal) if task.ball_goals[j].apex => apex_velocity(g, points[m], goal),
             (None, Last::ToGoal) => arc_velocity(g, points[m], goal, times[n] - times[k]),
             (None, Last::Velocity(v)) => *v,
         };
@@ -377,6 +378,13 @@ fn quad_height(task: &Task, i: usize, frac: f64) -> f64 {
     let y0 = task.start.quads[i][1];
     let y1 = task.quad_goals[i].map_or(y0, |g| g[1]);
     y0 + (y1 - y0) * frac.clamp(0.0, 1.0)
+}
+
+/// The velocity from `from` whose flight has its apex at `apex` (at
+/// least 0.1 m up: a rise of at least that).
+fn apex_velocity(g: f64, from: Vector2<f64>, apex: Vector2<f64>) -> Vector2<f64> {
+    let vy = (2.0 * g * (apex[1] - from[1]).max(0.1)).sqrt();
+    Vector2::new((apex[0] - from[0]) * g / vy, vy)
 }
 
 fn arc_velocity(g: f64, from: Vector2<f64>, to: Vector2<f64>, dt: f64) -> Vector2<f64> {

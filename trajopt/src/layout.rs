@@ -7,7 +7,8 @@
 //! clearance groups ([`crate::clearance`]), one or two variables per group.
 //!
 //! Rows: the interval defects, the impacts, the ground rows, the duration,
-//! the step ties, then the clearance groups' rows. Clearance groups (their
+//! the step ties, the apex rows (two per impact of a ball whose goal is
+//! an apex box, [`task::BallGoal::apex`]), then the clearance groups' rows. Clearance groups (their
 //! lines and rows) come last so that adding groups appends variables and
 //! rows: a point of the smaller problem is a prefix of the larger one's.
 
@@ -39,6 +40,9 @@ pub struct Layout {
     /// (from the first clearance row); one more entry for the totals.
     group_line: Vec<usize>,
     group_row: Vec<usize>,
+    /// The impacts with apex rows (their ball's goal is an apex box), in
+    /// impact order.
+    apex: Vec<usize>,
 }
 
 impl Layout {
@@ -73,7 +77,31 @@ impl Layout {
             groups: Vec::new(),
             group_line: vec![0],
             group_row: vec![0],
+            apex: Vec::new(),
         }
+    }
+
+    /// Gives every impact of a ball `j` with `apex[j]` its two apex rows
+    /// (a task's [`task::BallGoal::apex`] per ball; missing entries are
+    /// false).
+    #[must_use]
+    pub fn with_apex(mut self, apex: &[bool]) -> Self {
+        self.apex = (0..self.impacts.len())
+            .filter(|&m| apex.get(self.impacts[m].ball).copied().unwrap_or(false))
+            .collect();
+        self
+    }
+
+    /// The layout of `task`'s problem with `knots` intervals and `impacts`
+    /// (its apex rows per [`Layout::with_apex`]).
+    pub fn of_task(task: &crate::problem::Task, knots: usize, impacts: &[Impact]) -> Self {
+        let apex: Vec<bool> = task.ball_goals.iter().map(|g| g.apex).collect();
+        Self::new(knots, task.model.quads.len(), task.model.balls.len(), impacts).with_apex(&apex)
+    }
+
+    /// The impacts with apex rows, in row order.
+    pub fn apex_impacts(&self) -> &[usize] {
+        &self.apex
     }
 
     /// Adds clearance groups (after any already there): their separating
@@ -169,7 +197,13 @@ impl Layout {
 
     /// The first row of group `g` (its rows follow).
     pub fn group_first_row(&self, g: usize) -> usize {
-        self.row_starts()[3] + self.group_row[g]
+        self.row_starts()[4] + self.group_row[g]
+    }
+
+    /// The first apex row (impact `apex_impacts()[p]` has rows `2p`, `2p + 1`
+    /// after it: its apex x and y).
+    pub fn apex_first_row(&self) -> usize {
+        self.row_starts()[3]
     }
 
     /// The impact of quad `i` at knot `k`, if any.
@@ -239,6 +273,14 @@ pub enum Row {
         /// Interval.
         k: usize,
     },
+    /// Apex row `c` (0: x, 1: y) of impact `m`: the apex of the ball's
+    /// flight after it, from its post-impact state.
+    Apex {
+        /// Impact index (knot order).
+        m: usize,
+        /// 0 for the apex's x, 1 for its y.
+        c: usize,
+    },
     /// Row `r` of clearance group `g` ([`crate::clearance::Group::rows`]).
     Clearance {
         /// Group index (layout order).
@@ -258,22 +300,23 @@ pub const IMPACT_ROWS: usize = RESET_ROWS + crate::defects::GUARDS;
 
 impl Layout {
     /// First rows of: the impacts, the ground rows, the duration row, the
-    /// clearance rows (after the step ties).
-    fn row_starts(&self) -> [usize; 4] {
+    /// apex rows (after the step ties), the clearance rows.
+    fn row_starts(&self) -> [usize; 5] {
         let intervals = self.knots * (6 * self.quads + 4 * self.balls);
         let impacts = intervals + IMPACT_ROWS * self.impacts.len();
         let ground = impacts + 2 * self.knots * self.quads;
-        [intervals, impacts, ground, ground + 1 + self.ties.len()]
+        let apex = ground + 1 + self.ties.len();
+        [intervals, impacts, ground, apex, apex + 2 * self.apex.len()]
     }
 
     /// Number of constraint rows.
     pub fn rows(&self) -> usize {
-        self.row_starts()[3] + self.n_group_rows()
+        self.row_starts()[4] + self.n_group_rows()
     }
 
     /// What constraint row `row` is.
     pub fn row(&self, row: usize) -> Row {
-        let [r_imp, r_ground, r_dur, r_clear] = self.row_starts();
+        let [r_imp, r_ground, r_dur, r_apex, r_clear] = self.row_starts();
         if row < r_imp {
             let per = 6 * self.quads + 4 * self.balls;
             let (k, r) = (row / per, row % per);
@@ -315,6 +358,13 @@ impl Layout {
                 r: r - self.group_row[g],
             };
         }
+        if row >= r_apex {
+            let r = row - r_apex;
+            return Row::Apex {
+                m: self.apex[r / 2],
+                c: r % 2,
+            };
+        }
         match self.ties.get(row.wrapping_sub(r_dur + 1)) {
             Some(&k) => Row::StepTie { k },
             None => Row::Duration,
@@ -323,7 +373,7 @@ impl Layout {
 
     /// The index of a row (inverse of [`Layout::row`]), if it exists here.
     pub fn row_index(&self, row: Row) -> Option<usize> {
-        let [r_imp, r_ground, r_dur, r_clear] = self.row_starts();
+        let [r_imp, r_ground, r_dur, r_apex, r_clear] = self.row_starts();
         let (n, nq, nb) = (self.knots, self.quads, self.balls);
         match row {
             Row::QuadDefect { k, i, c } if k < n && i < nq && c < 6 => {
@@ -347,6 +397,11 @@ impl Layout {
             Row::Clearance { g, r } if g < self.groups.len() && r < self.groups[g].rows() => {
                 Some(r_clear + self.group_row[g] + r)
             }
+            Row::Apex { m, c } if c < 2 => self
+                .apex
+                .iter()
+                .position(|&a| a == m)
+                .map(|p| r_apex + 2 * p + c),
             _ => None,
         }
     }
@@ -422,6 +477,10 @@ impl Layout {
                     Row::Ground { k, i, c } => Row::Ground { k: k + shift, i, c },
                     Row::Duration => Row::Duration,
                     Row::StepTie { k } => Row::StepTie { k: k + shift },
+                    Row::Apex { m, c } => Row::Apex {
+                        m: old_impact(m)?,
+                        c,
+                    },
                     Row::Clearance { g, r } => Row::Clearance {
                         g: old_group(g)?,
                         r,

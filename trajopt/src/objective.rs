@@ -99,6 +99,7 @@ impl Objective {
             .ball_goals
             .iter()
             .enumerate()
+            .filter(|(_, goal)| !goal.apex)
             .filter_map(|(j, goal)| {
                 let weight = soft + settings.goal_weight / goal.tolerance.powi(2);
                 (weight > 0.0).then(|| {

@@ -324,12 +324,7 @@ pub fn optimize_from(
 
 /// The layout of the problem without clearance groups.
 fn base_layout(task: &Task, impacts: &[Impact], settings: &CollocationSettings) -> Layout {
-    Layout::new(
-        settings.knots,
-        task.model.quads.len(),
-        task.model.balls.len(),
-        impacts,
-    )
+    Layout::of_task(task, settings.knots, impacts)
 }
 
 /// The outcome of a point that was found without IPOPT (a re-plan's

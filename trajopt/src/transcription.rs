@@ -8,7 +8,10 @@
 //! 3. per knot `k ≥ 1` and quad: both lower corners above the ground (2);
 //! 4. the duration window `duration_min ≤ Σ h_k ≤ duration_max`;
 //! 5. the step ties (per-segment steps);
-//! 6. per clearance group ([`crate::clearance`]): its separating-line rows `≥ 0`.
+//! 6. per impact of a ball with an apex goal ([`task::BallGoal::apex`]): the
+//!    apex of its flight after the impact, `x⁺ + ẋ⁺ẏ⁺/g` and `y⁺ + ẏ⁺²/2g`,
+//!    inside the goal box shrunk by the margin (2), with `ẏ⁺ ≥ 0` a bound;
+//! 7. per clearance group ([`crate::clearance`]): its separating-line rows `≥ 0`.
 //!
 //! Objective ([`crate::objective`]): the trapezoidal effort
 //! `Σ_k h_k (|u_k − u_hover|² + |u_{k+1} − u_hover|²) / 2` over intervals
@@ -232,7 +235,28 @@ impl Pattern {
         }
     }
 
-    /// Rows 6: Clearance groups: each sample's rows, dense over its variables.
+    /// Rows 6: the apex rows of each impact in [`Layout::apex_impacts`]:
+    /// x over the ball's post-impact `x, ẋ, ẏ`, y over its `y, ẏ`; returns
+    /// per such impact the Hessian entries `(ẋ, ẏ)` and `(ẏ, ẏ)`.
+    fn apex(&mut self, layout: &Layout) -> Vec<[usize; 2]> {
+        let mut out = Vec::new();
+        for &m in layout.apex_impacts() {
+            let b = layout.post(m) + 6;
+            for v in [b, b + 2, b + 3] {
+                self.jr.push(self.row);
+                self.jc.push(v);
+            }
+            for v in [b + 1, b + 3] {
+                self.jr.push(self.row + 1);
+                self.jc.push(v);
+            }
+            out.push([self.hb.index(b + 2, b + 3), self.hb.index(b + 3, b + 3)]);
+            self.row += 2;
+        }
+        out
+    }
+
+    /// Rows 7: Clearance groups: each sample's rows, dense over its variables.
     fn clearance(
         &mut self,
         task: &Task,
@@ -280,11 +304,14 @@ pub struct Transcription<'a> {
     objective: Objective,
     h_ball: Vec<[usize; 4]>,
     h_ground: Vec<usize>,
+    /// Per apex impact, the Hessian entries `(ẋ⁺, ẏ⁺)` and `(ẏ⁺, ẏ⁺)`.
+    h_apex: Vec<[usize; 2]>,
     /// The clearance groups' samples, in row order.
     clearance: Vec<Sample>,
     row_impacts: usize,
     row_ground: usize,
     row_duration: usize,
+    row_apex: usize,
     row_clearance: usize,
 }
 
@@ -314,7 +341,7 @@ impl<'a> Transcription<'a> {
         let n = settings.knots;
         let nq = task.model.quads.len();
         let nb = task.model.balls.len();
-        let layout = Layout::new(n, nq, nb, impacts)
+        let layout = Layout::of_task(task, n, impacts)
             .with_step_ties(settings.steps == StepMode::PerSegment)
             .with_groups(groups);
         let nv = layout.len();
@@ -326,6 +353,8 @@ impl<'a> Transcription<'a> {
         let h_ground = p.ground(&layout, n, nq);
         let row_duration = p.row;
         p.duration_and_ties(&layout, n);
+        let row_apex = p.row;
+        let h_apex = p.apex(&layout);
         let row_clearance = p.row;
         let clearance = p.clearance(task, settings, &layout);
         let n_cons = p.row;
@@ -360,10 +389,12 @@ impl<'a> Transcription<'a> {
             objective,
             h_ball: defects.h_ball,
             h_ground,
+            h_apex,
             clearance,
             row_impacts,
             row_ground,
             row_duration,
+            row_apex,
             row_clearance,
         };
         t.fill_bounds();
@@ -425,7 +456,7 @@ impl<'a> Transcription<'a> {
                     continue;
                 }
                 self.lower[x + 1] = w.ground + b.radius + self.settings.ground_clearance;
-                if k == n {
+                if k == n && !task.ball_goals[j].apex {
                     // The plan aims for the goal boxes shrunk by the margin.
                     let goal = &task.ball_goals[j];
                     let keep = 1.0 - self.settings.goal_margin;
@@ -479,6 +510,18 @@ impl<'a> Transcription<'a> {
         }
         self.g_lower[self.row_duration] = task.duration_min;
         self.g_upper[self.row_duration] = task.duration_max;
+        // Apex rows: the goal box shrunk by the margin; the ball leaves
+        // its impact upwards.
+        for (p, &m) in l.apex_impacts().iter().enumerate() {
+            let goal = &task.ball_goals[l.impacts[m].ball];
+            let tol = goal.tolerance * (1.0 - self.settings.goal_margin);
+            for c in 0..2 {
+                self.g_lower[self.row_apex + 2 * p + c] = goal.position[c] - tol;
+                self.g_upper[self.row_apex + 2 * p + c] = goal.position[c] + tol;
+            }
+            let vy = l.post(m) + 9;
+            self.lower[vy] = self.lower[vy].max(0.0);
+        }
         for r in self.row_clearance..self.n_cons {
             self.g_lower[r] = 0.0;
             self.g_upper[r] = INF;
@@ -513,6 +556,16 @@ impl<'a> Transcription<'a> {
             Row::Ground { k, i, .. } => format!("ground clearance of quad {i} at knot {k}"),
             Row::Duration => "duration window".to_string(),
             Row::StepTie { k } => format!("equal steps on intervals {k} and {}", k + 1),
+            Row::Apex { m, c } => {
+                let imp = l.impacts[m];
+                format!(
+                    "impact {m} (quad {}, ball {}, knot {}): apex {} inside the station",
+                    imp.quad,
+                    imp.ball,
+                    imp.knot,
+                    ["x", "y"][c]
+                )
+            }
             Row::Clearance { g, r } => l.groups()[g].describe_row(r),
         }
     }
@@ -630,6 +683,12 @@ impl Nlp for Transcription<'_> {
         for (p, &k) in self.layout.ties().iter().enumerate() {
             g[row + 1 + p] = x[self.layout.step(k)] - x[self.layout.step(k + 1)];
         }
+        let grav = model.world.gravity;
+        for (p, &m) in self.layout.apex_impacts().iter().enumerate() {
+            let (a, vx, vy) = apex_inputs(x, self.layout.post(m) + 6);
+            g[self.row_apex + 2 * p] = a[0] + vx * vy / grav;
+            g[self.row_apex + 2 * p + 1] = a[1] + vy * vy / (2.0 * grav);
+        }
         for sample in &self.clearance {
             sample.values(x, g);
         }
@@ -725,6 +784,13 @@ impl Nlp for Transcription<'_> {
             values[e + 1] = -1.0;
             e += 2;
         }
+        let grav = model.world.gravity;
+        for &m in self.layout.apex_impacts() {
+            let (_, vx, vy) = apex_inputs(x, self.layout.post(m) + 6);
+            // x + ẋẏ/g over (x, ẋ, ẏ); y + ẏ²/2g over (y, ẏ).
+            values[e..e + 5].copy_from_slice(&[1.0, vy / grav, vx / grav, 1.0, vy / grav]);
+            e += 5;
+        }
         for sample in &self.clearance {
             debug_assert_eq!(sample.jac, e, "clearance entries in structure order");
             sample.jacobian(x, values);
@@ -810,6 +876,12 @@ impl Nlp for Transcription<'_> {
             }
         }
         debug_assert_eq!(row, self.row_duration);
+        let grav = model.world.gravity;
+        for (p, idx) in self.h_apex.iter().enumerate() {
+            let (lx, ly) = (lambda[self.row_apex + 2 * p], lambda[self.row_apex + 2 * p + 1]);
+            values[idx[0]] += lx / grav;
+            values[idx[1]] += ly / grav;
+        }
         for sample in &self.clearance {
             sample.hessian(x, lambda, values);
         }
@@ -826,6 +898,11 @@ fn v_clamp(v: f64, lo: f64, hi: f64) -> f64 {
     } else {
         0.0
     }
+}
+
+/// A ball's post-impact position, `ẋ` and `ẏ` from its first index `b`.
+fn apex_inputs(x: &[f64], b: usize) -> ([f64; 2], f64, f64) {
+    ([x[b], x[b + 1]], x[b + 2], x[b + 3])
 }
 
 fn gv(x: &[f64], vars: &[usize]) -> [f64; 4] {

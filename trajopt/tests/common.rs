@@ -46,6 +46,7 @@ fn target(x: f64, tol: f64) -> BallGoal {
         tolerance: tol,
         velocity: None,
         velocity_tolerance: 0.5,
+        apex: false,
     }
 }
 
@@ -122,6 +123,7 @@ pub fn goal(x: f64, y: f64, tol: f64) -> BallGoal {
         tolerance: tol,
         velocity: None,
         velocity_tolerance: 0.5,
+        apex: false,
     }
 }
 

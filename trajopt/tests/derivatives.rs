@@ -233,12 +233,7 @@ fn check_nlp_with(
     groups: &[Group],
     seed: u64,
 ) {
-    let base = Layout::new(
-        settings.knots,
-        task.model.quads.len(),
-        task.model.balls.len(),
-        impacts,
-    );
+    let base = Layout::of_task(task, settings.knots, impacts);
     let mut guess = initial_guess(task, &base, settings);
     let layout = base.clone().with_groups(groups);
     guess.resize(layout.len(), 0.0);
@@ -406,6 +401,64 @@ fn whole_nlp_two_by_two_matches_central_differences() {
         &small(TerminalMode::Quadratic { weight: 30.0 }),
         4,
     );
+}
+
+/// The apex rows of a juggle window's balls (their goals are apex boxes):
+/// Jacobian and Hessian against central differences, with and without
+/// clearance groups; their rows round-trip and sit before the clearance
+/// rows; the apex-ball's final state has no bound.
+#[test]
+fn apex_rows_match_central_differences() {
+    use trajopt::layout::Row;
+    let (mut task, _) = common::two_by_two(0.05);
+    for g in &mut task.ball_goals {
+        g.apex = true;
+        g.velocity = Some(nalgebra::Vector2::zeros());
+    }
+    task.ball_goals[1].apex = false;
+    let impacts = common::impacts(&[(0, 0, 3), (1, 1, 4), (0, 0, 7)]);
+    let settings = small(TerminalMode::Box);
+    for seed in 1..=3 {
+        check_nlp(&task, &impacts, &settings, seed);
+    }
+    let layout = Layout::of_task(&task, settings.knots, &impacts);
+    assert_eq!(layout.apex_impacts(), &[0, 2]);
+    let groups = clearance::candidates(&task, &layout.impacts, &settings);
+    assert!(!groups.is_empty());
+    check_nlp_with(&task, &impacts, &settings, &groups, 4);
+    let with = layout.clone().with_groups(&groups);
+    let apex_rows: Vec<usize> = (0..with.rows())
+        .filter(|&r| matches!(with.row(r), Row::Apex { .. }))
+        .collect();
+    assert_eq!(apex_rows.len(), 4);
+    assert_eq!(with.row(apex_rows[0]), Row::Apex { m: 0, c: 0 });
+    assert_eq!(with.row(apex_rows[3]), Row::Apex { m: 2, c: 1 });
+    assert!(matches!(with.row(apex_rows[3] + 1), Row::Clearance { g: 0, r: 0 }));
+    for r in 0..with.rows() {
+        assert_eq!(with.row_index(with.row(r)), Some(r), "row {r}");
+    }
+    // The values: the apex of the post-impact flight, exactly.
+    let guess = initial_guess(&task, &layout, &settings);
+    let mut nlp = Transcription::new(&task, &impacts, &settings, guess.clone());
+    let mut gv = vec![0.0; nlp.num_constraints()];
+    nlp.constraints(&guess, &mut gv);
+    let world = &task.model.world;
+    for (p, &m) in layout.apex_impacts().iter().enumerate() {
+        let b = layout.post(m) + 6;
+        let post = sim::BallState::from_column_slice(&guess[b..b + 4]);
+        let rise = post[3] / world.gravity;
+        let top = sim::dynamics::ball_flight(world, &post, rise);
+        let r = layout.row_index(Row::Apex { m, c: 0 }).unwrap();
+        assert_eq!(r, layout.apex_first_row() + 2 * p);
+        assert!((gv[r] - top[0]).abs() < 1e-12 && (gv[r + 1] - top[1]).abs() < 1e-12);
+    }
+    let (lower, upper) = nlp.bounds();
+    let end = layout.ball_x(settings.knots, 0);
+    // Free but for the ground bound every knot has on y.
+    assert!([0, 2, 3].iter().all(|&a| lower[end + a].is_infinite()));
+    assert!(upper[end..end + 4].iter().all(|v| v.is_infinite()));
+    let end1 = layout.ball_x(settings.knots, 1);
+    assert!(upper[end1].is_finite(), "ball 1 keeps its final box");
 }
 
 /// Every kind of clearance row (quad–ball, ball–ball, quad–quad, at knots

@@ -38,6 +38,7 @@ pub fn task(
                 tolerance: tol,
                 velocity: None,
                 velocity_tolerance: 0.5,
+                apex: false,
             })
             .collect(),
         duration_min: 0.0,

@@ -440,6 +440,7 @@ mod tests {
                 tolerance: 0.05,
                 velocity: None,
                 velocity_tolerance: 0.5,
+                apex: false,
             }],
             duration_min: 0.0,
             duration_max: 4.0,
