@@ -236,6 +236,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             deadline: None,
             plant: None,
             lead: 0.0,
+            stop: None,
         };
         let r = run(problem, control::ActivePlan::new(&first, &seq(&s), 0.0))?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
@@ -313,6 +314,7 @@ fn trial_rows(name: &str, s: &Scenario) -> anyhow::Result<Vec<Row>> {
             deadline: None,
             plant: None,
             lead: 0.0,
+            stop: None,
         };
         let robustness = control::RobustnessSettings {
             trials: 20,

@@ -299,6 +299,7 @@ pub fn evaluate(
         deadline: Some(deadline),
         plant: Some(&world),
         lead: 0.0,
+        stop: None,
     };
     let runs: Vec<Trial> = if trials_wanted <= 1 {
         let clock = std::time::Instant::now();

@@ -153,8 +153,7 @@ impl JuggleDoc {
 /// seed's first trial). `progress` gets the held time and the impacts.
 ///
 /// # Errors
-/// [`control::ControlError`] for a task the juggle cannot run (more than
-/// one ball) or settings out of range.
+/// [`control::ControlError`] for settings out of range.
 pub fn run(
     scenario: &Scenario,
     ipopt: &IpoptSettings,

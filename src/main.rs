@@ -685,20 +685,6 @@ fn juggle(
 ) -> Result<ExitCode> {
     check_duration(duration)?;
     let scenario = scenario::load(path)?;
-    if scenario.task.model.balls.len() != 1 {
-        return Err(UsageError {
-            flag: "<SCENARIO>",
-            value: format!(
-                "{} ({} balls)",
-                path.display(),
-                scenario.task.model.balls.len()
-            ),
-            expected: "a scenario with exactly one ball: juggle's windows end at the apex of the \
-                       ball they hit, and the NLP has no apex row yet for another ball in flight"
-                .into(),
-        }
-        .into());
-    }
     let mut ipopt = ipopt_settings(options)?;
     ipopt.ipopt_max_cpu_time = Some(scenario.juggle.horizon);
     check_environment(&ipopt)?;
@@ -716,7 +702,7 @@ fn juggle(
     })
     .context("the juggle could not run")?;
     bar.finish_and_clear();
-    let doc = volley::juggle::JuggleDoc::of(&scenario.name, 1, &run);
+    let doc = volley::juggle::JuggleDoc::of(&scenario.name, scenario.task.model.balls.len(), &run);
     output::write_json(&dir.dir().join("juggle.json"), &doc)?;
     let loop_run = control::LoopRun {
         log: run.log.clone(),
@@ -730,6 +716,7 @@ fn juggle(
             goal_margin: 0.0,
         },
         out_of_time: None,
+        plan: None,
     };
     let settings = scenario.plan.closed_loop();
     let plots = volley::plots::PlotInput {
@@ -743,7 +730,10 @@ fn juggle(
         achieved: Some(run.completed()),
         failure: run.failure.as_deref(),
     };
-    volley::plots::write_plots(&plots, dir.dir()).context("writing the plots")?;
+    // A juggle whose first window was not planned has no samples to plot.
+    if !run.log.t.is_empty() {
+        volley::plots::write_plots(&plots, dir.dir()).context("writing the plots")?;
+    }
     dir.commit()?;
     let wall = started.elapsed().as_secs_f64();
     let r = &doc.replans;

@@ -555,6 +555,7 @@ mod tests {
                 goal_margin: 0.0,
             },
             out_of_time: None,
+            plan: None,
         };
         assert_eq!(
             replans_cut(&run, 5.0),

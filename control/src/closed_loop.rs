@@ -182,6 +182,10 @@ pub struct LoopRun {
     /// When the run was stopped at its deadline ([`LoopProblem::deadline`])
     /// before its end, the time it had reached, s; `None` if it was not.
     pub out_of_time: Option<f64>,
+    /// The plan being tracked at the end (what it predicts beyond the
+    /// end is what a juggle's next window is planned from); `None` for a
+    /// run that never started.
+    pub plan: Option<ActivePlan>,
 }
 
 /// What a closed loop needs besides the first plan: the task, how it was
@@ -210,6 +214,10 @@ pub struct LoopProblem<'a> {
     /// slack counts from then. A juggle's window, planned at the last
     /// window's impact, has that plan's slack as its lead.
     pub lead: f64,
+    /// When the run ends if before its plan's end, s (default `None`): a
+    /// juggle window's switch to the next window, whose plan then takes
+    /// over.
+    pub stop: Option<f64>,
 }
 
 impl<'a> LoopProblem<'a> {
@@ -229,6 +237,7 @@ impl<'a> LoopProblem<'a> {
             deadline: None,
             plant: None,
             lead: 0.0,
+            stop: None,
         }
     }
 }
@@ -361,9 +370,11 @@ impl<'a> Loop<'a> {
 
     /// The end of the plan that will be tracked last, s.
     fn t_end(&self) -> f64 {
-        self.pending
+        let end = self
+            .pending
             .as_ref()
-            .map_or(self.cur.end(), |p| p.plan.end())
+            .map_or(self.cur.end(), |p| p.plan.end());
+        self.problem.stop.map_or(end, |s| s.min(end))
     }
 
     /// Whether the run is over: its plan's end reached, or its deadline
@@ -678,6 +689,7 @@ impl<'a> Loop<'a> {
             impacts: self.outcomes,
             verdict,
             out_of_time: self.out_of_time,
+            plan: Some(self.cur),
         }
     }
 }

@@ -83,6 +83,38 @@ impl ActivePlan {
     pub fn end(&self) -> f64 {
         self.t0 + self.trajectory.t[self.trajectory.t.len() - 1]
     }
+
+    /// The state the plan predicts at simulated time `t` (clamped to its
+    /// span): each quad on the reference branch planned then
+    /// ([`crate::reference`]: the collocation's Hermite spline), each ball
+    /// in free flight from the last knot at or before `t` (its post-impact
+    /// state at its impact knots).
+    pub fn state_at(&self, model: &sim::Model, t: f64) -> SceneState {
+        let tr = &self.trajectory;
+        let tau = (t - self.t0).clamp(0.0, tr.t[tr.t.len() - 1]);
+        let quads = model
+            .quads
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let r = crate::reference::QuadReference::new(tr, i, p, &model.world, 0.0);
+                let b = r.planned_branch(tau).min(r.branches.len() - 1);
+                r.branches[b].eval(tau).0
+            })
+            .collect();
+        let k = tr.t.partition_point(|&tk| tk <= tau).saturating_sub(1);
+        let balls = (0..model.balls.len())
+            .map(|j| {
+                let at_knot = tr
+                    .impacts
+                    .iter()
+                    .find(|m| m.ball == j && m.knot == k)
+                    .map_or(tr.balls[j][k], |m| m.ball_post);
+                sim::dynamics::ball_flight(&model.world, &at_knot, tau - tr.t[k])
+            })
+            .collect();
+        SceneState { quads, balls }
+    }
 }
 
 /// A re-planning problem: the shifted task, impacts and grid, and the warm start.

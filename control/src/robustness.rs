@@ -396,6 +396,7 @@ pub fn cut_off_at_start(task: &Task, start: &SceneState) -> LoopRun {
         impacts: Vec::new(),
         verdict,
         out_of_time: Some(0.0),
+        plan: None,
     }
 }
 

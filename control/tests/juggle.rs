@@ -71,7 +71,7 @@ fn an_apex_outside_its_station_is_named() {
         &task,
         &log(10, 0.0, 0.0, vec![hit(0.05, 0.0, vy)]),
         2.0,
-        1,
+        &[(0, 0)],
         [-3.0, 3.0],
         &mut impacts,
     );
@@ -89,7 +89,7 @@ fn an_apex_outside_its_station_is_named() {
         &task,
         &log(10, 0.0, 0.0, vec![hit(0.05, 0.0, vy)]),
         2.0,
-        1,
+        &[(0, 0)],
         [-3.0, 3.0],
         &mut impacts,
     );
@@ -120,7 +120,7 @@ fn drops_unplanned_hits_and_the_arena_are_named() {
         &task,
         &log(10, 0.0, 0.0, vec![ground]),
         10.0,
-        1,
+        &[(0, 0)],
         [-3.0, 3.0],
         &mut impacts,
     )
@@ -133,7 +133,7 @@ fn drops_unplanned_hits_and_the_arena_are_named() {
         &task,
         &log(10, 0.0, 0.0, twice),
         0.0,
-        1,
+        &[(0, 0)],
         [-3.0, 3.0],
         &mut impacts,
     )
@@ -143,7 +143,7 @@ fn drops_unplanned_hits_and_the_arena_are_named() {
         &task,
         &log(10, 0.0, 2.5, vec![]),
         1.0,
-        1,
+        &[(0, 0)],
         [-2.0, 2.0],
         &mut impacts,
     )

@@ -24,8 +24,9 @@ pub struct BallGoal {
     /// planned impacts instead of its final state (a juggle window's
     /// station, `volley juggle`): the NLP puts every such apex, `x⁺ +
     /// ẋ⁺ẏ⁺/g` and `y⁺ + ẏ⁺²/2g` from the post-impact state, inside the box
-    /// with `ẏ⁺ ≥ 0`, and leaves the final state free (no velocity box
-    /// either). Default false; scenarios never set it.
+    /// with `ẏ⁺ ≥ 0`, and leaves the final state free; `velocity`'s x
+    /// component and `velocity_tolerance` then bound the flight's `ẋ⁺`
+    /// (its y is unused). Default false; scenarios never set it.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub apex: bool,
 }

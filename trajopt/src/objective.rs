@@ -12,6 +12,11 @@
 //!   `c |p_N − goal|² / tol²` per ball. An effort-optimal plan ends on its
 //!   (shrunk) box's edge, where the smallest error of the world takes the
 //!   ball out; the term trades effort for the distance to that edge.
+//!   For a ball whose goal is an apex box ([`task::BallGoal::apex`]) the
+//!   term is on the apex after each of its impacts instead, `c |a_m −
+//!   goal|² / tol²` with `a = (x⁺ + ẋ⁺ẏ⁺/g, y⁺ + ẏ⁺²/2g)` (its Hessian
+//!   exact: the apex's curvature times the error, plus the Gauss–Newton
+//!   part).
 //! * **Robustness** (`robustness_weight = ρ > 0`): `ρ Σ_j τ_j²`, `τ_j` the
 //!   duration of ball `j`'s final free flight, from its last planned impact
 //!   at knot `k_j` to the end, `τ_j = Σ_{k ≥ k_j} h_k`. After its last
@@ -53,11 +58,36 @@ struct TerminalBall {
     hess: [usize; 2],
 }
 
+/// The centring cost of the apex after an impact: the ball's post-impact
+/// `x` index (then `y, ẋ, ẏ`), the station's centre, the weight, and the
+/// Hessian entries of the 4 × 4 lower triangle over those variables.
+struct ApexCentring {
+    b: usize,
+    goal: [f64; 2],
+    weight: f64,
+    hess: Vec<usize>,
+}
+
+impl ApexCentring {
+    /// The apex's errors from the centre and their gradients over `(x, y,
+    /// ẋ, ẏ)`.
+    fn errors(&self, x: &[f64], g: f64) -> ([f64; 2], [[f64; 4]; 2]) {
+        let (px, py, vx, vy) = (x[self.b], x[self.b + 1], x[self.b + 2], x[self.b + 3]);
+        (
+            [px + vx * vy / g - self.goal[0], py + vy * vy / (2.0 * g) - self.goal[1]],
+            [[1.0, 0.0, vy / g, vx / g], [0.0, 1.0, 0.0, vy / g]],
+        )
+    }
+}
+
 /// The objective's structure and its evaluation.
 pub(crate) struct Objective {
     effort: Vec<Effort>,
     /// Per ball with a terminal or centring cost.
     terminal: Vec<TerminalBall>,
+    /// Per impact of a ball whose goal is an apex box.
+    apex: Vec<ApexCentring>,
+    gravity: f64,
     robustness_weight: f64,
     flights: Vec<FinalFlight>,
 }
@@ -113,6 +143,24 @@ impl Objective {
                 })
             })
             .collect();
+        let apex = if settings.goal_weight > 0.0 {
+            layout
+                .apex_impacts()
+                .iter()
+                .map(|&m| {
+                    let goal = &task.ball_goals[layout.impacts[m].ball];
+                    let b = layout.post(m) + 6;
+                    ApexCentring {
+                        b,
+                        goal: [goal.position[0], goal.position[1]],
+                        weight: settings.goal_weight / goal.tolerance.powi(2),
+                        hess: hb.block(&[b, b + 1, b + 2, b + 3]),
+                    }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let robustness_weight = settings.robustness_weight;
         let flights = if robustness_weight > 0.0 {
             (0..layout.balls)
@@ -134,6 +182,8 @@ impl Objective {
         Self {
             effort,
             terminal,
+            apex,
+            gravity: task.model.world.gravity,
             robustness_weight,
             flights,
         }
@@ -147,6 +197,10 @@ impl Objective {
         }
         for b in &self.terminal {
             f += b.weight * ((x[b.p] - b.goal[0]).powi(2) + (x[b.p + 1] - b.goal[1]).powi(2));
+        }
+        for a in &self.apex {
+            let (e, _) = a.errors(x, self.gravity);
+            f += a.weight * (e[0] * e[0] + e[1] * e[1]);
         }
         for flight in &self.flights {
             let tau: f64 = flight.steps.iter().map(|&h| x[h]).sum();
@@ -168,6 +222,12 @@ impl Objective {
             grad[b.p] += 2.0 * b.weight * (x[b.p] - b.goal[0]);
             grad[b.p + 1] += 2.0 * b.weight * (x[b.p + 1] - b.goal[1]);
         }
+        for a in &self.apex {
+            let (e, d) = a.errors(x, self.gravity);
+            for c in 0..4 {
+                grad[a.b + c] += 2.0 * a.weight * (e[0] * d[0][c] + e[1] * d[1][c]);
+            }
+        }
         for flight in &self.flights {
             let tau: f64 = flight.steps.iter().map(|&h| x[h]).sum();
             for &h in &flight.steps {
@@ -188,6 +248,25 @@ impl Objective {
         for b in &self.terminal {
             for &i in &b.hess {
                 values[i] += obj_factor * 2.0 * b.weight;
+            }
+        }
+        for a in &self.apex {
+            let (e, d) = a.errors(x, self.gravity);
+            let w = obj_factor * 2.0 * a.weight;
+            let mut k = 0;
+            for r in 0..4 {
+                for c in 0..=r {
+                    let mut h = d[0][r] * d[0][c] + d[1][r] * d[1][c];
+                    // ∂²a_x/∂ẋ∂ẏ = 1/g, ∂²a_y/∂ẏ² = 1/g.
+                    if (r, c) == (3, 2) {
+                        h += e[0] / self.gravity;
+                    }
+                    if (r, c) == (3, 3) {
+                        h += e[1] / self.gravity;
+                    }
+                    values[a.hess[k]] += w * h;
+                    k += 1;
+                }
             }
         }
         for flight in &self.flights {

@@ -521,6 +521,12 @@ impl<'a> Transcription<'a> {
             }
             let vy = l.post(m) + 9;
             self.lower[vy] = self.lower[vy].max(0.0);
+            // The velocity box's x holds the apex's (the flight's) ẋ.
+            if let Some(v) = goal.velocity {
+                let vtol = goal.velocity_tolerance * (1.0 - self.settings.goal_margin);
+                self.lower[vy - 1] = v[0] - vtol;
+                self.upper[vy - 1] = v[0] + vtol;
+            }
         }
         for r in self.row_clearance..self.n_cons {
             self.g_lower[r] = 0.0;

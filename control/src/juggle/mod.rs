@@ -27,11 +27,12 @@
 //! impact's `ball_post`: `x + vx·vy/g`, `y + vy²/2g`) lies inside its
 //! station box. [`check_window`] applies them to a window's log.
 //!
-//! One ball: a window ends at the apex of the ball it hits, so with several
-//! balls the others' apexes would fall outside every window's end and be
-//! left unconstrained; the NLP has no apex row for a ball in flight at a
-//! window's end. [`juggle`] refuses more than one ball with
-//! [`ControlError::Invalid`].
+//! **Several balls** ([`many`]): a window that ended at one ball's apex
+//! would leave the others' apexes outside it, so with two or more balls a
+//! window plans the next impact of every ball with the NLP's apex rows
+//! ([`task::BallGoal::apex`]) and is kept only up to its switch, between
+//! its first impacts and the next (a receding horizon). The rules and the
+//! real-time accounting are the same.
 
 use crate::closed_loop::{self, LoopProblem, LoopRun, ReplanRecord};
 use crate::robustness::{Plant, ThrustNoise};
@@ -42,6 +43,8 @@ use sim::hybrid::{Body, EventKind, SimLog};
 use sim::SceneState;
 use task::{BallGoal, Impact, Task};
 use trajopt::{optimize, CollocationSettings, IpoptSettings, Outcome};
+
+pub mod many;
 
 /// The `[juggle]` table: how far each window looks, and the arena.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,6 +58,10 @@ pub struct JuggleSettings {
     /// Speed tolerance of the apex at a window's end, m/s (default 0.3):
     /// the window's ball goal has velocity `(0, 0)` within it.
     pub apex_speed: f64,
+    /// With several balls, the bound on each flight's `ẋ` after an impact,
+    /// m/s (default 0.1): a ball that drifts less across its station
+    /// stays clear of its neighbours.
+    pub drift_speed: f64,
     /// Knot intervals of a window's NLP (default 40).
     pub knots: usize,
     /// Real time (default true, as `volley juggle` always runs): a plan
@@ -71,6 +78,7 @@ impl Default for JuggleSettings {
             horizon: 1.5,
             arena: [-3.0, 3.0],
             apex_speed: 0.3,
+            drift_speed: 0.1,
             knots: 32,
             realtime: true,
         }
@@ -170,7 +178,7 @@ pub fn apex(world: &sim::World, x: &[f64; 4]) -> Option<[f64; 2]> {
 /// A quad's home: hovering level and at rest where it started (a window
 /// ends there, so every window is the same problem from nearly the same
 /// state, and the next window's plan warm-starts from the last's).
-fn home(start: &sim::QuadState) -> sim::QuadState {
+pub(crate) fn home(start: &sim::QuadState) -> sim::QuadState {
     sim::QuadState::new(start[0], start[1], 0.0, 0.0, 0.0, 0.0)
 }
 
@@ -242,12 +250,21 @@ pub const WARM_MAX_ITER: usize = 50;
 const MIN_WINDOW: f64 = 0.05;
 
 /// A window's plan: the state it was made from, its outcome and impacts,
-/// and its solve time.
-struct Planned {
-    start: SceneState,
-    outcome: Outcome,
-    impacts: Vec<Impact>,
-    seconds: f64,
+/// its solve time, and where it hands over to the next window.
+pub struct Planned {
+    /// The window's task (what its re-plans solve too).
+    pub task: Task,
+    /// The state it was planned from.
+    pub start: SceneState,
+    /// The NLP's outcome.
+    pub outcome: Outcome,
+    /// Its impacts.
+    pub impacts: Vec<Impact>,
+    /// Its measured solve time, s.
+    pub seconds: f64,
+    /// When the next window takes over, s from its start (`None`: at its
+    /// end).
+    pub stop: Option<f64>,
 }
 
 /// The last state of per-body sample lists (a plan's trajectory, a log).
@@ -327,28 +344,30 @@ fn plan_window(
         ));
     }
     Ok(Planned {
+        task,
         start: start.clone(),
         outcome,
         impacts: vec![impact],
         seconds,
+        stop: None,
     })
 }
 
 /// The first failure of a window's log against the rules, with its time
 /// on the juggle's clock (`t0` + the log's): a ground or quad–quad or
-/// ball–ball contact, a quad–ball contact other than `planned` (how many
-/// quad–ball impacts the plan had), a body outside `arena`, or an apex
-/// outside its station. `impacts` receives the window's impacts.
+/// ball–ball contact, a quad–ball contact not in `planned` (the plan's
+/// `(quad, ball)` impacts, each good once), a body outside `arena`, or an
+/// apex outside its station. `impacts` receives the window's impacts.
 pub fn check_window(
     task: &Task,
     log: &SimLog,
     t0: f64,
-    planned: usize,
+    planned: &[(usize, usize)],
     arena: [f64; 2],
     impacts: &mut Vec<JuggleImpact>,
 ) -> Option<(f64, String)> {
     let world = &task.model.world;
-    let mut hits = 0;
+    let mut left = planned.to_vec();
     let mut first: Option<(f64, String)> = None;
     let mut fail = |t: f64, why: String| {
         if first.as_ref().is_none_or(|(t1, _)| t < *t1) {
@@ -366,8 +385,9 @@ pub fn check_window(
                 fail(t, format!("{} touched the ground at t = {t:.3} s", name(b)));
             }
             (EventKind::QuadBall, [Body::Quad(q), Body::Ball(b)]) => {
-                hits += 1;
-                if hits > planned {
+                if let Some(i) = left.iter().position(|&p| p == (*q, *b)) {
+                    left.swap_remove(i);
+                } else {
                     fail(
                         t,
                         format!("unplanned contact of quad {q} and ball {b} at t = {t:.3} s"),
@@ -474,7 +494,7 @@ fn append_log(all: &mut SimLog, window: &SimLog, t0: f64, thin: usize) {
         }));
 }
 
-/// Checks what [`juggle`] can run: one ball, the horizon and the knots.
+/// Checks what [`juggle`] can run: a ball, the horizon and the knots.
 fn check_problem(problem: &JuggleProblem<'_>) -> Result<(), ControlError> {
     let invalid = |name: &str, value: String, expected: &str| ControlError::Invalid {
         name: name.into(),
@@ -482,11 +502,11 @@ fn check_problem(problem: &JuggleProblem<'_>) -> Result<(), ControlError> {
         expected: expected.into(),
     };
     let balls = problem.task.model.balls.len();
-    if balls != 1 {
+    if balls == 0 || problem.task.model.quads.is_empty() {
         return Err(invalid(
             "balls",
             balls.to_string(),
-            "exactly one ball: a juggle window ends at the apex of the ball it hits, and the NLP has no apex row for another ball in flight",
+            "at least one ball and one quad",
         ));
     }
     let j = problem.juggle;
@@ -517,7 +537,7 @@ fn empty_run(problem: &JuggleProblem<'_>) -> JuggleRun {
         log: SimLog {
             quads: vec![Vec::new(); nq],
             inputs: vec![Vec::new(); nq],
-            balls: vec![Vec::new(); 1],
+            balls: vec![Vec::new(); problem.task.model.balls.len()],
             ..SimLog::default()
         },
     }
@@ -527,7 +547,6 @@ fn empty_run(problem: &JuggleProblem<'_>) -> JuggleRun {
 /// far), the plan made ahead for it, the true state at its start, the
 /// lead of that plan, and the window's index (its rotor-noise stream).
 struct WindowRun<'a> {
-    planning: &'a Task,
     planned: &'a Planned,
     truth: &'a SceneState,
     lead: f64,
@@ -541,7 +560,7 @@ fn track_window(
     collocation: &CollocationSettings,
     settings: &LoopSettings,
 ) -> Result<LoopRun, ControlError> {
-    let wtask = window_task(w.planning, &w.planned.start, problem.juggle);
+    let wtask = &w.planned.task;
     let plant = Plant {
         model: problem.plant.model.clone(),
         start: w.truth.clone(),
@@ -553,7 +572,8 @@ fn track_window(
     let lp = LoopProblem {
         plant: Some(&plant),
         lead: w.lead,
-        ..LoopProblem::new(&wtask, collocation, problem.ipopt, settings)
+        stop: w.planned.stop,
+        ..LoopProblem::new(wtask, collocation, problem.ipopt, settings)
     };
     let first = ActivePlan::new(&w.planned.outcome, &w.planned.impacts, 0.0);
     closed_loop::run(lp, first)
@@ -565,7 +585,7 @@ fn record_window(
     problem: &JuggleProblem<'_>,
     run: &mut JuggleRun,
     window: &LoopRun,
-    planned: usize,
+    planned: &[(usize, usize)],
     t0: f64,
 ) -> Option<(f64, String)> {
     let end = window.log.t.last().copied().unwrap_or(0.0);
@@ -603,16 +623,37 @@ fn record_window(
     })
 }
 
-/// The state the plan in effect at a window's end predicts there: the
-/// last re-plan's, else the window's own plan's.
-fn predicted_end(window: &LoopRun, planned: &Planned) -> Option<SceneState> {
-    window
-        .replans
-        .iter()
-        .rev()
-        .find_map(|r| r.trajectory.as_ref())
-        .or(Some(&planned.outcome.trajectory))
-        .and_then(|t| last_state(&t.quads, &t.balls))
+/// The state the plan in effect at a window's end predicts there (its
+/// last re-plan's, else the window's own plan's), known once the window's
+/// impacts have happened.
+fn predicted_end(model: &sim::Model, window: &LoopRun, end: f64) -> Option<SceneState> {
+    window.plan.as_ref().map(|p| p.state_at(model, end))
+}
+
+/// How the windows are planned: one ball's apex-to-apex windows (warm from
+/// the last window, then the first), or several balls' ([`many`]).
+enum Planner {
+    One { first: Option<trajopt::WarmStart> },
+    Many { cache: many::WarmCache },
+}
+
+impl Planner {
+    fn plan(
+        &mut self,
+        problem: &JuggleProblem<'_>,
+        start: &SceneState,
+        collocation: &CollocationSettings,
+        last: Option<&Planned>,
+    ) -> Result<Planned, String> {
+        match self {
+            Self::One { first } => {
+                let p = plan_window(problem, start, collocation, last, first.as_ref())?;
+                first.get_or_insert_with(|| p.outcome.point());
+                Ok(p)
+            }
+            Self::Many { cache } => many::plan_window(problem, start, collocation, cache),
+        }
+    }
 }
 
 /// Runs the juggle: windows planned ahead and tracked in closed loop, in
@@ -646,14 +687,20 @@ pub fn juggle(
     let mut planning = task.clone();
     // The juggle's clock starts once the first window is planned, from
     // the world's measured start.
-    let mut next = match plan_window(problem, &problem.plant.start, &collocation, None, None) {
+    let mut planner = if task.model.balls.len() > 1 {
+        Planner::Many {
+            cache: many::WarmCache::new(),
+        }
+    } else {
+        Planner::One { first: None }
+    };
+    let mut next = match planner.plan(problem, &problem.plant.start, &collocation, None) {
         Ok(p) => p,
         Err(why) => {
             run.failure = Some(format!("the first window was not planned: {why}"));
             return Ok(run);
         }
     };
-    let first_point = next.outcome.point();
     run.windows.push(WindowPlan {
         t: 0.0,
         seconds: next.seconds,
@@ -664,21 +711,20 @@ pub fn juggle(
     while t0 < problem.duration {
         let planned = next;
         let w = WindowRun {
-            planning: &planning,
             planned: &planned,
             truth: &truth,
             lead: run.windows.last().map_or(0.0, |w| w.slack.min(1e3)),
             index,
         };
         let window = track_window(problem, &w, &collocation, &settings)?;
-        if let Some((t, why)) = record_window(problem, &mut run, &window, planned.impacts.len(), t0)
-        {
+        let pairs: Vec<(usize, usize)> = planned.impacts.iter().map(|m| (m.quad, m.ball)).collect();
+        if let Some((t, why)) = record_window(problem, &mut run, &window, &pairs, t0) {
             run.held = t.max(0.0);
             run.failure = Some(why);
             break;
         }
         let end = window.log.t.last().copied().unwrap_or(0.0);
-        let impact_t = window.impacts.first().map_or(end, |m| m.t);
+        let impact_t = window.impacts.last().map_or(end, |m| m.t);
         t0 += end;
         run.held = t0.min(problem.duration);
         progress(run.held, run.impacts.len());
@@ -701,18 +747,13 @@ pub fn juggle(
         truth = state;
         // The next window, planned ahead from the state this window's plan
         // predicted at its end, known at this window's impact.
-        let predicted = predicted_end(&window, &planned).unwrap_or_else(|| truth.clone());
+        let predicted =
+            predicted_end(&planning.model, &window, end).unwrap_or_else(|| truth.clone());
         let ahead = JuggleProblem {
             task: &planning,
             ..*problem
         };
-        next = match plan_window(
-            &ahead,
-            &predicted,
-            &collocation,
-            Some(&planned),
-            Some(&first_point),
-        ) {
+        next = match planner.plan(&ahead, &predicted, &collocation, Some(&planned)) {
             Ok(p) => p,
             Err(why) => {
                 run.failure = Some(format!(

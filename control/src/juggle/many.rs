@@ -1,0 +1,303 @@
+//! Windows for two or more balls.
+//!
+//! **Who serves which ball.** Each ball keeps one quad for the whole run
+//! ([`assignment`]): the balls, sorted by their station's x, are dealt to
+//! the quads, sorted by their start's x, in contiguous blocks (three balls
+//! on two quads: the two leftmost to the left quad). A quad then juggles
+//! its block side by side, the balls' stations apart in x.
+//!
+//! **A window** plans, from its start, the next impact of every ball that
+//! comes down to its quad within the horizon less [`TAIL`]: each ball's
+//! goal is its station as an apex box ([`task::BallGoal::apex`]: the apex
+//! of the flight after its impact inside the station, the flight's `ẋ`
+//! within `drift_speed`), each quad ends hovering at home, the final time
+//! free within the horizon and before any ball comes back down (the
+//! balls it hits, after their rise to the station and fall back, and the
+//! balls it does not hit) less [`RETURN_MARGIN`]. The impact knots split
+//! the window in proportion to the balls' predicted arrival times.
+//!
+//! **The switch.** Only the window's first impacts are kept, as a
+//! receding horizon does: the window is tracked until its *switch*,
+//! midway between its first impact and the next one at least [`MIN_GAP`]
+//! later (else midway to the window's end). The rest of the window (the
+//! other balls' impacts, the quads' way home) is the look-ahead that keeps
+//! the next window feasible. The next window is planned from the state the
+//! plan in effect predicts at the switch, as soon as the kept impacts have
+//! happened.
+
+use super::{JuggleProblem, Planned, WARM_MAX_ITER};
+use nalgebra::Vector2;
+use sim::SceneState;
+use std::collections::HashMap;
+use task::{BallGoal, Impact, Task};
+use trajopt::optimize::WarmStart;
+use trajopt::{optimize, CollocationSettings, IpoptSettings};
+
+/// Time a window keeps after its last impact, s: for the quads to get home.
+pub const TAIL: f64 = 0.3;
+
+/// How long before a ball's next arrival at its quad a window must end, s.
+pub const RETURN_MARGIN: f64 = 0.1;
+
+/// The shortest gap between two impacts that a switch may fall into, s:
+/// closer impacts (two quads hitting at once) are kept together.
+pub const MIN_GAP: f64 = 0.15;
+
+/// Ball `j`'s quad, per ball (module docs).
+pub fn assignment(task: &Task) -> Vec<usize> {
+    let (nq, nb) = (task.start.quads.len(), task.ball_goals.len());
+    let mut quads: Vec<usize> = (0..nq).collect();
+    quads.sort_by(|&a, &b| task.start.quads[a][0].total_cmp(&task.start.quads[b][0]));
+    let mut balls: Vec<usize> = (0..nb).collect();
+    balls.sort_by(|&a, &b| {
+        task.ball_goals[a].position[0].total_cmp(&task.ball_goals[b].position[0])
+    });
+    let mut out = vec![0; nb];
+    for (rank, &j) in balls.iter().enumerate() {
+        out[j] = quads[(rank * nq / nb.max(1)).min(nq.saturating_sub(1))];
+    }
+    out
+}
+
+/// The window task from `start`: every ball's station as its apex box
+/// with the flight's `ẋ` within `drift_speed` of 0, every quad home at the
+/// end, the final time within the horizon.
+pub fn window_task(task: &Task, start: &SceneState, duration_max: f64, drift_speed: f64) -> Task {
+    Task {
+        start: start.clone(),
+        quad_goals: task
+            .start
+            .quads
+            .iter()
+            .map(|q| Some(super::home(q)))
+            .collect(),
+        ball_goals: task
+            .ball_goals
+            .iter()
+            .map(|g| BallGoal {
+                velocity: Some(Vector2::zeros()),
+                velocity_tolerance: drift_speed,
+                apex: true,
+                ..g.clone()
+            })
+            .collect(),
+        duration_min: 0.0,
+        duration_max,
+        model: task.model.clone(),
+    }
+}
+
+/// The window's impacts and its longest duration: in order of arrival,
+/// each ball that comes down to its quad's contact height early enough
+/// to be hit and followed by at least half the [`TAIL`] before the window
+/// must end; the window ends before any ball's next arrival (module
+/// docs), the balls it does not hit included. The knots are in
+/// proportion to the predicted times, at least two apart, within
+/// `3..=N − 3`.
+///
+/// # Errors
+/// A sentence when no ball can be hit in the window or the knots do not
+/// fit.
+pub fn window_impacts(
+    task: &Task,
+    quad_of: &[usize],
+    horizon: f64,
+    knots: usize,
+) -> Result<(Vec<Impact>, f64), String> {
+    let mut end = horizon;
+    let mut hit: Vec<(f64, usize, usize)> = Vec::new();
+    for a in arrivals(task, quad_of) {
+        let (t, q, j, back) = (a.t, a.quad, a.ball, a.t + a.period - RETURN_MARGIN);
+        if t + 0.5 * TAIL <= end.min(horizon - 0.5 * TAIL) && back > t + 0.5 * TAIL {
+            hit.push((t, q, j));
+            end = end.min(back);
+        } else {
+            end = end.min(t - RETURN_MARGIN);
+        }
+    }
+    // A ball left out may end the window before an earlier one's tail.
+    while hit.last().is_some_and(|h| h.0 + 0.5 * TAIL > end) {
+        if let Some((t, _, _)) = hit.pop() {
+            end = end.min(t - RETURN_MARGIN);
+        }
+    }
+    let last = hit.last().map(|a| a.0).ok_or_else(|| {
+        format!("no ball can be hit and followed by {:.2} s before the horizon ({horizon} s) or another ball's arrival", 0.5 * TAIL)
+    })?;
+    let span = (last + TAIL).min(end);
+    let mut out: Vec<Impact> = Vec::with_capacity(hit.len());
+    for &(t, q, j) in &hit {
+        let want = (knots as f64 * t / span).round() as usize;
+        let knot = out.last().map_or(want.max(3), |m| want.max(m.knot + 2));
+        if knot + 3 > knots {
+            return Err(format!(
+                "{knots} knots do not fit the window's {} impacts (each two knots apart, three at either end)",
+                hit.len()
+            ));
+        }
+        out.push(Impact::new(q, j, knot));
+    }
+    Ok((out, end))
+}
+
+/// A ball's next arrival at its quad.
+#[derive(Debug, Clone, Copy)]
+pub struct Arrival {
+    /// When it comes down to its quad's contact height (at home), s.
+    pub t: f64,
+    /// Its quad.
+    pub quad: usize,
+    /// The ball.
+    pub ball: usize,
+    /// That contact height, m.
+    pub contact: f64,
+    /// Its nominal bounce period there: up to its station's centre and
+    /// back, s.
+    pub period: f64,
+}
+
+/// Every ball's next arrival at its quad (in flight from `task.start`), in
+/// time order; a ball that never comes down to it has none.
+pub fn arrivals(task: &Task, quad_of: &[usize]) -> Vec<Arrival> {
+    let world = &task.model.world;
+    let mut out: Vec<Arrival> = quad_of
+        .iter()
+        .enumerate()
+        .filter_map(|(j, &q)| {
+            let home_y = task.quad_goals[q].map_or(task.start.quads[q][1], |g| g[1]);
+            let yc =
+                sim::geometry::contact_height(&task.model.quads[q], home_y, &task.model.balls[j]);
+            let t = sim::dynamics::ball_time_to_height(world, &task.start.balls[j], yc)?;
+            let rise = (task.ball_goals[j].position[1] - yc).max(0.0);
+            Some(Arrival {
+                t,
+                quad: q,
+                ball: j,
+                contact: yc,
+                period: 2.0 * (2.0 * rise / world.gravity).sqrt(),
+            })
+        })
+        .collect();
+    out.sort_by(|a, b| a.t.total_cmp(&b.t));
+    out
+}
+
+/// How much of a phase error one window corrects (0..1).
+pub const PHASE_GAIN: f64 = 0.5;
+
+/// Steers the phase of each quad's balls toward even spacing: the first
+/// ball a quad hits in the window (`impacts`) aims its apex (the centre of
+/// the apex box, which shrinks to stay inside the station, at least half
+/// of it) so that it comes back `P/n` after the last of the quad's other
+/// `n − 1` balls arrives, `P` its nominal period; a window corrects
+/// [`PHASE_GAIN`] of the error. The flight from contact height `y_c` to an
+/// apex `h` above and back lasts `2√(2h/g)`.
+pub fn steer_phase(task: &mut Task, quad_of: &[usize], impacts: &[Impact]) {
+    let all = arrivals(task, quad_of);
+    let g = task.model.world.gravity;
+    let mut seen: Vec<usize> = Vec::new();
+    for m in impacts {
+        if seen.contains(&m.quad) {
+            continue;
+        }
+        seen.push(m.quad);
+        let Some(a) = all.iter().find(|a| a.ball == m.ball) else {
+            continue;
+        };
+        let others: Vec<&Arrival> = all
+            .iter()
+            .filter(|o| o.quad == m.quad && o.ball != m.ball)
+            .collect();
+        let Some(last) = others.iter().map(|o| o.t).reduce(f64::max) else {
+            continue;
+        };
+        let n = (others.len() + 1) as f64;
+        let want = a.period + PHASE_GAIN * ((last - a.t) + a.period / n - a.period);
+        let goal = &mut task.ball_goals[m.ball];
+        let target = a.contact + g * want.max(0.0).powi(2) / 8.0;
+        let shift = (target - goal.position[1]).clamp(-0.5 * goal.tolerance, 0.5 * goal.tolerance);
+        goal.position[1] += shift;
+        goal.tolerance -= shift.abs();
+    }
+}
+
+/// The switch of a window's plan (module docs), s from its start.
+pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
+    let end = tr.t.last().copied().unwrap_or(0.0);
+    let Some(first) = tr.impacts.first().map(|m| m.t) else {
+        return end;
+    };
+    let next = tr
+        .impacts
+        .iter()
+        .map(|m| m.t)
+        .find(|&t| t >= first + MIN_GAP)
+        .unwrap_or(end);
+    0.5 * (first + next)
+}
+
+/// The windows' warm starts, by their impact pairs in order: the knots
+/// and the primal–dual point of the last window solved with those pairs.
+pub type WarmCache = HashMap<Vec<(usize, usize)>, (Vec<Impact>, WarmStart)>;
+
+/// Plans a window from `start`: warm-started from the last window with the
+/// same impact pairs (its knots, cut at [`WARM_MAX_ITER`]), else cold from
+/// the physics guess with fresh knots.
+///
+/// # Errors
+/// A sentence when the window cannot be set up or its NLP does not solve.
+pub fn plan_window(
+    problem: &JuggleProblem<'_>,
+    start: &SceneState,
+    collocation: &CollocationSettings,
+    cache: &mut WarmCache,
+) -> Result<Planned, String> {
+    let j = problem.juggle;
+    let draft = window_task(problem.task, start, j.horizon, j.drift_speed);
+    let quad_of = assignment(problem.task);
+    let (fresh, end) = window_impacts(&draft, &quad_of, j.horizon, collocation.knots)?;
+    let mut task = Task {
+        duration_max: end,
+        ..draft
+    };
+    steer_phase(&mut task, &quad_of, &fresh);
+    let key: Vec<(usize, usize)> = fresh.iter().map(|m| (m.quad, m.ball)).collect();
+    let clock = std::time::Instant::now();
+    let solve = |impacts: &[Impact], warm: Option<&WarmStart>, ipopt: &IpoptSettings| {
+        optimize(&task, impacts, collocation, ipopt, warm)
+            .map_err(|e| format!("the window's NLP could not run: {e}"))
+    };
+    let mut done = None;
+    if let Some((impacts, point)) = cache.get(&key) {
+        let warm_ipopt = IpoptSettings {
+            ipopt_max_iter: WARM_MAX_ITER.min(problem.ipopt.ipopt_max_iter),
+            ..problem.ipopt.clone()
+        };
+        let o = solve(impacts, Some(point), &warm_ipopt)?;
+        if o.solved() {
+            done = Some((impacts.clone(), o));
+        }
+    }
+    let (impacts, outcome) = match done {
+        Some(d) => d,
+        None => (fresh.clone(), solve(&fresh, None, problem.ipopt)?),
+    };
+    let seconds = clock.elapsed().as_secs_f64();
+    if !outcome.solved() {
+        return Err(format!(
+            "the window's NLP did not solve ({}, worst constraint {})",
+            outcome.solution.status.as_str(),
+            outcome.worst_constraint.as_deref().unwrap_or("none")
+        ));
+    }
+    cache.insert(key, (impacts.clone(), outcome.point()));
+    let stop = switch_time(&outcome.trajectory);
+    Ok(Planned {
+        task,
+        start: start.clone(),
+        outcome,
+        impacts,
+        seconds,
+        stop: Some(stop),
+    })
+}
