@@ -96,7 +96,13 @@ impl Layout {
     /// (its apex rows per [`Layout::with_apex`]).
     pub fn of_task(task: &crate::problem::Task, knots: usize, impacts: &[Impact]) -> Self {
         let apex: Vec<bool> = task.ball_goals.iter().map(|g| g.apex).collect();
-        Self::new(knots, task.model.quads.len(), task.model.balls.len(), impacts).with_apex(&apex)
+        Self::new(
+            knots,
+            task.model.quads.len(),
+            task.model.balls.len(),
+            impacts,
+        )
+        .with_apex(&apex)
     }
 
     /// The impacts with apex rows, in row order.

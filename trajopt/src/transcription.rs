@@ -884,7 +884,10 @@ impl Nlp for Transcription<'_> {
         debug_assert_eq!(row, self.row_duration);
         let grav = model.world.gravity;
         for (p, idx) in self.h_apex.iter().enumerate() {
-            let (lx, ly) = (lambda[self.row_apex + 2 * p], lambda[self.row_apex + 2 * p + 1]);
+            let (lx, ly) = (
+                lambda[self.row_apex + 2 * p],
+                lambda[self.row_apex + 2 * p + 1],
+            );
             values[idx[0]] += lx / grav;
             values[idx[1]] += ly / grav;
         }

@@ -433,7 +433,10 @@ fn apex_rows_match_central_differences() {
     assert_eq!(apex_rows.len(), 4);
     assert_eq!(with.row(apex_rows[0]), Row::Apex { m: 0, c: 0 });
     assert_eq!(with.row(apex_rows[3]), Row::Apex { m: 2, c: 1 });
-    assert!(matches!(with.row(apex_rows[3] + 1), Row::Clearance { g: 0, r: 0 }));
+    assert!(matches!(
+        with.row(apex_rows[3] + 1),
+        Row::Clearance { g: 0, r: 0 }
+    ));
     for r in 0..with.rows() {
         assert_eq!(with.row_index(with.row(r)), Some(r), "row {r}");
     }

@@ -18,14 +18,15 @@
 //!
 //! **The switch.** Only the window's first impacts are kept, as a
 //! receding horizon does: the window is tracked until its *switch*,
-//! midway between its first impact and the next one at least [`MIN_GAP`]
-//! later (else midway to the window's end). The rest of the window (the
+//! [`SWITCH`] of the way from its first impact to the next one at least
+//! [`MIN_GAP`] later (else to the window's end), at least
+//! [`SWITCH_LEAD`] before that one unless that is past halfway. The rest of the window (the
 //! other balls' impacts, the quads' way home) is the look-ahead that keeps
 //! the next window feasible. The next window is planned from the state the
 //! plan in effect predicts at the switch, as soon as the kept impacts have
 //! happened.
 
-use super::{JuggleProblem, Planned, WARM_MAX_ITER};
+use super::{JuggleProblem, Planned};
 use nalgebra::Vector2;
 use sim::SceneState;
 use std::collections::HashMap;
@@ -38,6 +39,18 @@ pub const TAIL: f64 = 0.3;
 
 /// How long before a ball's next arrival at its quad a window must end, s.
 pub const RETURN_MARGIN: f64 = 0.1;
+
+/// Where in the gap after a window's first impact its switch falls (0..1):
+/// late, so that the next window has time to be planned after the impact.
+pub const SWITCH: f64 = 0.7;
+
+/// The least time from a switch to the next impact, s (unless that is
+/// more than half the gap): the next window's first knots.
+pub const SWITCH_LEAD: f64 = 0.1;
+
+/// The most IPOPT iterations of a warm-started window before the cold
+/// solve: most warm windows take 5–20 (one quad, two balls, perturbed).
+pub const MANY_WARM_MAX_ITER: usize = 25;
 
 /// The shortest gap between two impacts that a switch may fall into, s:
 /// closer impacts (two quads hitting at once) are kept together.
@@ -101,12 +114,13 @@ pub fn window_task(task: &Task, start: &SceneState, duration_max: f64, drift_spe
 pub fn window_impacts(
     task: &Task,
     quad_of: &[usize],
+    learned: &Learned,
     horizon: f64,
     knots: usize,
 ) -> Result<(Vec<Impact>, f64), String> {
     let mut end = horizon;
     let mut hit: Vec<(f64, usize, usize)> = Vec::new();
-    for a in arrivals(task, quad_of) {
+    for a in arrivals(task, quad_of, learned) {
         let (t, q, j, back) = (a.t, a.quad, a.ball, a.t + a.period - RETURN_MARGIN);
         if t + 0.5 * TAIL <= end.min(horizon - 0.5 * TAIL) && back > t + 0.5 * TAIL {
             hit.push((t, q, j));
@@ -143,13 +157,14 @@ pub fn window_impacts(
 /// A ball's next arrival at its quad.
 #[derive(Debug, Clone, Copy)]
 pub struct Arrival {
-    /// When it comes down to its quad's contact height (at home), s.
+    /// When it comes down to where its quad hits it, s.
     pub t: f64,
     /// Its quad.
     pub quad: usize,
     /// The ball.
     pub ball: usize,
-    /// That contact height, m.
+    /// Where its quad hits it: the ball's height at its impacts so far
+    /// ([`Learned`]), else its quad's contact height at home, m.
     pub contact: f64,
     /// Its nominal bounce period there: up to its station's centre and
     /// back, s.
@@ -158,15 +173,16 @@ pub struct Arrival {
 
 /// Every ball's next arrival at its quad (in flight from `task.start`), in
 /// time order; a ball that never comes down to it has none.
-pub fn arrivals(task: &Task, quad_of: &[usize]) -> Vec<Arrival> {
+pub fn arrivals(task: &Task, quad_of: &[usize], learned: &Learned) -> Vec<Arrival> {
     let world = &task.model.world;
     let mut out: Vec<Arrival> = quad_of
         .iter()
         .enumerate()
         .filter_map(|(j, &q)| {
             let home_y = task.quad_goals[q].map_or(task.start.quads[q][1], |g| g[1]);
-            let yc =
-                sim::geometry::contact_height(&task.model.quads[q], home_y, &task.model.balls[j]);
+            let yc = learned.contact(j).unwrap_or_else(|| {
+                sim::geometry::contact_height(&task.model.quads[q], home_y, &task.model.balls[j])
+            });
             let t = sim::dynamics::ball_time_to_height(world, &task.start.balls[j], yc)?;
             let rise = (task.ball_goals[j].position[1] - yc).max(0.0);
             Some(Arrival {
@@ -185,38 +201,108 @@ pub fn arrivals(task: &Task, quad_of: &[usize]) -> Vec<Arrival> {
 /// How much of a phase error one window corrects (0..1).
 pub const PHASE_GAIN: f64 = 0.5;
 
+/// How far a window may move a ball's aim, as a fraction of its station's
+/// half-width: the rest is margin for what is not known yet (a
+/// restitution off by its σ moves the apex by about twice that fraction
+/// of the rise).
+pub const STEER_REACH: f64 = 0.3;
+
+/// How much of an apex error one impact corrects (0..1).
+pub const BIAS_GAIN: f64 = 0.5;
+
+/// What the run has learned of each ball from its impacts, as running
+/// estimates with [`BIAS_GAIN`]:
+/// - its *apex bias*, how much higher its apexes come out than the window
+///   plans had them, m (tracking errors at the hit, a quad a little late
+///   or slow, bias them the same way every bounce; the windows aim that
+///   much the other way, as the restitution estimate corrects the model);
+/// - its *contact*, the height at which its quad hits it, m (the quads
+///   rise to meet their balls: arrivals, periods and the phase are
+///   reckoned there).
+#[derive(Debug, Clone, Default)]
+pub struct Learned {
+    bias: Vec<f64>,
+    contact: Vec<Option<f64>>,
+}
+
+impl Learned {
+    /// Learns from the impacts a window made (`done`) against its plan.
+    pub fn observe(
+        &mut self,
+        plan: &trajopt::optimize::Trajectory,
+        done: &[super::JuggleImpact],
+        gravity: f64,
+    ) {
+        for m in done {
+            if self.bias.len() <= m.ball {
+                self.bias.resize(m.ball + 1, 0.0);
+                self.contact.resize(m.ball + 1, None);
+            }
+            let y = m.ball_post[1];
+            let c = &mut self.contact[m.ball];
+            *c = Some(c.map_or(y, |c| c + BIAS_GAIN * (y - c)));
+            let Some(p) = plan
+                .impacts
+                .iter()
+                .find(|p| p.ball == m.ball && p.quad == m.quad)
+            else {
+                continue;
+            };
+            if let (Some(a), Some(b)) = (m.apex, super::apex_height(&p.ball_post, gravity)) {
+                self.bias[m.ball] += BIAS_GAIN * (a[1] - b - self.bias[m.ball]);
+            }
+        }
+    }
+
+    /// Ball `j`'s apex bias, m.
+    pub fn bias(&self, j: usize) -> f64 {
+        self.bias.get(j).copied().unwrap_or(0.0)
+    }
+
+    /// The height at which ball `j` is hit, once known, m.
+    pub fn contact(&self, j: usize) -> Option<f64> {
+        self.contact.get(j).copied().flatten()
+    }
+}
+
 /// Steers the phase of each quad's balls toward even spacing: the first
 /// ball a quad hits in the window (`impacts`) aims its apex (the centre of
-/// the apex box, which shrinks to stay inside the station, at least half
-/// of it) so that it comes back `P/n` after the last of the quad's other
-/// `n − 1` balls arrives, `P` its nominal period; a window corrects
-/// [`PHASE_GAIN`] of the error. The flight from contact height `y_c` to an
-/// apex `h` above and back lasts `2√(2h/g)`.
-pub fn steer_phase(task: &mut Task, quad_of: &[usize], impacts: &[Impact]) {
-    let all = arrivals(task, quad_of);
+/// the apex box, which shrinks to stay inside the station; the aim moves
+/// by at most [`STEER_REACH`] of it) so that it comes back `P/n` after the
+/// last of the quad's other `n − 1` balls arrives, `P` its period from its
+/// contact height ([`Learned`]); a window corrects [`PHASE_GAIN`] of the
+/// error. The flight from contact height `y_c` to an
+/// apex `h` above and back lasts `2√(2h/g)`. Every ball's box is then
+/// moved down by its apex bias ([`Learned`], at most its half-width): it
+/// is where the plan's apex must be for the world's to be in the station.
+pub fn steer_phase(task: &mut Task, quad_of: &[usize], impacts: &[Impact], learned: &Learned) {
+    let all = arrivals(task, quad_of, learned);
     let g = task.model.world.gravity;
     let mut seen: Vec<usize> = Vec::new();
     for m in impacts {
-        if seen.contains(&m.quad) {
-            continue;
-        }
+        let first = !seen.contains(&m.quad);
         seen.push(m.quad);
-        let Some(a) = all.iter().find(|a| a.ball == m.ball) else {
-            continue;
-        };
-        let others: Vec<&Arrival> = all
+        let goal_y = task.ball_goals[m.ball].position[1];
+        let phase = all
             .iter()
-            .filter(|o| o.quad == m.quad && o.ball != m.ball)
-            .collect();
-        let Some(last) = others.iter().map(|o| o.t).reduce(f64::max) else {
-            continue;
-        };
-        let n = (others.len() + 1) as f64;
-        let want = a.period + PHASE_GAIN * ((last - a.t) + a.period / n - a.period);
+            .find(|a| a.ball == m.ball)
+            .filter(|_| first)
+            .and_then(|a| {
+                let others: Vec<&Arrival> = all
+                    .iter()
+                    .filter(|o| o.quad == m.quad && o.ball != m.ball)
+                    .collect();
+                let last = others.iter().map(|o| o.t).reduce(f64::max)?;
+                let n = (others.len() + 1) as f64;
+                let want = a.period + PHASE_GAIN * ((last - a.t) + a.period / n - a.period);
+                Some(a.contact + g * want.max(0.0).powi(2) / 8.0 - goal_y)
+            })
+            .unwrap_or(0.0);
         let goal = &mut task.ball_goals[m.ball];
-        let target = a.contact + g * want.max(0.0).powi(2) / 8.0;
-        let shift = (target - goal.position[1]).clamp(-0.5 * goal.tolerance, 0.5 * goal.tolerance);
-        goal.position[1] += shift;
+        let reach = STEER_REACH * goal.tolerance;
+        let shift = phase.clamp(-reach, reach);
+        let bias = learned.bias(m.ball).clamp(-goal.tolerance, goal.tolerance);
+        goal.position[1] += shift - bias;
         goal.tolerance -= shift.abs();
     }
 }
@@ -233,7 +319,8 @@ pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
         .map(|m| m.t)
         .find(|&t| t >= first + MIN_GAP)
         .unwrap_or(end);
-    0.5 * (first + next)
+    let gap = next - first;
+    first + (SWITCH * gap).min(gap - SWITCH_LEAD).max(0.5 * gap)
 }
 
 /// The windows' warm starts, by their impact pairs in order: the knots
@@ -241,7 +328,7 @@ pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
 pub type WarmCache = HashMap<Vec<(usize, usize)>, (Vec<Impact>, WarmStart)>;
 
 /// Plans a window from `start`: warm-started from the last window with the
-/// same impact pairs (its knots, cut at [`WARM_MAX_ITER`]), else cold from
+/// same impact pairs (its knots, cut at [`MANY_WARM_MAX_ITER`]), else cold from
 /// the physics guess with fresh knots.
 ///
 /// # Errors
@@ -251,16 +338,17 @@ pub fn plan_window(
     start: &SceneState,
     collocation: &CollocationSettings,
     cache: &mut WarmCache,
+    learned: &Learned,
 ) -> Result<Planned, String> {
     let j = problem.juggle;
     let draft = window_task(problem.task, start, j.horizon, j.drift_speed);
     let quad_of = assignment(problem.task);
-    let (fresh, end) = window_impacts(&draft, &quad_of, j.horizon, collocation.knots)?;
+    let (fresh, end) = window_impacts(&draft, &quad_of, learned, j.horizon, collocation.knots)?;
     let mut task = Task {
         duration_max: end,
         ..draft
     };
-    steer_phase(&mut task, &quad_of, &fresh);
+    steer_phase(&mut task, &quad_of, &fresh, learned);
     let key: Vec<(usize, usize)> = fresh.iter().map(|m| (m.quad, m.ball)).collect();
     let clock = std::time::Instant::now();
     let solve = |impacts: &[Impact], warm: Option<&WarmStart>, ipopt: &IpoptSettings| {
@@ -270,7 +358,7 @@ pub fn plan_window(
     let mut done = None;
     if let Some((impacts, point)) = cache.get(&key) {
         let warm_ipopt = IpoptSettings {
-            ipopt_max_iter: WARM_MAX_ITER.min(problem.ipopt.ipopt_max_iter),
+            ipopt_max_iter: MANY_WARM_MAX_ITER.min(problem.ipopt.ipopt_max_iter),
             ..problem.ipopt.clone()
         };
         let o = solve(impacts, Some(point), &warm_ipopt)?;

@@ -175,6 +175,11 @@ pub fn apex(world: &sim::World, x: &[f64; 4]) -> Option<[f64; 2]> {
     })
 }
 
+/// The apex height of a ball's flight from `x` under `gravity`, if rising.
+pub(crate) fn apex_height(x: &sim::BallState, gravity: f64) -> Option<f64> {
+    (x[3] > 0.0 && gravity > 0.0).then(|| x[1] + x[3] * x[3] / (2.0 * gravity))
+}
+
 /// A quad's home: hovering level and at rest where it started (a window
 /// ends there, so every window is the same problem from nearly the same
 /// state, and the next window's plan warm-starts from the last's).
@@ -633,8 +638,13 @@ fn predicted_end(model: &sim::Model, window: &LoopRun, end: f64) -> Option<Scene
 /// How the windows are planned: one ball's apex-to-apex windows (warm from
 /// the last window, then the first), or several balls' ([`many`]).
 enum Planner {
-    One { first: Option<trajopt::WarmStart> },
-    Many { cache: many::WarmCache },
+    One {
+        first: Option<trajopt::WarmStart>,
+    },
+    Many {
+        cache: many::WarmCache,
+        learned: many::Learned,
+    },
 }
 
 impl Planner {
@@ -651,7 +661,16 @@ impl Planner {
                 first.get_or_insert_with(|| p.outcome.point());
                 Ok(p)
             }
-            Self::Many { cache } => many::plan_window(problem, start, collocation, cache),
+            Self::Many { cache, learned } => {
+                many::plan_window(problem, start, collocation, cache, learned)
+            }
+        }
+    }
+
+    /// Learns from a window's impacts (`done`) against its plan.
+    fn observe(&mut self, planned: &Planned, done: &[JuggleImpact], gravity: f64) {
+        if let Self::Many { learned, .. } = self {
+            learned.observe(&planned.outcome.trajectory, done, gravity);
         }
     }
 }
@@ -690,6 +709,7 @@ pub fn juggle(
     let mut planner = if task.model.balls.len() > 1 {
         Planner::Many {
             cache: many::WarmCache::new(),
+            learned: many::Learned::default(),
         }
     } else {
         Planner::One { first: None }
@@ -718,11 +738,13 @@ pub fn juggle(
         };
         let window = track_window(problem, &w, &collocation, &settings)?;
         let pairs: Vec<(usize, usize)> = planned.impacts.iter().map(|m| (m.quad, m.ball)).collect();
+        let before = run.impacts.len();
         if let Some((t, why)) = record_window(problem, &mut run, &window, &pairs, t0) {
             run.held = t.max(0.0);
             run.failure = Some(why);
             break;
         }
+        planner.observe(&planned, &run.impacts[before..], task.model.world.gravity);
         let end = window.log.t.last().copied().unwrap_or(0.0);
         let impact_t = window.impacts.last().map_or(end, |m| m.t);
         t0 += end;
