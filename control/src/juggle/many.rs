@@ -18,9 +18,10 @@
 //!
 //! **The switch.** Only the window's first impacts are kept, as a
 //! receding horizon does: the window is tracked until its *switch*,
-//! [`SWITCH`] of the way from its first impact to the next one at least
-//! [`MIN_GAP`] later (else to the window's end), at least
-//! [`SWITCH_LEAD`] before that one unless that is past halfway. The rest of the window (the
+//! [`SWITCH`] of the way into the first gap between its impacts at least
+//! [`GOOD_GAP`] long (else the longest; after the last impact the gap
+//! runs to the window's end), at least [`SWITCH_LEAD`] before the gap's
+//! end unless that is past halfway. The impacts before it are kept. The rest of the window (the
 //! other balls' impacts, the quads' way home) is the look-ahead that keeps
 //! the next window feasible. The next window is planned from the state the
 //! plan in effect predicts at the switch, as soon as the kept impacts have
@@ -49,12 +50,15 @@ pub const SWITCH: f64 = 0.7;
 pub const SWITCH_LEAD: f64 = 0.1;
 
 /// The most IPOPT iterations of a warm-started window before the cold
-/// solve: most warm windows take 5–20 (one quad, two balls, perturbed).
-pub const MANY_WARM_MAX_ITER: usize = 25;
+/// solve: in a perturbed 60 s run of one quad with two balls, 158 of 163
+/// warm windows solved within 40 (at 25, 71 of 84: each failure costs the
+/// cut iterations and a cold solve of 30–75, 0.1–0.2 s).
+pub const MANY_WARM_MAX_ITER: usize = 40;
 
-/// The shortest gap between two impacts that a switch may fall into, s:
-/// closer impacts (two quads hitting at once) are kept together.
-pub const MIN_GAP: f64 = 0.15;
+/// A gap between impacts long enough for a switch, s: a window keeps its
+/// impacts up to the first such gap (two quads hitting nearly at once are
+/// kept together), so that the next window has time to be planned.
+pub const GOOD_GAP: f64 = 0.25;
 
 /// Ball `j`'s quad, per ball (module docs).
 pub fn assignment(task: &Task) -> Vec<usize> {
@@ -307,19 +311,24 @@ pub fn steer_phase(task: &mut Task, quad_of: &[usize], impacts: &[Impact], learn
     }
 }
 
-/// The switch of a window's plan (module docs), s from its start.
+/// The switch of a window's plan (module docs), s from its start: in the
+/// first gap between its impacts (or after the last, to its end) at
+/// least [`GOOD_GAP`] long, else in the longest.
 pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
     let end = tr.t.last().copied().unwrap_or(0.0);
-    let Some(first) = tr.impacts.first().map(|m| m.t) else {
+    let mut times: Vec<f64> = tr.impacts.iter().map(|m| m.t).collect();
+    times.sort_by(f64::total_cmp);
+    if times.is_empty() {
         return end;
-    };
-    let next = tr
-        .impacts
+    }
+    times.push(end);
+    let gaps: Vec<(f64, f64)> = times.windows(2).map(|w| (w[0], w[1] - w[0])).collect();
+    let (first, gap) = gaps
         .iter()
-        .map(|m| m.t)
-        .find(|&t| t >= first + MIN_GAP)
-        .unwrap_or(end);
-    let gap = next - first;
+        .copied()
+        .find(|g| g.1 >= GOOD_GAP)
+        .or_else(|| gaps.iter().copied().max_by(|a, b| a.1.total_cmp(&b.1)))
+        .unwrap_or((end, 0.0));
     first + (SWITCH * gap).min(gap - SWITCH_LEAD).max(0.5 * gap)
 }
 

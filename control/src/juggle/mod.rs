@@ -62,7 +62,12 @@ pub struct JuggleSettings {
     /// m/s (default 0.1): a ball that drifts less across its station
     /// stays clear of its neighbours.
     pub drift_speed: f64,
-    /// Knot intervals of a window's NLP (default 40).
+    /// With several balls, seconds of juggling in the task's own world
+    /// before the clock starts (default 3, not in real time): only the
+    /// warm starts of the windows it solves are kept, so that the first
+    /// windows of the run are not solved cold. 0 turns it off.
+    pub warmup: f64,
+    /// Knot intervals of a window's NLP (default 32).
     pub knots: usize,
     /// Real time (default true, as `volley juggle` always runs): a plan
     /// takes effect after its measured solve time, and a window's plan
@@ -79,6 +84,7 @@ impl Default for JuggleSettings {
             arena: [-3.0, 3.0],
             apex_speed: 0.3,
             drift_speed: 0.1,
+            warmup: 3.0,
             knots: 32,
             realtime: true,
         }
@@ -688,6 +694,45 @@ pub fn juggle(
     progress: &mut dyn FnMut(f64, usize),
 ) -> Result<JuggleRun, ControlError> {
     check_problem(problem)?;
+    let mut planner = if problem.task.model.balls.len() > 1 {
+        Planner::Many {
+            cache: many::WarmCache::new(),
+            learned: many::Learned::default(),
+        }
+    } else {
+        Planner::One { first: None }
+    };
+    let warmup = problem.juggle.warmup.min(problem.duration);
+    if warmup > 0.0 && matches!(planner, Planner::Many { .. }) {
+        // Before the clock starts: the task's own world, not in real
+        // time, only for the warm starts it leaves (what it learned of
+        // the balls is the nominal world's, and is forgotten).
+        let nominal = Plant::nominal(problem.task);
+        let juggle = JuggleSettings {
+            realtime: false,
+            ..problem.juggle.clone()
+        };
+        let dry = JuggleProblem {
+            plant: &nominal,
+            juggle: &juggle,
+            duration: warmup,
+            thin: usize::MAX,
+            ..*problem
+        };
+        run_windows(&dry, &mut planner, &mut |_, _| {})?;
+        if let Planner::Many { learned, .. } = &mut planner {
+            *learned = many::Learned::default();
+        }
+    }
+    run_windows(problem, &mut planner, progress)
+}
+
+/// The windows of a juggle, planned by `planner` (module docs).
+fn run_windows(
+    problem: &JuggleProblem<'_>,
+    planner: &mut Planner,
+    progress: &mut dyn FnMut(f64, usize),
+) -> Result<JuggleRun, ControlError> {
     let (task, j) = (problem.task, problem.juggle);
     let collocation = CollocationSettings {
         knots: j.knots,
@@ -702,18 +747,10 @@ pub fn juggle(
     let mut t0 = 0.0;
     // The restitution identified from every impact so far: each window is
     // planned with it (the closed loop identifies within a window too).
-    let mut estimate = crate::estimate::RestitutionEstimate::new(1);
+    let mut estimate = crate::estimate::RestitutionEstimate::new(task.model.balls.len());
     let mut planning = task.clone();
     // The juggle's clock starts once the first window is planned, from
     // the world's measured start.
-    let mut planner = if task.model.balls.len() > 1 {
-        Planner::Many {
-            cache: many::WarmCache::new(),
-            learned: many::Learned::default(),
-        }
-    } else {
-        Planner::One { first: None }
-    };
     let mut next = match planner.plan(problem, &problem.plant.start, &collocation, None) {
         Ok(p) => p,
         Err(why) => {
@@ -746,7 +783,25 @@ pub fn juggle(
         }
         planner.observe(&planned, &run.impacts[before..], task.model.world.gravity);
         let end = window.log.t.last().copied().unwrap_or(0.0);
-        let impact_t = window.impacts.last().map_or(end, |m| m.t);
+        // What the next window's prediction rests on is known at the
+        // window's last impact, or when the last re-plan that took effect
+        // before its end did (its measured time included), whichever is
+        // later: a re-plan later than the end never took effect, and the
+        // plan it would have replaced is the one predicting.
+        let impact_t = window
+            .impacts
+            .last()
+            .map(|m| m.t)
+            .into_iter()
+            .chain(
+                window
+                    .replans
+                    .iter()
+                    .map(|r| r.t + r.seconds)
+                    .filter(|&t| t <= end)
+                    .last(),
+            )
+            .fold(0.0, f64::max);
         t0 += end;
         run.held = t0.min(problem.duration);
         progress(run.held, run.impacts.len());
