@@ -798,8 +798,7 @@ fn run_windows(
                     .replans
                     .iter()
                     .map(|r| r.t + r.seconds)
-                    .filter(|&t| t <= end)
-                    .last(),
+                    .rfind(|&t| t <= end),
             )
             .fold(0.0, f64::max);
         t0 += end;
