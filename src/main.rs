@@ -734,6 +734,31 @@ fn juggle(
     if !run.log.t.is_empty() {
         volley::plots::write_plots(&plots, dir.dir()).context("writing the plots")?;
     }
+    let over_time = volley::plots::juggle::JugglePlot {
+        name: scenario.name.clone(),
+        stations: scenario
+            .task
+            .ball_goals
+            .iter()
+            .map(|g| (g.position[1], g.tolerance))
+            .collect(),
+        apexes: run
+            .impacts
+            .iter()
+            .filter_map(|m| m.apex.map(|a| (m.t, m.ball, a[1])))
+            .collect(),
+        slack: run
+            .windows
+            .iter()
+            .filter(|w| w.slack.is_finite())
+            .map(|w| (w.t, w.slack))
+            .collect(),
+        held: run.held,
+    };
+    output::write_atomic(
+        &dir.dir().join("juggle.svg"),
+        volley::plots::juggle::juggle_svg(&over_time).as_bytes(),
+    )?;
     dir.commit()?;
     let wall = started.elapsed().as_secs_f64();
     let r = &doc.replans;

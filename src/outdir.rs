@@ -29,6 +29,7 @@ pub const OUTPUT_FILES: &[&str] = &[
     "evaluation.json",
     "simulation.json",
     "juggle.json",
+    "juggle.svg",
     "ball_paths.svg",
     "quad_states.svg",
     "inputs.svg",

@@ -101,8 +101,7 @@ fn juggle_writes_its_document_and_holds() {
     );
 }
 
-/// A scenario with two balls, and a bad duration, are refused with exit 2
-/// and nothing written.
+/// A bad duration is refused with exit 2 and nothing written.
 #[test]
 fn juggle_refuses_what_it_cannot_run() {
     let dir = tmp("bad");
@@ -118,18 +117,6 @@ fn juggle_refuses_what_it_cannot_run() {
         assert!(!out.exists(), "nothing written");
         String::from_utf8_lossy(&o.stderr).trim_end().to_owned()
     };
-    let e = run(&[
-        "juggle",
-        "scenarios/one-quad-two-balls.toml",
-        "--duration",
-        "5",
-    ]);
-    assert_eq!(
-        e,
-        "error: <SCENARIO> = scenarios/one-quad-two-balls.toml (2 balls): expected a scenario with \
-         exactly one ball: juggle's windows end at the apex of the ball they hit, and the NLP has no \
-         apex row yet for another ball in flight"
-    );
     let e = run(&[
         "juggle",
         "scenarios/juggle-one-quad-one-ball.toml",

@@ -1,6 +1,7 @@
 //! The endurance mode: the rules on constructed runs (station, arena,
 //! drops, unplanned contacts, each named with its body and time), and
-//! 20 s of one quad with one ball in the nominal and a perturbed world.
+//! 20 s of one quad with one ball, and of one quad with two, in the
+//! nominal and a perturbed world; the several-ball windows.
 //! These run the optimizer: use `--release`.
 
 #[path = "../../trajopt/tests/common.rs"]
@@ -228,37 +229,119 @@ fn one_quad_holds_one_ball_for_twenty_seconds_in_a_perturbed_world() {
     check_held(&task, &r, 22);
 }
 
-/// More than one ball is refused, with why.
-#[test]
-fn two_balls_are_refused() {
-    let task = common::task(
+/// One quad, two balls side by side (the stations 0.3 m apart, ball 1
+/// half a bounce behind): `scenarios/juggle-one-quad-two-balls.toml`.
+fn one_quad_two_balls() -> Task {
+    common::task(
         vec![(common::hover(0.0, 0.5), None)],
         vec![
             (
-                Vector4::new(-0.3, 1.3, 0.0, 0.0),
-                common::goal(-0.3, 1.3, 0.15),
+                Vector4::new(-0.15, 1.3, 0.0, 0.0),
+                common::goal(-0.15, 1.3, 0.15),
             ),
             (
-                Vector4::new(0.3, 1.8, 0.0, 0.0),
-                common::goal(0.3, 1.3, 0.15),
+                Vector4::new(0.15, 0.95, 0.0, 2.62),
+                common::goal(0.15, 1.3, 0.15),
             ),
         ],
         4.0,
-    );
-    let problem = JuggleProblem {
-        task: &task,
-        plant: &Plant::nominal(&task),
-        collocation: &CollocationSettings::default(),
-        ipopt: &IpoptSettings::default(),
-        settings: &LoopSettings::default(),
-        juggle: &JuggleSettings::default(),
-        duration: 1.0,
-        thin: 1,
-    };
-    let e = juggle(&problem, &mut |_, _| {}).expect_err("refused");
+    )
+}
+
+/// Every apex from `ball_post` inside its own ball's station, no ground
+/// or ball–ball event, the balls hit alternately and equally often.
+fn check_held_many(task: &Task, r: &control::JuggleRun, min_each: usize) {
+    assert!(r.completed(), "{:?} at {}", r.failure, r.held);
+    for m in &r.impacts {
+        let a = apex(&task.model.world, &m.ball_post).expect("rising");
+        let station = &task.ball_goals[m.ball];
+        assert!(
+            station.margin(nalgebra::Vector2::new(a[0], a[1])) >= 0.0,
+            "{m:?}"
+        );
+    }
+    assert!(r.log.events.iter().all(|e| e.kind == EventKind::QuadBall));
+    for j in 0..task.ball_goals.len() {
+        let n = r.impacts.iter().filter(|m| m.ball == j).count();
+        assert!(n >= min_each, "ball {j}: {n} impacts");
+    }
     assert!(
-        e.to_string()
-            .starts_with("invalid balls = 2: expected exactly one ball"),
-        "{e}"
+        r.impacts.windows(2).all(|w| w[0].ball != w[1].ball),
+        "one quad hits its two balls in turn"
     );
+}
+
+/// 20 s of two balls on one quad, in the world as given and in a
+/// perturbed one: about 0.68 s per ball's bounce, so at least 25 each.
+#[test]
+fn one_quad_holds_two_balls_for_twenty_seconds() {
+    let task = one_quad_two_balls();
+    let r = run(&task, &Plant::nominal(&task), 20.0);
+    check_held_many(&task, &r, 25);
+    let worlds = RobustnessSettings::default();
+    // The first world whose two balls are both less elastic than planned
+    // (a draw above 1 is clamped to 1), and unequally.
+    let plant = (0..)
+        .map(|k| Plant::perturbed(&Plant::nominal(&task), &worlds, worlds.trial_seed(k)))
+        .find(|p| p.model.balls.iter().all(|b| b.restitution < 0.99))
+        .expect("a lossy world");
+    assert_ne!(
+        plant.model.balls[0].restitution,
+        plant.model.balls[1].restitution
+    );
+    assert!(plant.thrust_noise.is_some());
+    let r = run(&task, &plant, 20.0);
+    check_held_many(&task, &r, 25);
+}
+
+/// The several-ball windows: balls dealt to quads in blocks by x; a
+/// window hits each ball at its arrival and ends before the first one
+/// hit comes back down; a contact of the other ball than planned is
+/// named as unplanned.
+#[test]
+fn several_ball_windows_deal_time_and_hits() {
+    use control::juggle::many;
+    let mut three = one_quad_two_balls();
+    three.start.quads.push(common::hover(0.9, 0.5));
+    three.model.quads.push(three.model.quads[0]);
+    three.quad_goals.push(None);
+    three.start.balls.push(Vector4::new(0.9, 1.2, 0.0, 0.0));
+    three.model.balls.push(three.model.balls[0]);
+    three.ball_goals.push(common::goal(0.9, 1.3, 0.15));
+    assert_eq!(many::assignment(&three), vec![0, 0, 1]);
+    let task = one_quad_two_balls();
+    let j = JuggleSettings::default();
+    let w = many::window_task(&task, &task.start, j.horizon, j.drift_speed);
+    assert!(w.ball_goals.iter().all(|g| g.apex));
+    let learned = many::Learned::default();
+    let (impacts, end) =
+        many::window_impacts(&w, &many::assignment(&task), &learned, j.horizon, j.knots)
+            .expect("both balls");
+    let arrivals = many::arrivals(&w, &[0, 0], &learned);
+    assert_eq!(arrivals.len(), 2);
+    assert_eq!((impacts[0].ball, impacts[1].ball), (0, 1));
+    assert!(impacts[1].knot >= impacts[0].knot + 2);
+    // Ball 0 falls from rest at 1.3 m; after its hit it is back a period
+    // later; the window ends a margin before.
+    let a0 = arrivals[0];
+    let g = task.model.world.gravity;
+    let fall = (2.0 * (1.3 - a0.contact) / g).sqrt();
+    assert!((a0.t - fall).abs() < 1e-9);
+    assert!((end - (a0.t + a0.period - many::RETURN_MARGIN)).abs() < 1e-9);
+    assert!((a0.period - 2.0 * fall).abs() < 1e-9);
+    // A hit of ball 1 where only ball 0's was planned.
+    let vy = (2.0 * g * 0.7).sqrt();
+    let mut other = hit(0.05, 0.0, vy);
+    other.bodies = smallvec![Body::Quad(0), Body::Ball(1)];
+    let mut impacts = Vec::new();
+    let (_, why) = check_window(
+        &task,
+        &log(10, 0.0, 0.0, vec![other]),
+        0.0,
+        &[(0, 0)],
+        [-3.0, 3.0],
+        &mut impacts,
+    )
+    .expect("unplanned");
+    assert_eq!(why, "unplanned contact of quad 0 and ball 1 at t = 0.050 s");
 }

@@ -38,6 +38,7 @@ use trajopt::Trajectory;
 mod axes;
 mod ball_paths;
 mod data;
+pub mod juggle;
 mod legend;
 mod replay;
 mod series;
