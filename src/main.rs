@@ -103,10 +103,11 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Keep the scenario's ball in the air for T seconds, every apex inside
+    /// Keep the scenario's balls in the air for T seconds, every apex inside
     /// its station (its goal box), by receding-horizon windows planned
-    /// ahead and tracked in closed loop in real time; write DIR/juggle.json
-    /// and the plots of the run.
+    /// ahead and tracked in closed loop in real time; write DIR/juggle.json,
+    /// DIR/juggle.svg (apex heights and slack over time) and the plots of
+    /// the run.
     ///
     /// Exit status: 0 when it held for T, 1 when not (the document is still
     /// written, `failure` names which body, what, when), 2 for bad input.

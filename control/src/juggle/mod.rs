@@ -1,7 +1,7 @@
-//! The endurance mode (`volley juggle`): keep a ball in the air, every
+//! The endurance mode (`volley juggle`): keep balls in the air, every
 //! apex inside its station, by receding-horizon windows.
 //!
-//! **Windows.** Each window plans the ball's next impact and ends at the
+//! **Windows** (one ball; several: [`many`]). Each window plans the ball's next impact and ends at the
 //! apex after it: a [`Task`] from the window's start state whose ball goal
 //! is the station box with a velocity box around rest (`vy = 0` is the
 //! apex, `vx = 0` the next fall straight down), each quad back home at the end (hovering, level, where the task started
@@ -686,7 +686,7 @@ impl Planner {
 /// `progress` is told the held time and the impact count after each window.
 ///
 /// # Errors
-/// [`ControlError::Invalid`] for a task with other than one ball or
+/// [`ControlError::Invalid`] for a task without a ball or a quad, or
 /// settings out of range; the simulator's errors. A juggle that drops the
 /// ball is an `Ok` whose `failure` says so.
 pub fn juggle(
