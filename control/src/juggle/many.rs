@@ -122,11 +122,28 @@ pub fn window_impacts(
     horizon: f64,
     knots: usize,
 ) -> Result<(Vec<Impact>, f64), String> {
+    window_impacts_upto(task, quad_of, learned, (horizon, knots), usize::MAX)
+}
+
+/// [`window_impacts`] with at most `limit` impacts (the balls left out end
+/// the window before they arrive); `grid` is the horizon and the knots.
+///
+/// # Errors
+/// As [`window_impacts`].
+pub fn window_impacts_upto(
+    task: &Task,
+    quad_of: &[usize],
+    learned: &Learned,
+    grid: (f64, usize),
+    limit: usize,
+) -> Result<(Vec<Impact>, f64), String> {
+    let (horizon, knots) = grid;
     let mut end = horizon;
     let mut hit: Vec<(f64, usize, usize)> = Vec::new();
     for a in arrivals(task, quad_of, learned) {
         let (t, q, j, back) = (a.t, a.quad, a.ball, a.t + a.period - RETURN_MARGIN);
-        if t + 0.5 * TAIL <= end.min(horizon - 0.5 * TAIL) && back > t + 0.5 * TAIL {
+        let fits = t + 0.5 * TAIL <= end.min(horizon - 0.5 * TAIL) && back > t + 0.5 * TAIL;
+        if fits && hit.len() < limit {
             hit.push((t, q, j));
             end = end.min(back);
         } else {
@@ -336,30 +353,35 @@ pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
 /// and the primal–dual point of the last window solved with those pairs.
 pub type WarmCache = HashMap<Vec<(usize, usize)>, (Vec<Impact>, WarmStart)>;
 
-/// Plans a window from `start`: warm-started from the last window with the
-/// same impact pairs (its knots, cut at [`MANY_WARM_MAX_ITER`]), else cold from
-/// the physics guess with fresh knots.
-///
-/// # Errors
-/// A sentence when the window cannot be set up or its NLP does not solve.
-pub fn plan_window(
+/// A window solved: its task (the phase steered), impacts and outcome.
+struct Solved {
+    task: Task,
+    impacts: Vec<Impact>,
+    outcome: trajopt::Outcome,
+}
+
+/// One try at a window from `start` with at most `limit` impacts:
+/// warm-started from the last window with the same impact pairs (its
+/// knots, cut at [`MANY_WARM_MAX_ITER`]), else cold from the physics guess
+/// with fresh knots. A solved window's point joins the cache.
+fn try_window(
     problem: &JuggleProblem<'_>,
     start: &SceneState,
     collocation: &CollocationSettings,
-    cache: &mut WarmCache,
-    learned: &Learned,
-) -> Result<Planned, String> {
+    (cache, learned): (&mut WarmCache, &Learned),
+    limit: usize,
+) -> Result<Solved, String> {
     let j = problem.juggle;
     let draft = window_task(problem.task, start, j.horizon, j.drift_speed);
     let quad_of = assignment(problem.task);
-    let (fresh, end) = window_impacts(&draft, &quad_of, learned, j.horizon, collocation.knots)?;
+    let grid = (j.horizon, collocation.knots);
+    let (fresh, end) = window_impacts_upto(&draft, &quad_of, learned, grid, limit)?;
     let mut task = Task {
         duration_max: end,
         ..draft
     };
     steer_phase(&mut task, &quad_of, &fresh, learned);
     let key: Vec<(usize, usize)> = fresh.iter().map(|m| (m.quad, m.ball)).collect();
-    let clock = std::time::Instant::now();
     let solve = |impacts: &[Impact], warm: Option<&WarmStart>, ipopt: &IpoptSettings| {
         optimize(&task, impacts, collocation, ipopt, warm)
             .map_err(|e| format!("the window's NLP could not run: {e}"))
@@ -379,21 +401,52 @@ pub fn plan_window(
         Some(d) => d,
         None => (fresh.clone(), solve(&fresh, None, problem.ipopt)?),
     };
+    if outcome.solved() {
+        cache.insert(key, (impacts.clone(), outcome.point()));
+    }
+    Ok(Solved {
+        task,
+        impacts,
+        outcome,
+    })
+}
+
+/// Plans a window from `start` ([`try_window`]); when it does not solve
+/// with every ball's next impact, once more with only the first (no
+/// look-ahead: the window ends before the next ball arrives).
+///
+/// # Errors
+/// A sentence when the window cannot be set up or its NLP does not solve.
+pub fn plan_window(
+    problem: &JuggleProblem<'_>,
+    start: &SceneState,
+    collocation: &CollocationSettings,
+    cache: &mut WarmCache,
+    learned: &Learned,
+) -> Result<Planned, String> {
+    let clock = std::time::Instant::now();
+    let mut w = try_window(problem, start, collocation, (cache, learned), usize::MAX)?;
+    if !w.outcome.solved() && w.impacts.len() > 1 {
+        if let Ok(one) = try_window(problem, start, collocation, (cache, learned), 1) {
+            if one.outcome.solved() {
+                w = one;
+            }
+        }
+    }
     let seconds = clock.elapsed().as_secs_f64();
-    if !outcome.solved() {
+    if !w.outcome.solved() {
         return Err(format!(
             "the window's NLP did not solve ({}, worst constraint {})",
-            outcome.solution.status.as_str(),
-            outcome.worst_constraint.as_deref().unwrap_or("none")
+            w.outcome.solution.status.as_str(),
+            w.outcome.worst_constraint.as_deref().unwrap_or("none")
         ));
     }
-    cache.insert(key, (impacts.clone(), outcome.point()));
-    let stop = switch_time(&outcome.trajectory);
+    let stop = switch_time(&w.outcome.trajectory);
     Ok(Planned {
-        task,
+        task: w.task,
         start: start.clone(),
-        outcome,
-        impacts,
+        outcome: w.outcome,
+        impacts: w.impacts,
         seconds,
         stop: Some(stop),
     })
