@@ -6,26 +6,38 @@
 //! on two quads: the two leftmost to the left quad). A quad then juggles
 //! its block side by side, the balls' stations apart in x.
 //!
-//! **A window** plans, from its start, the next impact of every ball that
-//! comes down to its quad within the horizon less [`TAIL`]: each ball's
-//! goal is its station as an apex box ([`task::BallGoal::apex`]: the apex
-//! of the flight after its impact inside the station, the flight's `ẋ`
-//! within `drift_speed`), each quad ends hovering at home, the final time
-//! free within the horizon and before any ball comes back down (the
-//! balls it hits, after their rise to the station and fall back, and the
-//! balls it does not hit) less [`RETURN_MARGIN`]. The impact knots split
-//! the window in proportion to the balls' predicted arrival times.
+//! **A window** plans, from its start, the next impact of each ball in
+//! order of arrival ([`arrivals`]) while it can be hit and followed by
+//! half the [`TAIL`] before the window must end ([`window_impacts`]): each
+//! ball's goal is its station as an apex box ([`task::BallGoal::apex`]:
+//! the apex of the flight after its impact inside the station, the
+//! flight's `ẋ` within `drift_speed`), each quad ends hovering at home,
+//! the final time free within the horizon and before any ball comes back
+//! down (the balls it hits, after their rise to the station and fall back;
+//! the balls it does not hit, at their arrival) less [`RETURN_MARGIN`].
+//! The impact knots split the window in proportion to the predicted
+//! arrivals. A window that does not solve so is tried once more with only
+//! its first impact ([`plan_window`]).
+//!
+//! **The phase** ([`steer_phase`]): the first ball a quad hits in a window
+//! aims its apex so that the quad's balls come down evenly spaced. What
+//! each ball's impacts show is learned ([`Learned`]): where it is really
+//! hit (the period is reckoned from there) and its apex bias, which moves
+//! its apex box.
 //!
 //! **The switch.** Only the window's first impacts are kept, as a
 //! receding horizon does: the window is tracked until its *switch*,
 //! [`SWITCH`] of the way into the first gap between its impacts at least
 //! [`GOOD_GAP`] long (else the longest; after the last impact the gap
 //! runs to the window's end), at least [`SWITCH_LEAD`] before the gap's
-//! end unless that is past halfway. The impacts before it are kept. The rest of the window (the
-//! other balls' impacts, the quads' way home) is the look-ahead that keeps
-//! the next window feasible. The next window is planned from the state the
-//! plan in effect predicts at the switch, as soon as the kept impacts have
-//! happened.
+//! end unless that is past halfway. The impacts before it are kept; the
+//! rest of the window (the other balls' impacts, the quads' way home) is
+//! the look-ahead that keeps the next window feasible. The next window is
+//! planned from the state the plan in effect predicts at the switch, as
+//! soon as the kept impacts have happened.
+//!
+//! **Warm starts** ([`WarmCache`]): from the last window with the same
+//! impact pairs, cut at [`MANY_WARM_MAX_ITER`], else cold.
 
 use super::{JuggleProblem, Planned};
 use nalgebra::Vector2;
@@ -411,7 +423,7 @@ fn try_window(
     })
 }
 
-/// Plans a window from `start` ([`try_window`]); when it does not solve
+/// Plans a window from `start` (warm, else cold); when it does not solve
 /// with every ball's next impact, once more with only the first (no
 /// look-ahead: the window ends before the next ball arrives).
 ///
