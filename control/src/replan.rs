@@ -105,12 +105,7 @@ impl ActivePlan {
         let k = tr.t.partition_point(|&tk| tk <= tau).saturating_sub(1);
         let balls = (0..model.balls.len())
             .map(|j| {
-                let at_knot = tr
-                    .impacts
-                    .iter()
-                    .find(|m| m.ball == j && m.knot == k)
-                    .map_or(tr.balls[j][k], |m| m.ball_post);
-                sim::dynamics::ball_flight(&model.world, &at_knot, tau - tr.t[k])
+                sim::dynamics::ball_flight(&model.world, &tr.ball_leaving(j, k), tau - tr.t[k])
             })
             .collect();
         SceneState { quads, balls }

@@ -144,6 +144,24 @@ pub fn ball_time_to_height(world: &World, x: &BallState, y: f64) -> Option<f64> 
     (disc >= 0.0 && g > 0.0).then(|| (x[3] + disc.sqrt()) / g)
 }
 
+/// The apex of the parabola a ball in free flight from `x` follows under
+/// `gravity` (its highest point, reached when `ẏ = 0`; in the past when it
+/// is falling), `(x + ẋẏ/g, y + ẏ²/2g)`, and the gradients of its two
+/// coordinates over `(x, y, ẋ, ẏ)`. Its second derivatives are constant:
+/// `∂²/∂ẋ∂ẏ` of the first and `∂²/∂ẏ²` of the second are `1/g`, the
+/// others 0.
+#[inline]
+pub fn ball_apex(gravity: f64, x: &[f64; 4]) -> ([f64; 2], [[f64; 4]; 2]) {
+    let (vx, vy) = (x[2], x[3]);
+    (
+        [x[0] + vx * vy / gravity, x[1] + vy * vy / (2.0 * gravity)],
+        [
+            [1.0, 0.0, vy / gravity, vx / gravity],
+            [0.0, 1.0, 0.0, vy / gravity],
+        ],
+    )
+}
+
 /// One classical Runge–Kutta (RK4) step of a quad with the input held.
 #[inline]
 pub fn quad_rk4_step(

@@ -332,7 +332,7 @@ impl<'a> Data<'a> {
     /// post-impact state at an impact knot).
     pub fn ball_reference(&self, tr: &Trajectory, t0: f64, j: usize, t: f64) -> BallState {
         let k = tr.t.partition_point(|&tk| t0 + tk <= t).saturating_sub(1);
-        let from = knot_state(tr, j, k);
+        let from = tr.ball_leaving(j, k);
         ball_flight(&self.task.model.world, &from, t - (t0 + tr.t[k]))
     }
 
@@ -357,7 +357,7 @@ impl<'a> Data<'a> {
             if b < from || a > to {
                 continue;
             }
-            let x0 = knot_state(tr, j, k);
+            let x0 = tr.ball_leaving(j, k);
             let (lo, hi) = (a.max(from), b.min(to));
             for i in 0..=PER_INTERVAL {
                 let t = lo + (hi - lo) * i as f64 / PER_INTERVAL as f64;
@@ -439,15 +439,6 @@ impl<'a> Data<'a> {
         let (_, from, x) = self.continue_from(Body::Ball(j), &l.balls[j], t)?;
         Some(ball_flight(&self.task.model.world, &x, t - from))
     }
-}
-
-/// Ball j's state leaving knot k of `tr`: post-impact at its impact knots.
-fn knot_state(tr: &Trajectory, j: usize, k: usize) -> BallState {
-    tr.impacts
-        .iter()
-        .rev()
-        .find(|m| m.ball == j && m.knot == k)
-        .map_or(tr.balls[j][k], |m| m.ball_post)
 }
 
 /// The position of `body` at event `e`, if it took part.

@@ -72,14 +72,9 @@ impl ApexCentring {
     /// The apex's errors from the centre and their gradients over `(x, y,
     /// ẋ, ẏ)`.
     fn errors(&self, x: &[f64], g: f64) -> ([f64; 2], [[f64; 4]; 2]) {
-        let (px, py, vx, vy) = (x[self.b], x[self.b + 1], x[self.b + 2], x[self.b + 3]);
-        (
-            [
-                px + vx * vy / g - self.goal[0],
-                py + vy * vy / (2.0 * g) - self.goal[1],
-            ],
-            [[1.0, 0.0, vy / g, vx / g], [0.0, 1.0, 0.0, vy / g]],
-        )
+        let b = self.b;
+        let (a, d) = sim::dynamics::ball_apex(g, &[x[b], x[b + 1], x[b + 2], x[b + 3]]);
+        ([a[0] - self.goal[0], a[1] - self.goal[1]], d)
     }
 }
 

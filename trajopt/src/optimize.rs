@@ -53,6 +53,18 @@ pub struct Trajectory {
     pub impacts: Vec<ImpactRecord>,
 }
 
+impl Trajectory {
+    /// Ball `j`'s state leaving knot `k`: its post-impact state at its
+    /// impact knots, else its knot state.
+    pub fn ball_leaving(&self, j: usize, k: usize) -> BallState {
+        self.impacts
+            .iter()
+            .rev()
+            .find(|m| m.ball == j && m.knot == k)
+            .map_or(self.balls[j][k], |m| m.ball_post)
+    }
+}
+
 /// The result of one optimization.
 #[derive(Debug, Clone)]
 pub struct Outcome {

@@ -691,9 +691,8 @@ impl Nlp for Transcription<'_> {
         }
         let grav = model.world.gravity;
         for (p, &m) in self.layout.apex_impacts().iter().enumerate() {
-            let (a, vx, vy) = apex_inputs(x, self.layout.post(m) + 6);
-            g[self.row_apex + 2 * p] = a[0] + vx * vy / grav;
-            g[self.row_apex + 2 * p + 1] = a[1] + vy * vy / (2.0 * grav);
+            let (a, _) = sim::dynamics::ball_apex(grav, &gv4(x, self.layout.post(m) + 6));
+            g[self.row_apex + 2 * p..self.row_apex + 2 * p + 2].copy_from_slice(&a);
         }
         for sample in &self.clearance {
             sample.values(x, g);
@@ -792,9 +791,9 @@ impl Nlp for Transcription<'_> {
         }
         let grav = model.world.gravity;
         for &m in self.layout.apex_impacts() {
-            let (_, vx, vy) = apex_inputs(x, self.layout.post(m) + 6);
-            // x + ẋẏ/g over (x, ẋ, ẏ); y + ẏ²/2g over (y, ẏ).
-            values[e..e + 5].copy_from_slice(&[1.0, vy / grav, vx / grav, 1.0, vy / grav]);
+            let (_, d) = sim::dynamics::ball_apex(grav, &gv4(x, self.layout.post(m) + 6));
+            // The apex's x over (x, ẋ, ẏ), its y over (y, ẏ).
+            values[e..e + 5].copy_from_slice(&[d[0][0], d[0][2], d[0][3], d[1][1], d[1][3]]);
             e += 5;
         }
         for sample in &self.clearance {
@@ -909,9 +908,9 @@ fn v_clamp(v: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// A ball's post-impact position, `ẋ` and `ẏ` from its first index `b`.
-fn apex_inputs(x: &[f64], b: usize) -> ([f64; 2], f64, f64) {
-    ([x[b], x[b + 1]], x[b + 2], x[b + 3])
+/// The four values of `x` from index `b` (a ball's state).
+fn gv4(x: &[f64], b: usize) -> [f64; 4] {
+    [x[b], x[b + 1], x[b + 2], x[b + 3]]
 }
 
 fn gv(x: &[f64], vars: &[usize]) -> [f64; 4] {

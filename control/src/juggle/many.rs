@@ -264,7 +264,7 @@ impl Learned {
         &mut self,
         plan: &trajopt::optimize::Trajectory,
         done: &[super::JuggleImpact],
-        gravity: f64,
+        world: &sim::World,
     ) {
         for m in done {
             if self.bias.len() <= m.ball {
@@ -281,8 +281,9 @@ impl Learned {
             else {
                 continue;
             };
-            if let (Some(a), Some(b)) = (m.apex, super::apex_height(&p.ball_post, gravity)) {
-                self.bias[m.ball] += BIAS_GAIN * (a[1] - b - self.bias[m.ball]);
+            let planned = super::apex(world, &p.ball_post.into());
+            if let (Some(a), Some(b)) = (m.apex, planned) {
+                self.bias[m.ball] += BIAS_GAIN * (a[1] - b[1] - self.bias[m.ball]);
             }
         }
     }
@@ -456,7 +457,6 @@ pub fn plan_window(
     let stop = switch_time(&w.outcome.trajectory);
     Ok(Planned {
         task: w.task,
-        start: start.clone(),
         outcome: w.outcome,
         impacts: w.impacts,
         seconds,

@@ -172,18 +172,9 @@ pub struct JuggleProblem<'a> {
 }
 
 /// The apex of a ball's flight from `x` in `world` (`None` when it is
-/// not rising): [`sim::dynamics::ball_flight`] to `vy = 0`.
+/// not rising): [`sim::dynamics::ball_apex`], the NLP's apex rows' own.
 pub fn apex(world: &sim::World, x: &[f64; 4]) -> Option<[f64; 2]> {
-    (x[3] > 0.0 && world.gravity > 0.0).then(|| {
-        let top =
-            sim::dynamics::ball_flight(world, &sim::BallState::from(*x), x[3] / world.gravity);
-        [top[0], top[1]]
-    })
-}
-
-/// The apex height of a ball's flight from `x` under `gravity`, if rising.
-pub(crate) fn apex_height(x: &sim::BallState, gravity: f64) -> Option<f64> {
-    (x[3] > 0.0 && gravity > 0.0).then(|| x[1] + x[3] * x[3] / (2.0 * gravity))
+    (x[3] > 0.0 && world.gravity > 0.0).then(|| sim::dynamics::ball_apex(world.gravity, x).0)
 }
 
 /// A quad's home: hovering level and at rest where it started (a window
@@ -263,10 +254,9 @@ const MIN_WINDOW: f64 = 0.05;
 /// A window's plan: the state it was made from, its outcome and impacts,
 /// its solve time, and where it hands over to the next window.
 pub struct Planned {
-    /// The window's task (what its re-plans solve too).
+    /// The window's task (what its re-plans solve too), from the state it
+    /// was planned from.
     pub task: Task,
-    /// The state it was planned from.
-    pub start: SceneState,
     /// The NLP's outcome.
     pub outcome: Outcome,
     /// Its impacts.
@@ -356,7 +346,6 @@ fn plan_window(
     }
     Ok(Planned {
         task,
-        start: start.clone(),
         outcome,
         impacts: vec![impact],
         seconds,
@@ -674,9 +663,9 @@ impl Planner {
     }
 
     /// Learns from a window's impacts (`done`) against its plan.
-    fn observe(&mut self, planned: &Planned, done: &[JuggleImpact], gravity: f64) {
+    fn observe(&mut self, planned: &Planned, done: &[JuggleImpact], world: &sim::World) {
         if let Self::Many { learned, .. } = self {
-            learned.observe(&planned.outcome.trajectory, done, gravity);
+            learned.observe(&planned.outcome.trajectory, done, world);
         }
     }
 }
@@ -781,7 +770,7 @@ fn run_windows(
             run.failure = Some(why);
             break;
         }
-        planner.observe(&planned, &run.impacts[before..], task.model.world.gravity);
+        planner.observe(&planned, &run.impacts[before..], &task.model.world);
         let end = window.log.t.last().copied().unwrap_or(0.0);
         // What the next window's prediction rests on is known at the
         // window's last impact, or when the last re-plan that took effect
