@@ -88,12 +88,13 @@ impl Due {
         None
     }
 
-    /// The re-plan at the first control step: the world starts elsewhere
-    /// than the plan did, which the plan predicts as its own start; its
-    /// solve ahead could start `lead` seconds before `t = 0`.
-    pub fn first_step(plan: &ActivePlan, task: &Task, dt: f64, lead: f64) -> Self {
+    /// The re-plan at time `t` (the first control step, or a prepared
+    /// plan's start): the world starts elsewhere than the plan did, which
+    /// the plan predicts as its own start; its solve ahead could start
+    /// `lead` seconds before `t = 0`.
+    pub fn first_step(plan: &ActivePlan, task: &Task, t: f64, lead: f64) -> Self {
         Self {
-            t: dt,
+            t,
             plan: plan.clone(),
             task: task.clone(),
             from: -lead.max(0.0),
@@ -201,6 +202,40 @@ impl Ahead {
         let next = shift(&due.plan, due.t, &predicted, &due.task, collocation)?;
         let (out, soft_goals, settings) = solve(&next);
         let out = out.filter(Outcome::solved)?;
+        Self::factored(next, &predicted, &out, (settings, soft_goals), track, clock)
+    }
+
+    /// The advanced step of a plan's own start, made from the plan itself:
+    /// `out` was solved for the start `plan` predicts at its time 0 (a
+    /// juggle's window, planned ahead from the state the last window
+    /// predicted), so it is already the solve ahead of a correction at
+    /// that instant, and only its sensitivity is factored. `None` when
+    /// the plan cannot be shifted or the factorization fails.
+    pub fn of_plan(
+        plan: &ActivePlan,
+        task: &Task,
+        collocation: &CollocationSettings,
+        out: &Outcome,
+        track: impl FnOnce(&Trajectory) -> Tracker,
+    ) -> Option<Self> {
+        let clock = std::time::Instant::now();
+        let predicted = predicted_state(plan, task, plan.t0);
+        let next = shift(plan, plan.t0, &predicted, task, collocation)?;
+        let settings = (collocation.clone(), false);
+        Self::factored(next, &predicted, out, settings, track, clock)
+    }
+
+    /// The sensitivity of `out`, the solution of `next` (solved with
+    /// `settings`, its goals soft or not), factored; its seconds counted
+    /// from `clock`.
+    fn factored(
+        next: Shift,
+        predicted: &SceneState,
+        out: &Outcome,
+        (settings, soft_goals): (CollocationSettings, bool),
+        track: impl FnOnce(&Trajectory) -> Tracker,
+        clock: std::time::Instant,
+    ) -> Option<Self> {
         let point = Point {
             x: out.solution.x.clone(),
             lambda: out.solution.lambda.clone(),
@@ -229,7 +264,7 @@ impl Ahead {
         Some(Self {
             knot: next.knot,
             impacts: next.impacts,
-            predicted: values(&predicted),
+            predicted: values(predicted),
             groups: out.groups.clone(),
             point,
             settings,

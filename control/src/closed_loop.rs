@@ -258,8 +258,30 @@ impl<'a> LoopProblem<'a> {
 /// [`ControlError::Invalid`] for invalid loop settings. A run that fails
 /// its task is an `Ok` whose verdict says why.
 pub fn run(problem: LoopProblem<'_>, first: ActivePlan) -> Result<LoopRun, ControlError> {
+    run_prepared(problem, first, None)
+}
+
+/// [`run`], with `prepared`: the advanced step of `first`'s own start
+/// ([`Ahead::of_plan`], its seconds already counted in the plan's lead).
+/// When the world starts elsewhere than the plan did, it is corrected to
+/// the measured start at `t = 0`, before the first control step, instead
+/// of a re-plan solved for the first control step.
+pub(crate) fn run_prepared(
+    problem: LoopProblem<'_>,
+    first: ActivePlan,
+    prepared: Option<Ahead>,
+) -> Result<LoopRun, ControlError> {
     problem.settings.validate()?;
     let mut lp = Loop::new(problem, first)?;
+    if let Some(a) = prepared.filter(|_| lp.initial_replan && problem.settings.advanced_step) {
+        lp.initial_replan = false;
+        // Its lead counts its seconds already: the record's slack, from
+        // `from` plus the seconds, is the lead.
+        let lead = problem.lead + a.seconds;
+        lp.due = Some(Due::first_step(&lp.cur, problem.task, 0.0, lead));
+        lp.prepared = Some(a);
+        lp.replan();
+    }
     while !lp.finished() {
         if let SimStatus::Terminated { .. } = lp.measure() {
             break;
@@ -299,6 +321,9 @@ struct Loop<'a> {
     /// The next re-plan as the plan being tracked predicts it (the
     /// advanced step's).
     due: Option<Due>,
+    /// The advanced step of the first plan's start, made with it
+    /// ([`run_prepared`]): used by the re-plan at `t = 0`.
+    prepared: Option<Ahead>,
     replans: Vec<ReplanRecord>,
     outcomes: Vec<ImpactOutcome>,
     unplanned: Vec<String>,
@@ -356,6 +381,7 @@ impl<'a> Loop<'a> {
             tracker,
             pending: None,
             due,
+            prepared: None,
             replans: Vec::new(),
             outcomes: Vec::new(),
             unplanned: Vec::new(),
@@ -517,7 +543,11 @@ impl<'a> Loop<'a> {
         };
         let ipopt = self.problem.ipopt;
         let due = self.due.take().filter(|_| settings.advanced_step);
+        let prepared = self.prepared.take();
         let ahead = due.as_ref().and_then(|due| {
+            if prepared.is_some() {
+                return prepared;
+            }
             let deadline = deadline_from(std::time::Instant::now());
             Ahead::solve(
                 due,

@@ -292,15 +292,24 @@ impl Sensitivity {
         }
         let mut g = vec![0.0; m];
         nlp.constraints(&point.x, &mut g);
+        let jacobian = jacobian_at(nlp, &point.x);
+        // A row over fixed and held variables only (a window's fixed
+        // duration, on a held grid) cannot move: it is kept out of the
+        // active set, whose matrix it would make singular.
+        let mut moves = vec![false; m];
+        for &(r, c, v) in &jacobian {
+            if v != 0.0 && state[c] == BoundState::Free {
+                moves[r] = true;
+            }
+        }
         let active_rows: Vec<bool> = (0..m)
-            .map(|r| row_active(r, &g, &g_lower, &g_upper, &point.lambda, settings))
+            .map(|r| moves[r] && row_active(r, &g, &g_lower, &g_upper, &point.lambda, settings))
             .collect();
         let free: Vec<usize> = (0..n).filter(|&i| state[i] == BoundState::Free).collect();
         let active: Vec<usize> = (0..m).filter(|&r| active_rows[r]).collect();
         let free_pos = positions(n, &free);
         let active_pos = positions(m, &active);
         let mut hessian = hessian_at(nlp, &point.x, &point.lambda);
-        let jacobian = jacobian_at(nlp, &point.x);
         hessian.extend(barrier_terms(
             point,
             (&state, &lower, &upper),

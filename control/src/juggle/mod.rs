@@ -18,8 +18,15 @@
 //! window's impact has happened. Its *slack* is the time from its being
 //! ready (the impact time plus its measured solve time) to the window's
 //! end, when it must take over; a plan with no slack is a failure, named as
-//! such. The next window's closed loop starts from the measured state and
-//! corrects the plan made ahead at its first control step.
+//! such. A *backup* of it is planned at the window's start, from what the
+//! window's own plan predicts at its end: the plan after the impact is
+//! warm-started from it, and the backup takes over when that plan would
+//! be late ([`WindowPlan::backup`]). Each plan made ahead is *prepared*:
+//! its own solution is the solve ahead of the correction at its start, so
+//! only its sensitivity is factored (its time counted in the plan's). The
+//! next window's closed loop starts from the measured state and corrects
+//! the plan to it at `t = 0` by that factor (or, when the correction is
+//! refused, re-plans by IPOPT, in real time).
 //!
 //! **The rules** (scenario-format.md, `[juggle]`): the run holds while no
 //! body touches the ground, no contact happens that the plan in effect did
@@ -34,8 +41,10 @@
 //! its first impacts and the next (a receding horizon). The rules and the
 //! real-time accounting are the same.
 
+use crate::ahead::Ahead;
 use crate::closed_loop::{self, LoopProblem, LoopRun, ReplanRecord};
 use crate::robustness::{Plant, ThrustNoise};
+use crate::tvlqr::Tracker;
 use crate::{ActivePlan, ControlError, LoopSettings};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -120,6 +129,11 @@ pub struct WindowPlan {
     pub slack: f64,
     /// IPOPT iterations.
     pub iterations: usize,
+    /// Whether it was the backup, planned at the start of the window
+    /// before it, because the plan made after that window's impacts was
+    /// not ready in time (or not planned).
+    #[serde(default)]
+    pub backup: bool,
 }
 
 /// The record of a juggle.
@@ -557,8 +571,8 @@ struct WindowRun<'a> {
 fn track_window(
     problem: &JuggleProblem<'_>,
     w: &WindowRun<'_>,
-    collocation: &CollocationSettings,
-    settings: &LoopSettings,
+    prepared: Option<Ahead>,
+    (collocation, settings): (&CollocationSettings, &LoopSettings),
 ) -> Result<LoopRun, ControlError> {
     let wtask = &w.planned.task;
     let plant = Plant {
@@ -576,7 +590,31 @@ fn track_window(
         ..LoopProblem::new(wtask, collocation, problem.ipopt, settings)
     };
     let first = ActivePlan::new(&w.planned.outcome, &w.planned.impacts, 0.0);
-    closed_loop::run(lp, first)
+    closed_loop::run_prepared(lp, first, prepared)
+}
+
+/// The advanced step of a window's start, made with its plan (its time
+/// added to the plan's): the window's closed loop corrects the plan to
+/// the measured start at `t = 0` ([`closed_loop::run_prepared`]) instead
+/// of solving the problem of its first control step again. `None`
+/// without the advanced step, or when the factorization fails (the
+/// first control step's re-plan is then solved as before).
+fn prepare(
+    planned: &mut Planned,
+    collocation: &CollocationSettings,
+    settings: &LoopSettings,
+) -> Option<Ahead> {
+    if !settings.advanced_step {
+        return None;
+    }
+    let clock = std::time::Instant::now();
+    let plan = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
+    let dt = 1.0 / settings.control_rate;
+    let model = &planned.task.model;
+    let track = |tr: &trajopt::Trajectory| Tracker::new(model, tr, 0.0, dt, &settings.tvlqr);
+    let ahead = Ahead::of_plan(&plan, &planned.task, collocation, &planned.outcome, track);
+    planned.seconds += clock.elapsed().as_secs_f64();
+    ahead
 }
 
 /// Records a window that began at `t0` into `run` (impacts, samples,
@@ -623,11 +661,46 @@ fn record_window(
     })
 }
 
-/// The state the plan in effect at a window's end predicts there (its
-/// last re-plan's, else the window's own plan's), known once the window's
-/// impacts have happened.
-fn predicted_end(model: &sim::Model, window: &LoopRun, end: f64) -> Option<SceneState> {
-    window.plan.as_ref().map(|p| p.state_at(model, end))
+/// The state the next window is planned from: the window's end (`end`)
+/// as predicted at `known` (s into the window, [`known_at`]). Each quad
+/// is where the plan in effect at the end (its last re-plan's, else the
+/// window's own plan's) has it; each ball flies freely from its state
+/// measured at the log's sample `sample` (the first after the window's
+/// last impact), which after that impact is its exact prediction. `None`
+/// when the window has no plan or no such sample.
+fn predicted_end(
+    model: &sim::Model,
+    window: &LoopRun,
+    end: f64,
+    sample: usize,
+) -> Option<SceneState> {
+    let mut state = window.plan.as_ref()?.state_at(model, end);
+    let ts = *window.log.t.get(sample)?;
+    for (b, x) in state.balls.iter_mut().enumerate() {
+        let measured = window.log.balls.get(b)?.get(sample)?;
+        *x = sim::dynamics::ball_flight(&model.world, measured, end - ts);
+    }
+    Some(state)
+}
+
+/// When what the next window's prediction rests on is known, s into
+/// `window` (which ended at `end`), and the log's sample that measures the
+/// balls: the first sample after the window's last impact (its start when
+/// it had none), or when the last re-plan that took effect before its end
+/// did (its measured time included), whichever is later. A re-plan later
+/// than the end never took effect, and the plan it would have replaced is
+/// the one predicting.
+fn known_at(window: &LoopRun, end: f64) -> (f64, usize) {
+    let last_impact = window.impacts.last().map_or(f64::NEG_INFINITY, |m| m.t);
+    let sample = window.log.t.partition_point(|&t| t <= last_impact);
+    let measured = window.log.t.get(sample).copied().unwrap_or(end);
+    let last_replan = window
+        .replans
+        .iter()
+        .map(|r| r.t + r.seconds)
+        .rfind(|&t| t <= end);
+    let known = last_replan.into_iter().fold(measured, f64::max);
+    (known, sample)
 }
 
 /// How the windows are planned: one ball's apex-to-apex windows (warm from
@@ -659,6 +732,22 @@ impl Planner {
             Self::Many { cache, learned } => {
                 many::plan_window(problem, start, collocation, cache, learned)
             }
+        }
+    }
+
+    /// The warm starts the next plans will use (several balls': the
+    /// cache; one ball's come with each call).
+    fn warm_starts(&self) -> Option<many::WarmCache> {
+        match self {
+            Self::One { .. } => None,
+            Self::Many { cache, .. } => Some(cache.clone()),
+        }
+    }
+
+    /// Puts back warm starts taken by [`Planner::warm_starts`].
+    fn restore(&mut self, warm: Option<many::WarmCache>) {
+        if let (Self::Many { cache, .. }, Some(w)) = (self, warm) {
+            *cache = w;
         }
     }
 
@@ -716,7 +805,82 @@ pub fn juggle(
     run_windows(problem, &mut planner, progress)
 }
 
+/// A window's plan made ahead: the plan, its prepared advanced step
+/// ([`prepare`]), and when it was ready (s from the start of the window
+/// before it).
+struct Ready {
+    planned: Planned,
+    prepared: Option<Ahead>,
+    ready: f64,
+}
+
+impl Ready {
+    /// A plan whose solve could start at `start` (s into the window
+    /// before it), prepared.
+    fn new(
+        planned: Result<Planned, String>,
+        start: f64,
+        collocation: &CollocationSettings,
+        settings: &LoopSettings,
+    ) -> Result<Self, String> {
+        let mut planned = planned?;
+        let prepared = prepare(&mut planned, collocation, settings);
+        Ok(Self {
+            ready: start + planned.seconds,
+            planned,
+            prepared,
+        })
+    }
+}
+
+/// When a plan made ahead is ready, s into the window before its own,
+/// and its measured solve time.
+trait ReadyAt {
+    fn ready_at(&self) -> (f64, f64);
+}
+
+impl ReadyAt for Ready {
+    fn ready_at(&self) -> (f64, f64) {
+        (self.ready, self.planned.seconds)
+    }
+}
+
+/// Which plan the next window, due at `end`, takes over with: the one
+/// planned after the window's impacts (`refined`) when it is ready in
+/// time, else the backup planned at the window's start, else none (the
+/// failure, in words). Off real time, the refined plan whenever it was
+/// planned. Returns the plan and whether it was the backup.
+fn choose<R: ReadyAt>(
+    refined: Result<R, String>,
+    backup: Option<R>,
+    (t0, end, realtime): (f64, f64, bool),
+) -> Result<(R, bool), String> {
+    let in_time = |r: &R| r.ready_at().0 < end;
+    match (refined, backup) {
+        (Ok(r), _) if !realtime || in_time(&r) => Ok((r, false)),
+        (_, Some(b)) if !realtime || in_time(&b) => Ok((b, true)),
+        (Ok(r), _) => {
+            let (ready, seconds) = r.ready_at();
+            Err(format!(
+                "the window from t = {t0:.3} s was not ready in time: its plan took {seconds:.3} s, {:.3} s after it was due",
+                ready - end
+            ))
+        }
+        (Err(why), _) => Err(format!(
+            "the window from t = {t0:.3} s was not planned: {why}"
+        )),
+    }
+}
+
 /// The windows of a juggle, planned by `planner` (module docs).
+///
+/// **Backups.** Each window's successor is planned twice: at the
+/// window's start, from the state its own plan predicts at its end (the
+/// backup), and after its last impact, from the state the plan then in
+/// effect predicts, warm-started from the backup when the backup was
+/// ready by then (else from what the planner had before it). The latter
+/// takes over when it is ready in time; otherwise the backup does, its
+/// prediction's error corrected at the window's start like any other.
 fn run_windows(
     problem: &JuggleProblem<'_>,
     planner: &mut Planner,
@@ -740,8 +904,14 @@ fn run_windows(
     let mut planning = task.clone();
     // The juggle's clock starts once the first window is planned, from
     // the world's measured start.
-    let mut next = match planner.plan(problem, &problem.plant.start, &collocation, None) {
-        Ok(p) => p,
+    let first = planner.plan(problem, &problem.plant.start, &collocation, None);
+    let mut next = match Ready::new(first, 0.0, &collocation, &settings) {
+        // The first window starts where it was planned from: nothing to
+        // correct.
+        Ok(r) => Ready {
+            prepared: None,
+            ..r
+        },
         Err(why) => {
             run.failure = Some(format!("the first window was not planned: {why}"));
             return Ok(run);
@@ -749,20 +919,36 @@ fn run_windows(
     };
     run.windows.push(WindowPlan {
         t: 0.0,
-        seconds: next.seconds,
+        seconds: next.planned.seconds,
         slack: f64::INFINITY,
-        iterations: next.outcome.solution.iterations,
+        iterations: next.planned.outcome.solution.iterations,
+        backup: false,
     });
     let mut index: u64 = 0;
     while t0 < problem.duration {
-        let planned = next;
+        let Ready {
+            planned, prepared, ..
+        } = next;
+        // The backup of the next window, planned at this one's start.
+        let before_backup = planner.warm_starts();
+        let backup = {
+            let plan = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
+            let stop = planned.stop.unwrap_or_else(|| plan.end());
+            let predicted = plan.state_at(&planning.model, stop);
+            let ahead = JuggleProblem {
+                task: &planning,
+                ..*problem
+            };
+            let b = planner.plan(&ahead, &predicted, &collocation, Some(&planned));
+            Ready::new(b, 0.0, &collocation, &settings).ok()
+        };
         let w = WindowRun {
             planned: &planned,
             truth: &truth,
             lead: run.windows.last().map_or(0.0, |w| w.slack.min(1e3)),
             index,
         };
-        let window = track_window(problem, &w, &collocation, &settings)?;
+        let window = track_window(problem, &w, prepared, (&collocation, &settings))?;
         let pairs: Vec<(usize, usize)> = planned.impacts.iter().map(|m| (m.quad, m.ball)).collect();
         let before = run.impacts.len();
         if let Some((t, why)) = record_window(problem, &mut run, &window, &pairs, t0) {
@@ -772,24 +958,7 @@ fn run_windows(
         }
         planner.observe(&planned, &run.impacts[before..], &task.model.world);
         let end = window.log.t.last().copied().unwrap_or(0.0);
-        // What the next window's prediction rests on is known at the
-        // window's last impact, or when the last re-plan that took effect
-        // before its end did (its measured time included), whichever is
-        // later: a re-plan later than the end never took effect, and the
-        // plan it would have replaced is the one predicting.
-        let impact_t = window
-            .impacts
-            .last()
-            .map(|m| m.t)
-            .into_iter()
-            .chain(
-                window
-                    .replans
-                    .iter()
-                    .map(|r| r.t + r.seconds)
-                    .rfind(|&t| t <= end),
-            )
-            .fold(0.0, f64::max);
+        let (impact_t, sample) = known_at(&window, end);
         t0 += end;
         run.held = t0.min(problem.duration);
         progress(run.held, run.impacts.len());
@@ -811,37 +980,87 @@ fn run_windows(
         };
         truth = state;
         // The next window, planned ahead from the state this window's plan
-        // predicted at its end, known at this window's impact.
+        // predicted at its end, its balls' flights measured after this
+        // window's last impact.
         let predicted =
-            predicted_end(&planning.model, &window, end).unwrap_or_else(|| truth.clone());
+            predicted_end(&planning.model, &window, end, sample).unwrap_or_else(|| truth.clone());
         let ahead = JuggleProblem {
             task: &planning,
             ..*problem
         };
-        next = match planner.plan(&ahead, &predicted, &collocation, Some(&planned)) {
-            Ok(p) => p,
+        // Warm from the backup when it was in by the impact; else without
+        // what it left.
+        let warm = match backup.as_ref().filter(|b| b.ready <= impact_t) {
+            Some(b) => &b.planned,
+            None => {
+                planner.restore(before_backup);
+                &planned
+            }
+        };
+        let refined = planner.plan(&ahead, &predicted, &collocation, Some(warm));
+        let refined = Ready::new(refined, impact_t, &collocation, &settings);
+        let (chosen, was_backup) = match choose(refined, backup, (t0, end, j.realtime)) {
+            Ok(c) => c,
             Err(why) => {
-                run.failure = Some(format!(
-                    "the window from t = {t0:.3} s was not planned: {why}"
-                ));
+                run.failure = Some(why);
                 break;
             }
         };
-        let slack = end - impact_t - next.seconds;
         run.windows.push(WindowPlan {
             t: t0,
-            seconds: next.seconds,
-            slack,
-            iterations: next.outcome.solution.iterations,
+            seconds: chosen.planned.seconds,
+            slack: end - chosen.ready,
+            iterations: chosen.planned.outcome.solution.iterations,
+            backup: was_backup,
         });
-        if slack <= 0.0 && j.realtime {
-            run.failure = Some(format!(
-                "the window from t = {t0:.3} s was not ready in time: its plan took {:.3} s, {:.3} s after it was due",
-                next.seconds, -slack
-            ));
-            break;
-        }
+        next = chosen;
         index += 1;
     }
     Ok(run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{choose, ReadyAt};
+
+    /// A plan made ahead, as `choose` sees it: ready at, seconds.
+    #[derive(Debug, PartialEq)]
+    struct At(f64, f64);
+
+    impl ReadyAt for At {
+        fn ready_at(&self) -> (f64, f64) {
+            (self.0, self.1)
+        }
+    }
+
+    #[test]
+    fn a_late_plan_gives_way_to_the_backup_and_both_late_is_named() {
+        let w = (2.0, 0.5, true);
+        // In time: the refined plan, though a backup is ready earlier.
+        let r = choose(Ok(At(0.45, 0.1)), Some(At(0.1, 0.1)), w);
+        assert_eq!(r, Ok((At(0.45, 0.1), false)));
+        // Late: the backup.
+        let r = choose(Ok(At(0.6, 0.3)), Some(At(0.2, 0.2)), w);
+        assert_eq!(r, Ok((At(0.2, 0.2), true)));
+        // Not planned: the backup.
+        let r = choose(Err("infeasible".into()), Some(At(0.2, 0.2)), w);
+        assert_eq!(r, Ok((At(0.2, 0.2), true)));
+        // Both late: the refined plan's lateness, named.
+        let r = choose(Ok(At(0.6, 0.3)), Some(At(0.55, 0.55)), w);
+        assert_eq!(
+            r,
+            Err("the window from t = 2.000 s was not ready in time: its plan took 0.300 s, 0.100 s after it was due".into())
+        );
+        let r = choose(Ok(At(0.6, 0.3)), None, w);
+        assert!(r.is_err());
+        // Neither planned.
+        let r = choose::<At>(Err("infeasible".into()), None, w);
+        assert_eq!(
+            r,
+            Err("the window from t = 2.000 s was not planned: infeasible".into())
+        );
+        // Off real time: the refined plan whenever it was planned.
+        let r = choose(Ok(At(0.9, 0.9)), Some(At(0.1, 0.1)), (2.0, 0.5, false));
+        assert_eq!(r, Ok((At(0.9, 0.9), false)));
+    }
 }
