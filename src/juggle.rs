@@ -43,6 +43,10 @@ pub struct WindowDoc {
     pub slack: Option<f64>,
     /// IPOPT iterations.
     pub iterations: usize,
+    /// Whether the window took over with its backup, planned at the start
+    /// of the window before it, because the plan made after that window's
+    /// impacts was not ready in time.
+    pub backup: bool,
 }
 
 /// `juggle.json`.
@@ -134,6 +138,7 @@ impl JuggleDoc {
                     seconds: w.seconds,
                     slack: w.slack.is_finite().then_some(w.slack),
                     iterations: w.iterations,
+                    backup: w.backup,
                 })
                 .collect(),
             replans: ReplanSummary {

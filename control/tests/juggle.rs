@@ -9,6 +9,7 @@ mod common;
 
 use control::juggle::{apex, check_window, JuggleImpact};
 use control::robustness::Plant;
+use control::ReplanPath;
 use control::{juggle, JuggleProblem, JuggleSettings, LoopSettings, RobustnessSettings};
 use nalgebra::{Vector4, Vector6};
 use sim::hybrid::{Body, Event, EventKind, SimLog};
@@ -292,6 +293,22 @@ fn one_quad_holds_two_balls_for_twenty_seconds() {
     assert!(plant.thrust_noise.is_some());
     let r = run(&task, &plant, 20.0);
     check_held_many(&task, &r, 25);
+    // Each window after the first is corrected to the measured state at
+    // its own start, t = 0 (its plan prepared as the solve ahead), not
+    // solved again at its first control step; most corrections are taken.
+    let at_start = |w: &control::juggle::WindowPlan| {
+        r.replans
+            .iter()
+            .find(|p| (p.t - w.t).abs() < 1e-9)
+            .map(|p| p.path)
+    };
+    let paths: Vec<_> = r.windows.iter().skip(1).map(at_start).collect();
+    assert!(paths.iter().all(Option::is_some), "{paths:?}");
+    let taken = paths
+        .iter()
+        .filter(|p| **p == Some(ReplanPath::Sensitivity))
+        .count();
+    assert!(3 * taken >= paths.len(), "{taken} of {} taken", paths.len());
 }
 
 /// The several-ball windows: balls dealt to quads in blocks by x; a

@@ -240,3 +240,41 @@ fn a_step_that_changes_the_active_set_falls_back() {
         .expect("a small step is taken");
     assert!(taken.violation <= SensitivitySettings::default().accept_violation);
 }
+
+#[test]
+fn a_row_over_held_variables_only_stays_out_of_the_active_set() {
+    // A fixed duration (a juggle's window): the row `Σ h = T` is over the
+    // time steps only, which a re-plan's correction holds, so in the
+    // active set it would be a zero row and the matrix singular.
+    let f = fixture();
+    let layout = Layout::new(f.settings.knots, 1, 1, &f.impacts);
+    let steps: Vec<usize> = (0..layout.knots).map(|k| layout.step(k)).collect();
+    let total: f64 = steps.iter().map(|&i| f.base.x[i]).sum();
+    let mut task = f.task.clone();
+    task.duration_min = total;
+    task.duration_max = total;
+    let base = point(&solved(&task, &f.impacts, &f.settings, Some(&f.base)));
+    let mut nlp = Transcription::new(&task, &f.impacts, &f.settings, base.x.clone());
+    let mut sens = Sensitivity::holding(
+        &mut nlp,
+        &base,
+        &f.params,
+        &steps,
+        &SensitivitySettings::default(),
+    )
+    .expect("the fixed duration's row is left out: the system factors");
+    // A small start offset is corrected on the held grid, which keeps the
+    // duration.
+    let dp = scaled(&f.direction, 0.1);
+    let measured = moved(&task, &dp);
+    let mut moved_nlp = Transcription::new(&measured, &f.impacts, &f.settings, base.x.clone());
+    let taken = sens
+        .correct(&mut moved_nlp, &dp)
+        .expect("a small step on the held grid is taken");
+    assert!(taken.violation <= SensitivitySettings::default().accept_violation);
+    for &i in &steps {
+        assert_eq!(taken.point.x[i], base.x[i], "step {i} is held");
+    }
+    let corrected: f64 = steps.iter().map(|&i| taken.point.x[i]).sum();
+    assert!((corrected - total).abs() < 1e-12);
+}
