@@ -326,6 +326,24 @@ fn several_ball_windows_deal_time_and_hits() {
     three.model.balls.push(three.model.balls[0]);
     three.ball_goals.push(common::goal(0.9, 1.3, 0.15));
     assert_eq!(many::assignment(&three), vec![0, 0, 1]);
+    // Mirrored (the second quad far left): the two balls near the first
+    // quad stay with it, the far ball goes to the far quad.
+    three.start.quads[1][0] = -0.9;
+    three.start.balls[2][0] = -0.9;
+    three.ball_goals[2].position[0] = -0.9;
+    assert_eq!(many::assignment(&three), vec![0, 0, 1]);
+    // The right quad nearer two stations of three: it takes those two.
+    three.start.quads[0][0] = -0.6;
+    three.start.quads[1][0] = 0.6;
+    for (j, x) in [-0.6, 0.45, 0.75].into_iter().enumerate() {
+        three.ball_goals[j].position[0] = x;
+    }
+    assert_eq!(many::assignment(&three), vec![0, 1, 1]);
+    // Never more than ⌈balls / quads⌉ to one quad, however near.
+    for (j, x) in [0.5, 0.55, 0.6].into_iter().enumerate() {
+        three.ball_goals[j].position[0] = x;
+    }
+    assert_eq!(many::assignment(&three), vec![0, 1, 1]);
     let task = one_quad_two_balls();
     let j = JuggleSettings::default();
     let w = many::window_task(&task, &task.start, j.horizon, j.drift_speed);

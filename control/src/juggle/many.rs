@@ -2,9 +2,11 @@
 //!
 //! **Who serves which ball.** Each ball keeps one quad for the whole run
 //! ([`assignment`]): the balls, sorted by their station's x, are dealt to
-//! the quads, sorted by their start's x, in contiguous blocks (three balls
-//! on two quads: the two leftmost to the left quad). A quad then juggles
-//! its block side by side, the balls' stations apart in x.
+//! the quads, sorted by their start's x, in contiguous blocks of at most
+//! `⌈balls / quads⌉`, split where the stations lie closest to their quads
+//! (three balls on two quads: the two nearer the left quad go to it, or
+//! the two nearer the right one to that one). A quad then juggles its
+//! block side by side, the balls' stations apart in x.
 //!
 //! **A window** plans, from its start, the next impact of each ball in
 //! order of arrival ([`arrivals`]) while it can be hit and followed by
@@ -72,7 +74,12 @@ pub const MANY_WARM_MAX_ITER: usize = 40;
 /// kept together), so that the next window has time to be planned.
 pub const GOOD_GAP: f64 = 0.25;
 
-/// Ball `j`'s quad, per ball (module docs).
+/// Ball `j`'s quad, per ball (module docs): the balls in order of their
+/// station's x are split into contiguous blocks, one per quad in order of
+/// its start's x (so quads never cross to serve), no block longer than
+/// `⌈balls / quads⌉`, and of those splits the one with the least total
+/// distance in x from each station to its quad's start (the first such
+/// in order, on a tie).
 pub fn assignment(task: &Task) -> Vec<usize> {
     let (nq, nb) = (task.start.quads.len(), task.ball_goals.len());
     let mut quads: Vec<usize> = (0..nq).collect();
@@ -81,9 +88,54 @@ pub fn assignment(task: &Task) -> Vec<usize> {
     balls.sort_by(|&a, &b| {
         task.ball_goals[a].position[0].total_cmp(&task.ball_goals[b].position[0])
     });
+    if nq == 0 || nb == 0 {
+        return vec![0; nb];
+    }
+    let most = nb.div_ceil(nq);
+    let distance = |rank: usize, q: usize| {
+        (task.ball_goals[balls[rank]].position[0] - task.start.quads[quads[q]][0]).abs()
+    };
+    // Dynamic programming over (ball rank, its quad, its block's length so
+    // far): the least distance of balls 0..=rank, and where it came from.
+    let index = |q: usize, len: usize| q * most + (len - 1);
+    let mut cost = vec![vec![f64::INFINITY; nq * most]; nb];
+    let mut from = vec![vec![usize::MAX; nq * most]; nb];
+    for q in 0..nq {
+        cost[0][index(q, 1)] = distance(0, q);
+    }
+    for rank in 1..nb {
+        for q in 0..nq {
+            for len in 1..=most {
+                let c = cost[rank - 1][index(q, len)];
+                if !c.is_finite() {
+                    continue;
+                }
+                // The next ball to the same quad, or to a later one.
+                let moves = (len < most)
+                    .then_some((q, len + 1))
+                    .into_iter()
+                    .chain((q + 1..nq).map(|n| (n, 1)));
+                for (n, l) in moves {
+                    let total = c + distance(rank, n);
+                    if total < cost[rank][index(n, l)] - 1e-12 {
+                        cost[rank][index(n, l)] = total;
+                        from[rank][index(n, l)] = index(q, len);
+                    }
+                }
+            }
+        }
+    }
+    let mut at = (0..nq * most)
+        .min_by(|&a, &b| cost[nb - 1][a].total_cmp(&cost[nb - 1][b]))
+        .unwrap_or(0);
+    let mut split = vec![0; nb];
+    for rank in (0..nb).rev() {
+        split[rank] = at / most;
+        at = from[rank][at];
+    }
     let mut out = vec![0; nb];
     for (rank, &j) in balls.iter().enumerate() {
-        out[j] = quads[(rank * nq / nb.max(1)).min(nq.saturating_sub(1))];
+        out[j] = quads.get(split[rank]).copied().unwrap_or(0);
     }
     out
 }
