@@ -5,7 +5,8 @@
 # run for DURATION seconds in real time, one Markdown row per seed from
 # juggle.json: held, impacts, re-plan latency, worst slack, the windows
 # taken by their backup, and the failure when it did not hold.
-# `nominal` as a seed runs the scenario's own world (`--nominal`).
+# `nominal` as a seed runs the scenario's own world (`--nominal`), `default`
+# the scenario's perturbed world as written.
 # Usage: scripts/juggle-seeds.sh SCENARIO.toml DURATION [SEED ...]
 #        (default seeds 1-8; needs python3)
 set -euo pipefail
@@ -24,9 +25,9 @@ echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
 for seed in "${seeds[@]}"; do
     copy="$out/seed-$seed.toml"
     flags=()
-    if [ "$seed" = nominal ]; then
+    if [ "$seed" = nominal ] || [ "$seed" = default ]; then
         cp "$scenario" "$copy"
-        flags=(--nominal)
+        [ "$seed" = default ] || flags=(--nominal)
     else
         python3 - "$scenario" "$seed" >"$copy" <<'PY'
 import re, sys
