@@ -302,18 +302,21 @@ impl Sensitivity {
                 moves[r] = true;
             }
         }
-        let active_rows: Vec<bool> = (0..m)
-            .map(|r| moves[r] && row_active(r, &g, &g_lower, &g_upper, &point.lambda, settings))
+        let at_limit: Vec<bool> = (0..m)
+            .map(|r| row_active(r, &g, &g_lower, &g_upper, &point.lambda, settings))
             .collect();
+        let active_rows: Vec<bool> = (0..m).map(|r| moves[r] && at_limit[r]).collect();
         let free: Vec<usize> = (0..n).filter(|&i| state[i] == BoundState::Free).collect();
         let active: Vec<usize> = (0..m).filter(|&r| active_rows[r]).collect();
         let free_pos = positions(n, &free);
         let active_pos = positions(m, &active);
         let mut hessian = hessian_at(nlp, &point.x, &point.lambda);
+        // Rows kept out for not moving get no barrier term either: they
+        // are at their limit, not strictly inside it.
         hessian.extend(barrier_terms(
             point,
             (&state, &lower, &upper),
-            (&active_rows, &g, &g_lower, &g_upper),
+            (&at_limit, &g, &g_lower, &g_upper),
             &jacobian,
         ));
         let factor = factor_system(

@@ -75,11 +75,11 @@ pub const MANY_WARM_MAX_ITER: usize = 40;
 pub const GOOD_GAP: f64 = 0.25;
 
 /// Ball `j`'s quad, per ball (module docs): the balls in order of their
-/// station's x are split into contiguous blocks, one per quad in order of
-/// its start's x (so quads never cross to serve), no block longer than
-/// `⌈balls / quads⌉`, and of those splits the one with the least total
-/// distance in x from each station to its quad's start (the first such
-/// in order, on a tie).
+/// station's x are split into contiguous blocks, at most one per quad in
+/// order of its start's x (so quads never cross to serve; a quad far from
+/// every station may get none), no block longer than `⌈balls / quads⌉`,
+/// and of those splits the one with the least total distance in x from
+/// each station to its quad's start (the first such in order, on a tie).
 pub fn assignment(task: &Task) -> Vec<usize> {
     let (nq, nb) = (task.start.quads.len(), task.ball_goals.len());
     let mut quads: Vec<usize> = (0..nq).collect();
@@ -93,7 +93,14 @@ pub fn assignment(task: &Task) -> Vec<usize> {
     }
     let most = nb.div_ceil(nq);
     let distance = |rank: usize, q: usize| {
-        (task.ball_goals[balls[rank]].position[0] - task.start.quads[quads[q]][0]).abs()
+        let d = (task.ball_goals[balls[rank]].position[0] - task.start.quads[quads[q]][0]).abs();
+        // Finite, so that some split is always the least (a checked
+        // scenario has finite positions).
+        if d.is_finite() {
+            d
+        } else {
+            f64::MAX / 16.0
+        }
     };
     // Dynamic programming over (ball rank, its quad, its block's length so
     // far): the least distance of balls 0..=rank, and where it came from.

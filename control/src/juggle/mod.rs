@@ -9,19 +9,22 @@
 //! quad that can be under the ball soonest (the nearest one in x); its knot
 //! splits the window's knots in proportion to the ball's fall to it and
 //! its rise to the station. The window is tracked by the closed loop
-//! ([`crate::closed_loop::run`]: TVLQR, the re-plan after the impact by the
+//! ([`crate::closed_loop::run_prepared`]: TVLQR, the re-plan after the impact by the
 //! advanced step, restitution identified from the impact), in real time:
 //! its re-plans take effect after their measured solve time.
 //!
-//! **Ahead.** The next window's plan is made while the current one runs:
-//! from the state the current plan predicts at its end, as soon as the
-//! window's impact has happened. Its *slack* is the time from its being
-//! ready (the impact time plus its measured solve time) to the window's
-//! end, when it must take over; a plan with no slack is a failure, named as
-//! such. A *backup* of it is planned at the window's start, from what the
-//! window's own plan predicts at its end: the plan after the impact is
-//! warm-started from it, and the backup takes over when that plan would
-//! be late ([`WindowPlan::backup`]). Each plan made ahead is *prepared*:
+//! **Ahead.** The next window's plan is made while the current one runs,
+//! as soon as the window's last impact has happened: its quads from the
+//! state the plan in effect predicts at the window's end, its balls from
+//! their flights measured after that impact ([`predicted_end`]). Its
+//! *slack* is the time from its being ready (the first sample after the
+//! impact, or the last re-plan's taking effect, plus its measured solve
+//! time) to the window's end, when it must take over. A *backup* of it is
+//! planned at the window's start, from what the window's own plan
+//! predicts at its end: the plan after the impact is warm-started from
+//! it, and the backup takes over when that plan would be late
+//! ([`WindowPlan::backup`]); with neither in time, the run fails, named as
+//! such. Each plan made ahead is *prepared*:
 //! its own solution is the solve ahead of the correction at its start, so
 //! only its sensitivity is factored (its time counted in the plan's). The
 //! next window's closed loop starts from the measured state and corrects
@@ -686,20 +689,24 @@ fn predicted_end(
 /// When what the next window's prediction rests on is known, s into
 /// `window` (which ended at `end`), and the log's sample that measures the
 /// balls: the first sample after the window's last impact (its start when
-/// it had none), or when the last re-plan that took effect before its end
-/// did (its measured time included), whichever is later. A re-plan later
-/// than the end never took effect, and the plan it would have replaced is
-/// the one predicting.
+/// it had none), or when the last re-plan that was tracked took effect
+/// (its measured time and any wait for its solve ahead included),
+/// whichever is later. A re-plan that took effect after the end never
+/// did, and the plan it would have replaced is the one predicting.
 fn known_at(window: &LoopRun, end: f64) -> (f64, usize) {
     let last_impact = window.impacts.last().map_or(f64::NEG_INFINITY, |m| m.t);
     let sample = window.log.t.partition_point(|&t| t <= last_impact);
     let measured = window.log.t.get(sample).copied().unwrap_or(end);
-    let last_replan = window
+    let took_effect = window
         .replans
         .iter()
-        .map(|r| r.t + r.seconds)
-        .rfind(|&t| t <= end);
-    let known = last_replan.into_iter().fold(measured, f64::max);
+        .filter(|r| r.trajectory.is_some())
+        .map(|r| {
+            let wait = r.ahead.map_or(0.0, |a| (-a.slack).max(0.0));
+            r.t + r.seconds + wait
+        })
+        .filter(|&t| t <= end);
+    let known = took_effect.fold(measured, f64::max);
     (known, sample)
 }
 
@@ -866,21 +873,30 @@ fn choose<R: ReadyAt>(
                 ready - end
             ))
         }
-        (Err(why), _) => Err(format!(
-            "the window from t = {t0:.3} s was not planned: {why}"
-        )),
+        (Err(why), backup) => {
+            let late = backup.map_or(String::new(), |b| {
+                format!(
+                    " (its backup was ready {:.3} s after it was due)",
+                    b.ready_at().0 - end
+                )
+            });
+            Err(format!(
+                "the window from t = {t0:.3} s was not planned: {why}{late}"
+            ))
+        }
     }
 }
 
 /// The windows of a juggle, planned by `planner` (module docs).
 ///
-/// **Backups.** Each window's successor is planned twice: at the
-/// window's start, from the state its own plan predicts at its end (the
-/// backup), and after its last impact, from the state the plan then in
-/// effect predicts, warm-started from the backup when the backup was
-/// ready by then (else from what the planner had before it). The latter
-/// takes over when it is ready in time; otherwise the backup does, its
-/// prediction's error corrected at the window's start like any other.
+/// **Backups.** Each window's successor is planned twice by one planner:
+/// at the window's start, from the state its own plan predicts at its end
+/// (the backup, abandoned if not ready by the window's last impact), and
+/// after that impact, from the state predicted then ([`predicted_end`]),
+/// warm-started from the backup when there is one. The latter takes over
+/// when it is ready in time; otherwise the backup does, its prediction's
+/// error corrected at the window's start like any other. The window's own
+/// re-plans run beside the planner (the closed loop's).
 fn run_windows(
     problem: &JuggleProblem<'_>,
     planner: &mut Planner,
@@ -904,13 +920,13 @@ fn run_windows(
     let mut planning = task.clone();
     // The juggle's clock starts once the first window is planned, from
     // the world's measured start.
-    let first = planner.plan(problem, &problem.plant.start, &collocation, None);
-    let mut next = match Ready::new(first, 0.0, &collocation, &settings) {
+    let mut next = match planner.plan(problem, &problem.plant.start, &collocation, None) {
         // The first window starts where it was planned from: nothing to
-        // correct.
-        Ok(r) => Ready {
+        // correct, so not prepared.
+        Ok(planned) => Ready {
+            ready: planned.seconds,
+            planned,
             prepared: None,
-            ..r
         },
         Err(why) => {
             run.failure = Some(format!("the first window was not planned: {why}"));
@@ -988,18 +1004,25 @@ fn run_windows(
             task: &planning,
             ..*problem
         };
-        // Warm from the backup when it was in by the impact; else without
-        // what it left.
-        let warm = match backup.as_ref().filter(|b| b.ready <= impact_t) {
-            Some(b) => &b.planned,
-            None => {
-                planner.restore(before_backup);
-                &planned
-            }
-        };
+        // One planner: a backup not ready by the impact is abandoned
+        // there (and what it left in the warm starts undone), so the plan
+        // made after the impact has the planner to itself; else that plan
+        // is warm-started from it.
+        let backup = backup.filter(|b| b.ready <= impact_t);
+        if backup.is_none() {
+            planner.restore(before_backup);
+        }
+        let warm = backup.as_ref().map_or(&planned, |b| &b.planned);
+        let before_main = planner.warm_starts();
         let refined = planner.plan(&ahead, &predicted, &collocation, Some(warm));
         let refined = Ready::new(refined, impact_t, &collocation, &settings);
-        let (chosen, was_backup) = match choose(refined, backup, (t0, end, j.realtime)) {
+        let chosen = choose(refined, backup, (t0, end, j.realtime));
+        if matches!(chosen, Ok((_, true))) {
+            // The plan made after the impact was late: its solution is not
+            // there for the next window's backup, at that window's start.
+            planner.restore(before_main);
+        }
+        let (chosen, was_backup) = match chosen {
             Ok(c) => c,
             Err(why) => {
                 run.failure = Some(why);
@@ -1053,6 +1076,12 @@ mod tests {
         );
         let r = choose(Ok(At(0.6, 0.3)), None, w);
         assert!(r.is_err());
+        // Not planned, its backup late: both named.
+        let r = choose(Err("infeasible".into()), Some(At(0.6, 0.6)), w);
+        assert_eq!(
+            r,
+            Err("the window from t = 2.000 s was not planned: infeasible (its backup was ready 0.100 s after it was due)".into())
+        );
         // Neither planned.
         let r = choose::<At>(Err("infeasible".into()), None, w);
         assert_eq!(
