@@ -889,11 +889,11 @@ fn choose<R: ReadyAt>(
 
 /// The windows of a juggle, planned by `planner` (module docs).
 ///
-/// **Backups.** Each window's successor is planned twice by one planner:
-/// at the window's start, from the state its own plan predicts at its end
-/// (the backup, abandoned if not ready by the window's last impact), and
-/// after that impact, from the state predicted then ([`predicted_end`]),
-/// warm-started from the backup when there is one. The latter takes over
+/// **Backups.** Each window's successor is planned twice by one planner,
+/// one solve after the other: at the window's start, from the state its
+/// own plan predicts at its end (the backup), and after the window's last
+/// impact (or once the backup is in, if later), from the state predicted
+/// then ([`predicted_end`]), warm-started from the backup. The latter takes over
 /// when it is ready in time; otherwise the backup does, its prediction's
 /// error corrected at the window's start like any other. The window's own
 /// re-plans run beside the planner (the closed loop's).
@@ -946,7 +946,6 @@ fn run_windows(
             planned, prepared, ..
         } = next;
         // The backup of the next window, planned at this one's start.
-        let before_backup = planner.warm_starts();
         let backup = {
             let plan = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
             let stop = planned.stop.unwrap_or_else(|| plan.end());
@@ -1008,14 +1007,13 @@ fn run_windows(
         // there (and what it left in the warm starts undone), so the plan
         // made after the impact has the planner to itself; else that plan
         // is warm-started from it.
-        let backup = backup.filter(|b| b.ready <= impact_t);
-        if backup.is_none() {
-            planner.restore(before_backup);
-        }
+        // One planner: the plan made after the impact starts once the
+        // backup is in (the backup runs to its end), warm-started from it.
         let warm = backup.as_ref().map_or(&planned, |b| &b.planned);
+        let start = backup.as_ref().map_or(impact_t, |b| b.ready.max(impact_t));
         let before_main = planner.warm_starts();
         let refined = planner.plan(&ahead, &predicted, &collocation, Some(warm));
-        let refined = Ready::new(refined, impact_t, &collocation, &settings);
+        let refined = Ready::new(refined, start, &collocation, &settings);
         let chosen = choose(refined, backup, (t0, end, j.realtime));
         if matches!(chosen, Ok((_, true))) {
             // The plan made after the impact was late: its solution is not
