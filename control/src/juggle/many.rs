@@ -45,6 +45,7 @@ use super::{JuggleProblem, Planned};
 use nalgebra::Vector2;
 use sim::SceneState;
 use std::collections::HashMap;
+use std::sync::Arc;
 use task::{BallGoal, Impact, Task};
 use trajopt::optimize::WarmStart;
 use trajopt::{optimize, CollocationSettings, IpoptSettings};
@@ -422,8 +423,9 @@ pub fn switch_time(tr: &trajopt::optimize::Trajectory) -> f64 {
 }
 
 /// The windows' warm starts, by their impact pairs in order: the knots
-/// and the primal–dual point of the last window solved with those pairs.
-pub type WarmCache = HashMap<Vec<(usize, usize)>, (Vec<Impact>, WarmStart)>;
+/// and the primal–dual point of the last window solved with those pairs
+/// (shared, so that a copy of the cache, kept to undo a solve, is cheap).
+pub type WarmCache = HashMap<Vec<(usize, usize)>, Arc<(Vec<Impact>, WarmStart)>>;
 
 /// A window solved: its task (the phase steered), impacts and outcome.
 struct Solved {
@@ -459,7 +461,7 @@ fn try_window(
             .map_err(|e| format!("the window's NLP could not run: {e}"))
     };
     let mut done = None;
-    if let Some((impacts, point)) = cache.get(&key) {
+    if let Some((impacts, point)) = cache.get(&key).map(|e| &**e) {
         let warm_ipopt = IpoptSettings {
             ipopt_max_iter: MANY_WARM_MAX_ITER.min(problem.ipopt.ipopt_max_iter),
             ..problem.ipopt.clone()
@@ -474,7 +476,7 @@ fn try_window(
         None => (fresh.clone(), solve(&fresh, None, problem.ipopt)?),
     };
     if outcome.solved() {
-        cache.insert(key, (impacts.clone(), outcome.point()));
+        cache.insert(key, Arc::new((impacts.clone(), outcome.point())));
     }
     Ok(Solved {
         task,

@@ -565,6 +565,8 @@ fn empty_run(problem: &JuggleProblem<'_>) -> JuggleRun {
 /// lead of that plan, and the window's index (its rotor-noise stream).
 struct WindowRun<'a> {
     planned: &'a Planned,
+    /// Its plan, as tracked from the window's start.
+    first: ActivePlan,
     truth: &'a SceneState,
     lead: f64,
     index: u64,
@@ -573,7 +575,7 @@ struct WindowRun<'a> {
 /// Tracks one window in closed loop in the true world, from its true start.
 fn track_window(
     problem: &JuggleProblem<'_>,
-    w: &WindowRun<'_>,
+    w: WindowRun<'_>,
     prepared: Option<Ahead>,
     (collocation, settings): (&CollocationSettings, &LoopSettings),
 ) -> Result<LoopRun, ControlError> {
@@ -592,8 +594,7 @@ fn track_window(
         stop: w.planned.stop,
         ..LoopProblem::new(wtask, collocation, problem.ipopt, settings)
     };
-    let first = ActivePlan::new(&w.planned.outcome, &w.planned.impacts, 0.0);
-    closed_loop::run_prepared(lp, first, prepared)
+    closed_loop::run_prepared(lp, w.first, prepared)
 }
 
 /// The advanced step of a window's start, made with its plan (its time
@@ -945,11 +946,12 @@ fn run_windows(
         let Ready {
             planned, prepared, ..
         } = next;
-        // The backup of the next window, planned at this one's start.
+        let first = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
+        // The backup of the next window, planned at this one's start from
+        // what its plan predicts at its switch.
         let backup = {
-            let plan = ActivePlan::new(&planned.outcome, &planned.impacts, 0.0);
-            let stop = planned.stop.unwrap_or_else(|| plan.end());
-            let predicted = plan.state_at(&planning.model, stop);
+            let stop = planned.stop.unwrap_or_else(|| first.end());
+            let predicted = first.state_at(&planning.model, stop);
             let ahead = JuggleProblem {
                 task: &planning,
                 ..*problem
@@ -959,11 +961,12 @@ fn run_windows(
         };
         let w = WindowRun {
             planned: &planned,
+            first,
             truth: &truth,
             lead: run.windows.last().map_or(0.0, |w| w.slack.min(1e3)),
             index,
         };
-        let window = track_window(problem, &w, prepared, (&collocation, &settings))?;
+        let window = track_window(problem, w, prepared, (&collocation, &settings))?;
         let pairs: Vec<(usize, usize)> = planned.impacts.iter().map(|m| (m.quad, m.ball)).collect();
         let before = run.impacts.len();
         if let Some((t, why)) = record_window(problem, &mut run, &window, &pairs, t0) {
@@ -1003,10 +1006,6 @@ fn run_windows(
             task: &planning,
             ..*problem
         };
-        // One planner: a backup not ready by the impact is abandoned
-        // there (and what it left in the warm starts undone), so the plan
-        // made after the impact has the planner to itself; else that plan
-        // is warm-started from it.
         // One planner: the plan made after the impact starts once the
         // backup is in (the backup runs to its end), warm-started from it.
         let warm = backup.as_ref().map_or(&planned, |b| &b.planned);
