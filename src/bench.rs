@@ -237,6 +237,7 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
             plant: None,
             lead: 0.0,
             stop: None,
+            book: None,
         };
         let r = run(problem, control::ActivePlan::new(&first, &seq(&s), 0.0))?;
         let wall = started.elapsed().as_secs_f64() + first.solution.seconds;
@@ -315,6 +316,7 @@ fn trial_rows(name: &str, s: &Scenario) -> anyhow::Result<Vec<Row>> {
             plant: None,
             lead: 0.0,
             stop: None,
+            book: None,
         };
         let robustness = control::RobustnessSettings {
             trials: 20,

@@ -300,6 +300,7 @@ pub fn evaluate(
         plant: Some(&world),
         lead: 0.0,
         stop: None,
+        book: None,
     };
     let runs: Vec<Trial> = if trials_wanted <= 1 {
         let clock = std::time::Instant::now();

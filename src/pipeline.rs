@@ -49,7 +49,7 @@ use std::time::{Duration, Instant};
 
 use control::race::{race, RaceSettings};
 use control::robustness::{trials_in, Plant, Robustness, Trial};
-use control::{ActivePlan, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
+use control::{ActivePlan, AheadBook, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
 use rayon::prelude::*;
 use task::{Impact, SequenceGuess, Task};
 use trajopt::{
@@ -313,16 +313,36 @@ fn add_trials(
     // Only each trial's verdict is kept (not its samples): memory stays
     // bounded with 10,000 trials.
     let mut kept: Vec<Option<Vec<Trial>>> = vec![Some(Vec::new()); entrants.len()];
+    // Each lane's shared solves ahead, made at its first batch.
+    let mut books: Vec<Option<AheadBook>> = vec![None; entrants.len()];
+    let tiers: Vec<u8> = entrants.iter().map(|&k| candidates[k].0.tier()).collect();
     let lanes = race(
-        entrants.len(),
+        &tiers,
         settings.robustness.trials,
         &settings.race,
         |lane, range| {
             let Some(first) = candidates[entrants[lane]].1.as_ref() else {
                 return Vec::new();
             };
+            if books[lane].is_none() {
+                let world = LoopProblem {
+                    plant: Some(&nominal),
+                    ..problem
+                };
+                match control::closed_loop::book(world, first) {
+                    Ok(b) => books[lane] = Some(b),
+                    // A closed loop that cannot run at all: no robustness.
+                    Err(_) => {
+                        kept[lane] = None;
+                        return Vec::new();
+                    }
+                }
+            }
             let ran = trials_in(
-                problem,
+                LoopProblem {
+                    book: books[lane].as_ref(),
+                    ..problem
+                },
                 &nominal,
                 first,
                 &settings.robustness,

@@ -70,11 +70,17 @@ fn carry() -> Proposal {
 
 /// The pipeline's candidates for the two proposals (lob first, so that
 /// the last tie-break, proposal order, would favour it), with `trials`
-/// perturbed runs each.
+/// perturbed runs each, every one run (the race off).
 fn ranked(trials: usize) -> Vec<Ranked> {
+    ranked_raced(trials, false)
+}
+
+/// [`ranked`], the candidates raced through their trials when `race`.
+fn ranked_raced(trials: usize, race: bool) -> Vec<Ranked> {
     let scenario = task();
     let (mut settings, _) = pipeline_settings(&scenario, &IpoptSettings::default(), false);
     settings.robustness.trials = trials;
+    settings.race.enabled = race;
     let candidates = evaluate(
         &scenario.task,
         vec![lob(), carry()],
@@ -204,6 +210,19 @@ fn the_robust_carry_outranks_the_cheaper_fragile_lob() {
         let bound = c.robustness().map_or(f64::NAN, |r| r.lower_bound);
         assert_eq!(c.score, -bound);
     }
+    // Raced, the same candidate leads with the same trials (the worlds
+    // are the same seeds), and the lob, which cannot rank above it, runs
+    // fewer than all of its trials.
+    let raced = ranked_raced(12, true);
+    assert_eq!(raced[0].proposal.sequence.len(), 3, "the carry first");
+    let (Some(c), Some(l)) = (raced[0].robustness(), with_impacts(&raced, 1).robustness()) else {
+        panic!("both raced");
+    };
+    assert_eq!((c.trials, c.achieved), (r_carry.trials, r_carry.achieved));
+    assert!(
+        l.stopped > 0 && l.trials + l.stopped == 12,
+        "lob raced: {l:?}"
+    );
     // The trials do not change the nominal evaluation: without them, the
     // same NLP objectives and goal margins, to the last bit.
     let without = ranked(0);

@@ -149,12 +149,16 @@ fn values(state: &SceneState) -> Vec<f64> {
 
 /// A re-plan solved ahead, for the predicted state, with its factored
 /// sensitivity.
+#[derive(Clone)]
 pub(crate) struct Ahead {
     /// The knot of the plan its start replaces, and its impacts (shifted).
     knot: usize,
     impacts: Vec<Impact>,
     /// The predicted start, in the order of [`parameters`].
     predicted: Vec<f64>,
+    /// The task it was solved for (the predicted start, the planner's
+    /// model of then).
+    task: Task,
     /// The solution's clearance groups and primal–dual point.
     groups: Vec<Group>,
     point: Point,
@@ -171,6 +175,57 @@ pub(crate) struct Ahead {
     /// The tracker of its solution (its gain schedule, computed ahead:
     /// a corrected plan on the same grid reuses it).
     pub tracker: Tracker,
+}
+
+/// Solves ahead made once, for the nominal world, and shared read-only by
+/// every run of the same first plan (its perturbed trials): a run's
+/// re-plan whose problem one of them fits (the same knot replaced and the
+/// same impacts left) first corrects that one to its measured state, and
+/// makes its own solve ahead only when the correction is refused
+/// ([`crate::closed_loop::book`] makes one).
+///
+/// Its entries are the first control step's solve ahead (the same for
+/// every run that starts elsewhere than the plan, so that each would
+/// solve the same problem) and the nominal run's own solves ahead. A
+/// correction from an entry is an advanced step like a run's own: its
+/// solve was ready before the run started, and only the correction is
+/// charged at the re-plan instant.
+#[derive(Clone, Default)]
+pub struct AheadBook {
+    entries: std::sync::Arc<Vec<Ahead>>,
+}
+
+impl std::fmt::Debug for AheadBook {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AheadBook")
+            .field("entries", &self.entries.len())
+            .finish()
+    }
+}
+
+impl AheadBook {
+    /// A book of `entries`.
+    pub(crate) fn new(entries: Vec<Ahead>) -> Self {
+        Self {
+            entries: std::sync::Arc::new(entries),
+        }
+    }
+
+    /// Its solves ahead.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether it has none.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// A copy of the first entry that `next` fits, to correct (each run
+    /// solves with its own copy of the factor).
+    pub(crate) fn fitting(&self, next: &Shift) -> Option<Ahead> {
+        self.entries.iter().find(|a| a.fits(next)).cloned()
+    }
 }
 
 /// What a correction gave.
@@ -265,6 +320,7 @@ impl Ahead {
             knot: next.knot,
             impacts: next.impacts,
             predicted: values(predicted),
+            task: next.task,
             groups: out.groups.clone(),
             point,
             settings,
@@ -274,6 +330,13 @@ impl Ahead {
             iterations: out.solution.iterations,
             tracker,
         })
+    }
+
+    /// Whether it was solved for the start `due` predicts (then a run's
+    /// own solve ahead of `due` would be this one again).
+    pub fn made_for(&self, due: &Due) -> bool {
+        self.task.model == due.task.model
+            && self.predicted == values(&predicted_state(&due.plan, &due.task, due.t))
     }
 
     /// Whether it is the measured re-plan `next`'s problem: the same knot

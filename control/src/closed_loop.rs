@@ -27,7 +27,7 @@
 //! that the plan did not have (a quad–ball impact not planned, a ball–ball
 //! collision).
 
-use crate::ahead::{Ahead, Corrected, Due};
+use crate::ahead::{Ahead, AheadBook, Corrected, Due};
 use crate::estimate::RestitutionEstimate;
 pub use crate::loop_settings::{replan_ipopt, LoopSettings, ReplanRule};
 use crate::loop_settings::{FINAL_GOAL_MARGIN, SOFT_GOAL_WEIGHT};
@@ -85,7 +85,8 @@ pub struct ReplanRecord {
     /// The advanced step's solve ahead, when one was made (extra key): its
     /// wall-clock seconds (solve and factorization) and IPOPT iterations,
     /// and its slack, s: from the moment its solve could start (the plan's
-    /// adoption) plus its seconds to the re-plan instant; > 0 is real time.
+    /// adoption) plus its seconds to the re-plan instant; > 0 is real time;
+    /// `shared` when it came from the trials' book ([`AheadBook`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ahead: Option<AheadRecord>,
 }
@@ -149,6 +150,11 @@ pub struct AheadRecord {
     /// instant, s (simulated time against wall-clock time): > 0 is real
     /// time.
     pub slack: f64,
+    /// Whether it is a solve ahead shared by the runs of one plan, made
+    /// for the nominal world before the run ([`AheadBook`]; absent when
+    /// false): the run corrected it to its measured state.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shared: bool,
 }
 
 /// How a planned impact went in the simulation.
@@ -218,6 +224,11 @@ pub struct LoopProblem<'a> {
     /// juggle window's switch to the next window, whose plan then takes
     /// over.
     pub stop: Option<f64>,
+    /// Solves ahead made for the nominal world and shared by the runs of
+    /// the same first plan ([`book`]; default `None`): a re-plan that fits
+    /// one corrects it first, and makes its own solve ahead only when that
+    /// correction is refused.
+    pub book: Option<&'a AheadBook>,
 }
 
 impl<'a> LoopProblem<'a> {
@@ -238,6 +249,7 @@ impl<'a> LoopProblem<'a> {
             plant: None,
             lead: 0.0,
             stop: None,
+            book: None,
         }
     }
 }
@@ -282,16 +294,42 @@ pub(crate) fn run_prepared(
         lp.prepared = Some(a);
         lp.replan();
     }
-    while !lp.finished() {
-        if let SimStatus::Terminated { .. } = lp.measure() {
-            break;
-        }
-        lp.swap_pending();
-        if lp.match_events() {
-            lp.replan();
-        }
-    }
+    lp.run_to_end();
     Ok(lp.judge())
+}
+
+/// The solves ahead that the runs of `first` in worlds drawn around
+/// `problem`'s (its plant, or the task's) can share ([`AheadBook`]): the
+/// first control step's (every run that starts elsewhere than the plan
+/// would make the same one) and those of the run in `problem`'s world,
+/// which is run here for them. Empty without the advanced step or without
+/// re-plans.
+///
+/// # Errors
+/// As [`run`]'s.
+pub fn book(problem: LoopProblem<'_>, first: &ActivePlan) -> Result<AheadBook, ControlError> {
+    let settings = problem.settings;
+    settings.validate()?;
+    if !settings.advanced_step || settings.replan == ReplanRule::Never {
+        return Ok(AheadBook::default());
+    }
+    let nominal = LoopProblem {
+        book: None,
+        ..problem
+    };
+    let mut lp = Loop::new(nominal, first.clone())?;
+    // A world that starts elsewhere makes this one itself, at its first step.
+    let entries: Vec<Ahead> = if lp.initial_replan {
+        Vec::new()
+    } else {
+        let due = Due::first_step(first, problem.task, lp.dt, problem.lead);
+        lp.solve_ahead(&due, lp.solve_deadline())
+            .into_iter()
+            .collect()
+    };
+    lp.record = Some(entries);
+    lp.run_to_end();
+    Ok(AheadBook::new(lp.record.take().unwrap_or_default()))
 }
 
 /// A plan solved ahead of its use: it takes effect at `t_on`.
@@ -324,6 +362,8 @@ struct Loop<'a> {
     /// The advanced step of the first plan's start, made with it
     /// ([`run_prepared`]): used by the re-plan at `t = 0`.
     prepared: Option<Ahead>,
+    /// The run's own solves ahead, kept for a book ([`book`]) when set.
+    record: Option<Vec<Ahead>>,
     replans: Vec<ReplanRecord>,
     outcomes: Vec<ImpactOutcome>,
     unplanned: Vec<String>,
@@ -382,6 +422,7 @@ impl<'a> Loop<'a> {
             pending: None,
             due,
             prepared: None,
+            record: None,
             replans: Vec::new(),
             outcomes: Vec::new(),
             unplanned: Vec::new(),
@@ -392,6 +433,87 @@ impl<'a> Loop<'a> {
             step: 0,
             out_of_time: None,
         })
+    }
+
+    /// The re-plan `next` at `t_r` made by correcting the book's entry
+    /// that fits it ([`LoopProblem::book`]), when there is one, `due` is
+    /// set (the advanced step) and the correction is taken. Otherwise why
+    /// the correction was refused, if it was tried, and whether the entry
+    /// was made for `due`'s own predicted start (then the run's own solve
+    /// ahead would be the same, refused again).
+    fn correct_shared(
+        &self,
+        due: Option<&Due>,
+        next: &Shift,
+        t_r: f64,
+    ) -> Result<(Made, AheadRecord), (Option<String>, bool)> {
+        let (Some(due), Some(book)) = (due, self.problem.book) else {
+            return Err((None, false));
+        };
+        let Some(mut a) = book.fitting(next) else {
+            return Err((None, false));
+        };
+        match a.correct(next) {
+            Corrected::Taken(out) => {
+                let record = AheadRecord {
+                    seconds: a.seconds,
+                    iterations: a.iterations,
+                    slack: t_r - (due.from + a.seconds),
+                    shared: true,
+                };
+                let made = Made {
+                    solved: Ok(*out),
+                    soft_goals: a.soft_goals,
+                    path: ReplanPath::Sensitivity,
+                    refused: None,
+                    wait: 0.0,
+                    ahead_tracker: Some(a.tracker),
+                };
+                Ok((made, record))
+            }
+            Corrected::Refused(why) => Err((
+                Some(format!("the shared solve ahead: {why}")),
+                a.made_for(due),
+            )),
+        }
+    }
+
+    /// Runs control periods to the end (measure, swap, match, re-plan).
+    fn run_to_end(&mut self) {
+        while !self.finished() {
+            if let SimStatus::Terminated { .. } = self.measure() {
+                break;
+            }
+            self.swap_pending();
+            if self.match_events() {
+                self.replan();
+            }
+        }
+    }
+
+    /// A re-plan solve's deadline from now: its own budget, within the
+    /// run's.
+    fn solve_deadline(&self) -> std::time::Instant {
+        let budget = std::time::Duration::from_secs_f64(self.problem.settings.replan_time_limit);
+        let clock = std::time::Instant::now();
+        self.problem
+            .deadline
+            .map_or(clock + budget, |d| d.min(clock + budget))
+    }
+
+    /// The solve ahead of `due` (the loop's re-plan tries, and its tracker),
+    /// until `deadline`.
+    fn solve_ahead(&self, due: &Due, deadline: std::time::Instant) -> Option<Ahead> {
+        let (ipopt, dt, tvlqr) = (self.problem.ipopt, self.dt, &self.problem.settings.tvlqr);
+        Ahead::solve(
+            due,
+            self.problem.collocation,
+            |next| {
+                let (solved, soft, tried) = solve_replan(next, ipopt, deadline);
+                (solved.ok(), soft, tried)
+            },
+            |tr| Tracker::new(&due.task.model, tr, due.t, dt, tvlqr),
+        )
     }
 
     /// The end of the plan that will be tracked last, s.
@@ -530,38 +652,20 @@ impl<'a> Loop<'a> {
     /// solved ahead and corrected to the measured state; when that does not
     /// fit or is refused, or without it, the shifted problem is solved by
     /// IPOPT ([`solve_replan`]), warm-started from the refused correction
-    /// or from the plan being tracked.
+    /// or from the plan being tracked. With a book of shared solves ahead
+    /// ([`LoopProblem::book`]), the entry that fits is corrected first; the
+    /// run's own solve ahead is made only when that is refused, and its
+    /// time is not charged at the instant (it is made during the flight).
     fn replan(&mut self) {
         self.round_balls.clear();
         let settings = self.problem.settings;
         let t_r = self.sim.time();
-        // Each solve's deadline: its own budget, within the run's.
-        let budget = std::time::Duration::from_secs_f64(settings.replan_time_limit);
-        let run_deadline = self.problem.deadline;
-        let deadline_from = |clock: std::time::Instant| {
-            run_deadline.map_or(clock + budget, |d| d.min(clock + budget))
-        };
         let ipopt = self.problem.ipopt;
         let due = self.due.take().filter(|_| settings.advanced_step);
         let prepared = self.prepared.take();
-        let ahead = due.as_ref().and_then(|due| {
-            if prepared.is_some() {
-                return prepared;
-            }
-            let deadline = deadline_from(std::time::Instant::now());
-            Ahead::solve(
-                due,
-                self.problem.collocation,
-                |next| {
-                    let (solved, soft, tried) = solve_replan(next, ipopt, deadline);
-                    (solved.ok(), soft, tried)
-                },
-                |tr| Tracker::new(&due.task.model, tr, due.t, self.dt, &settings.tvlqr),
-            )
-        });
         // The re-plan at its instant starts here.
         let clock = std::time::Instant::now();
-        let deadline = deadline_from(clock);
+        let deadline = self.solve_deadline();
         self.estimate.apply(&mut self.planning.model);
         let Some(next) = shift(
             &self.cur,
@@ -572,14 +676,38 @@ impl<'a> Loop<'a> {
         ) else {
             return;
         };
-        let record = ahead
-            .as_ref()
-            .zip(due.as_ref())
-            .map(|(a, due)| AheadRecord {
-                seconds: a.seconds,
-                iterations: a.iterations,
-                slack: t_r - (due.from + a.seconds),
-            });
+        let shared = due.as_ref().filter(|_| prepared.is_none());
+        let (made, record, ahead_seconds) = match self.correct_shared(shared, &next, t_r) {
+            Ok((made, record)) => (made, Some(record), 0.0),
+            Err((refused, again)) => {
+                // The run's own solve ahead, made during the flight (not
+                // charged at the instant): not when the book's entry was
+                // made for this very start, whose correction was refused.
+                let own = std::time::Instant::now();
+                let mut ahead = due.as_ref().filter(|_| !again).and_then(|due| {
+                    prepared.or_else(|| self.solve_ahead(due, self.solve_deadline()))
+                });
+                let ahead_seconds = own.elapsed().as_secs_f64();
+                let record = ahead
+                    .as_ref()
+                    .zip(due.as_ref())
+                    .map(|(a, due)| AheadRecord {
+                        seconds: a.seconds,
+                        iterations: a.iterations,
+                        slack: t_r - (due.from + a.seconds),
+                        shared: false,
+                    });
+                let mut made = make(ahead.as_mut(), record.as_ref(), &next, ipopt, deadline);
+                made.refused = match (made.refused, refused) {
+                    (Some(own), Some(shared)) => Some(format!("{own}; {shared}")),
+                    (own, shared) => own.or(shared),
+                };
+                if let (Some(book), Some(a)) = (self.record.as_mut(), ahead) {
+                    book.push(a);
+                }
+                (made, record, ahead_seconds)
+            }
+        };
         let Made {
             solved,
             soft_goals,
@@ -587,7 +715,7 @@ impl<'a> Loop<'a> {
             refused,
             wait,
             ahead_tracker,
-        } = make(ahead, record.as_ref(), &next, ipopt, deadline);
+        } = made;
         let out = match solved {
             Ok(out) => out,
             Err(e) => {
@@ -597,7 +725,12 @@ impl<'a> Loop<'a> {
                     path,
                     refused,
                     ahead: record,
-                    ..ReplanRecord::new(t_r, clock.elapsed().as_secs_f64(), SolveStatus::Error, 0)
+                    ..ReplanRecord::new(
+                        t_r,
+                        clock.elapsed().as_secs_f64() - ahead_seconds,
+                        SolveStatus::Error,
+                        0,
+                    )
                 });
                 self.set_due();
                 return;
@@ -625,7 +758,7 @@ impl<'a> Loop<'a> {
                     )
                 })
         });
-        let latency = clock.elapsed().as_secs_f64();
+        let latency = clock.elapsed().as_secs_f64() - ahead_seconds;
         self.replans.push(ReplanRecord {
             worst_constraint: (!out.solved())
                 .then(|| out.worst_constraint.clone())
@@ -767,7 +900,7 @@ struct Made {
 /// (waiting, under `record`'s slack, for one not ready in time), else a
 /// warm IPOPT solve by [`solve_replan`] until `deadline`.
 fn make(
-    ahead: Option<Ahead>,
+    ahead: Option<&mut Ahead>,
     record: Option<&AheadRecord>,
     next: &Shift,
     ipopt: &IpoptSettings,
@@ -785,7 +918,7 @@ fn make(
         }
     };
     match ahead {
-        Some(mut a) if a.fits(next) => {
+        Some(a) if a.fits(next) => {
             // A solve ahead that is not ready by now is waited for.
             let wait = record.map_or(0.0, |r| (-r.slack).max(0.0));
             match a.correct(next) {
@@ -795,7 +928,7 @@ fn make(
                     path: ReplanPath::Sensitivity,
                     refused: None,
                     wait,
-                    ahead_tracker: Some(a.tracker),
+                    ahead_tracker: Some(a.tracker.clone()),
                 },
                 Corrected::Refused(why) => solve(Some(why), wait),
             }

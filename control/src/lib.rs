@@ -29,6 +29,7 @@ pub mod robustness;
 pub mod tvlqr;
 pub mod verdict;
 
+pub use ahead::AheadBook;
 pub use closed_loop::{
     AheadRecord, LoopProblem, LoopRun, LoopSettings, ReplanPath, ReplanRecord, ReplanRule,
 };

@@ -14,6 +14,19 @@
 //! `stopped`, and a lane whose lower bound passes the leader's becomes
 //! the leader and runs to its end.
 //!
+//! # The leader decided
+//!
+//! Lanes come in their rank order on ties, each with a *tier* that ranks
+//! before the trials (the pipeline's: a sequencer's candidate before the
+//! round-robin baseline): lane `l`'s final rank is its tier, then its
+//! Wilson lower bound ([`wilson_lower_bound`], the ranking's), then `l`.
+//! Once the leader has run all its trials, its lower bound is final, and a
+//! lane that could not rank above it even if every one of its remaining
+//! trials were achieved is stopped: the leader is decided. This rule is
+//! exact: the leader it leaves is the one 20 trials each would give,
+//! always. With candidates that all achieve every trial (the common case
+//! on an easy task), the first runs its trials and the others none.
+//!
 //! # Error rate
 //!
 //! A lane is stopped wrongly only when its true rate is above the
@@ -27,16 +40,18 @@
 //! (`cargo test -p control --lib race -- --include-ignored`): the raced
 //! leader differed from the one of 20 trials each in none of 2000 races
 //! for each of the rate pairs (0.95, 0.85), (0.9, 0.75), (0.9, 0.6) and
-//! (0.8, 0.5), and in none of 1000 for (0.95, 0.5, 0.3), where the race
-//! ran 64 % of the trials. With 20 trials a statistically sound race
-//! saves little unless the candidates differ clearly: the candidates a
-//! race stops are the clearly weaker ones.
+//! (0.8, 0.5), where the race ran 66–73 % of the trials, and in none of
+//! 1000 for (0.95, 0.5, 0.3), where it ran 43 % (64 % before the
+//! leader-decided rule below). With 20 trials a statistically sound race
+//! saves little unless the candidates differ clearly; the exact rule saves
+//! most when they are alike and good (two lanes of 0.9: 83 % run, the
+//! leader the same in all of 500 races).
 
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
 
-use crate::robustness::wilson_interval;
+use crate::robustness::{wilson_interval, wilson_lower_bound, RANK_Z};
 
 /// How candidates race through their trials.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -87,22 +102,28 @@ impl Lane {
     }
 }
 
-/// Races `lanes` lanes of `trials` trials each. `run(lane, range)` runs
-/// that lane's trials of indices `range` and returns each one's result:
-/// `Some(achieved)`, or `None` for a trial the deadline cut off (once one
-/// is, the lane's later trials are taken as cut off too, without asking).
+/// Races one lane per entry of `tiers` (lanes in their rank order on
+/// ties, `tiers[l]` lane `l`'s tier: module documentation), `trials`
+/// trials each. `run(lane, range)` runs that lane's trials of indices
+/// `range` and returns each one's result: `Some(achieved)`, or `None` for
+/// a trial the deadline cut off (once one is, the lane's later trials are
+/// taken as cut off too, without asking).
 pub fn race(
-    lanes: usize,
+    tiers: &[u8],
     trials: usize,
     settings: &RaceSettings,
     mut run: impl FnMut(usize, Range<usize>) -> Vec<Option<bool>>,
 ) -> Vec<Lane> {
     let batch = settings.batch.max(1);
+    let lanes = tiers.len();
     let mut out = vec![Lane::default(); lanes];
     loop {
+        if settings.enabled {
+            stop_undecided(&mut out, tiers, trials);
+        }
         // The leader runs to its end first: its lower bound is what the
         // others race against, and its rate is what the plan reports.
-        let leader = leader_of(&out, settings.z).filter(|&l| out[l].settled() < trials);
+        let leader = leader_of(&out, tiers, settings.z).filter(|&l| out[l].settled() < trials);
         let turn: Vec<usize> = match leader {
             Some(l) => vec![l],
             None => (0..lanes).filter(|&l| out[l].settled() < trials).collect(),
@@ -132,33 +153,68 @@ pub fn race(
             }
         }
         if settings.enabled {
-            stop_losers(&mut out, trials, settings.z);
+            stop_losers(&mut out, tiers, trials, settings.z);
         }
     }
 }
 
-/// The lane with the largest Wilson lower bound at `z`, the first on ties.
-fn leader_of(lanes: &[Lane], z: f64) -> Option<usize> {
+/// The lane of the best tier, then the largest Wilson lower bound at `z`,
+/// the first on ties.
+fn leader_of(lanes: &[Lane], tiers: &[u8], z: f64) -> Option<usize> {
     lanes
         .iter()
         .enumerate()
-        .map(|(l, lane)| (l, lane.interval(z).0))
-        .fold(None, |best: Option<(usize, f64)>, (l, b)| match best {
-            Some((_, bb)) if bb >= b => best,
-            _ => Some((l, b)),
-        })
-        .map(|(l, _)| l)
+        .map(|(l, lane)| (l, tiers[l], lane.interval(z).0))
+        .fold(
+            None,
+            |best: Option<(usize, u8, f64)>, (l, t, b)| match best {
+                Some((_, bt, bb)) if bt < t || (bt == t && bb >= b) => best,
+                _ => Some((l, t, b)),
+            },
+        )
+        .map(|(l, _, _)| l)
 }
 
-/// Stops every unfinished lane whose upper bound is below the leader's
-/// lower bound.
-fn stop_losers(lanes: &mut [Lane], trials: usize, z: f64) {
-    let Some(leader) = leader_of(lanes, z) else {
+/// Stops every unfinished lane of the leader's tier whose upper bound is
+/// below the leader's lower bound.
+fn stop_losers(lanes: &mut [Lane], tiers: &[u8], trials: usize, z: f64) {
+    let Some(leader) = leader_of(lanes, tiers, z) else {
         return;
     };
     let lower = lanes[leader].interval(z).0;
     for (l, lane) in lanes.iter_mut().enumerate() {
-        if l != leader && lane.settled() < trials && lane.interval(z).1 < lower {
+        if l != leader
+            && tiers[l] == tiers[leader]
+            && lane.settled() < trials
+            && lane.interval(z).1 < lower
+        {
+            lane.stopped = trials - lane.settled();
+        }
+    }
+}
+
+/// Once the leader has run all its trials (none cut off), stops every
+/// unfinished lane that could not rank above it even if all its remaining
+/// trials were achieved (module documentation: the leader decided).
+fn stop_undecided(lanes: &mut [Lane], tiers: &[u8], trials: usize) {
+    // The leader by the ranking's own bound (z of the ranking, not the
+    // race's): it is the one the decision is about.
+    let Some(leader) = leader_of(lanes, tiers, RANK_Z) else {
+        return;
+    };
+    let lead = lanes[leader];
+    if lead.ended < trials {
+        return;
+    }
+    let lower = wilson_lower_bound(lead.achieved, lead.ended);
+    for (l, lane) in lanes.iter_mut().enumerate() {
+        if l == leader || lane.settled() >= trials {
+            continue;
+        }
+        let best = wilson_lower_bound(lane.achieved + trials - lane.settled(), trials);
+        let can_rank_above = tiers[l] < tiers[leader]
+            || (tiers[l] == tiers[leader] && (best > lower || (best == lower && l < leader)));
+        if !can_rank_above {
             lane.stopped = trials - lane.settled();
         }
     }
@@ -229,7 +285,7 @@ mod tests {
         let (mut same, mut run, mut asked) = (0, 0, 0);
         for _ in 0..races {
             let o = outcomes(&[0.95, 0.5, 0.3], trials, &mut mix);
-            let lanes = race(3, trials, &settings, |l, r| {
+            let lanes = race(&[0; 3], trials, &settings, |l, r| {
                 r.map(|k| Some(o[l][k])).collect()
             });
             for lane in &lanes {
@@ -262,7 +318,7 @@ mod tests {
             let races = 2000;
             for _ in 0..races {
                 let o = outcomes(&rates, 20, &mut mix);
-                let lanes = race(2, 20, &RaceSettings::default(), |l, r| {
+                let lanes = race(&[0; 2], 20, &RaceSettings::default(), |l, r| {
                     r.map(|k| Some(o[l][k])).collect()
                 });
                 differ += usize::from(raced_leader(&lanes) != full_leader(&o));
@@ -276,30 +332,75 @@ mod tests {
         }
     }
 
-    /// Candidates that are alike are not stopped on noise: two lanes of
-    /// the same rate (0.9) both run all their trials in most races.
+    /// Candidates that are alike are not stopped on noise: with two or
+    /// three lanes of the same rate (0.9), the race's leader is the one of
+    /// 20 trials each in at least 99 % of 500 races (measured: all), though
+    /// it stops lanes (the leader decided) and saves trials.
     #[test]
-    fn alike_candidates_run_all_their_trials() {
-        let mut mix = Mix(11);
-        let mut stopped = 0;
-        for _ in 0..500 {
-            let o = outcomes(&[0.9, 0.9], 20, &mut mix);
-            let lanes = race(2, 20, &RaceSettings::default(), |l, r| {
-                r.map(|k| Some(o[l][k])).collect()
-            });
-            stopped += usize::from(lanes.iter().any(|l| l.stopped > 0));
+    fn alike_candidates_keep_the_leader_of_full_trials() {
+        for lanes in [2, 3] {
+            let mut mix = Mix(11);
+            let (mut same, mut run) = (0, 0);
+            for _ in 0..500 {
+                let o = outcomes(&vec![0.9; lanes], 20, &mut mix);
+                let raced = race(&vec![0; lanes], 20, &RaceSettings::default(), |l, r| {
+                    r.map(|k| Some(o[l][k])).collect()
+                });
+                same += usize::from(raced_leader(&raced) == full_leader(&o));
+                run += raced.iter().map(|l| l.ended).sum::<usize>();
+            }
+            println!("{lanes} lanes: same leader in {same}/500; trials run {run}");
+            assert!(same * 100 >= 99 * 500, "{lanes} lanes: {same}/500");
+            assert!(run < 500 * 20 * lanes, "{lanes} lanes: nothing saved");
         }
+    }
+
+    /// The leader decided: when the first lane achieves every trial, no
+    /// other lane of its tier can rank above it and none runs a trial; a
+    /// lane of a worse tier never runs one while a better tier has a lane;
+    /// a later lane that fails more than the leader has left is stopped
+    /// at that trial, and one that can still pass it runs on.
+    #[test]
+    fn a_decided_leader_stops_the_rest() {
+        let all = race(&[0, 0, 1], 20, &RaceSettings::default(), |_, r| {
+            r.map(|_| Some(true)).collect()
+        });
+        assert_eq!(all[0].ended, 20);
         assert!(
-            stopped * 100 <= 5 * 500,
-            "{stopped}/500 races stopped a lane"
+            all[1..].iter().all(|l| l.ended == 0 && l.stopped == 20),
+            "{all:?}"
         );
+        // The leader fails its first two trials (18 of 20); the second lane
+        // fails its 3rd and its 6th: after the 6th it can reach 18 of 20 at
+        // most, a tie that the leader wins, so it stops after its second
+        // batch (8 trials run, the race's batches being 4).
+        let close = race(&[0, 0], 20, &RaceSettings::default(), |l, r| {
+            r.map(|k| Some(if l == 0 { k >= 2 } else { k != 2 && k != 5 }))
+                .collect()
+        });
+        assert_eq!((close[0].achieved, close[0].ended), (18, 20));
+        assert_eq!(
+            (close[1].achieved, close[1].ended, close[1].stopped),
+            (6, 8, 12)
+        );
+        // A second lane that fails only its 3rd trial can still pass the
+        // leader's 18 of 20 after every batch: it runs all 20 and leads.
+        let past = race(&[0, 0], 20, &RaceSettings::default(), |l, r| {
+            r.map(|k| Some(if l == 0 { k >= 2 } else { k != 2 }))
+                .collect()
+        });
+        assert_eq!(
+            (past[1].achieved, past[1].ended, past[1].stopped),
+            (19, 20, 0)
+        );
+        assert_eq!(raced_leader(&past), 1);
     }
 
     /// A lone lane, and a race that is off, run every trial; a deadline
     /// cuts off the rest of a lane at once.
     #[test]
     fn lone_lanes_disabled_races_and_deadlines() {
-        let lone = race(1, 20, &RaceSettings::default(), |_, r| {
+        let lone = race(&[0; 1], 20, &RaceSettings::default(), |_, r| {
             r.map(|_| Some(false)).collect()
         });
         assert_eq!(lone[0].ended, 20);
@@ -307,14 +408,14 @@ mod tests {
             enabled: false,
             ..RaceSettings::default()
         };
-        let lanes = race(2, 20, &off, |l, r| r.map(|_| Some(l == 0)).collect());
+        let lanes = race(&[0; 2], 20, &off, |l, r| r.map(|_| Some(l == 0)).collect());
         assert!(lanes.iter().all(|l| l.ended == 20 && l.stopped == 0));
-        let on = race(2, 20, &RaceSettings::default(), |l, r| {
+        let on = race(&[0; 2], 20, &RaceSettings::default(), |l, r| {
             r.map(|_| Some(l == 0)).collect()
         });
         assert!(on[1].stopped > 0 && on[0].ended == 20, "{on:?}");
         let mut calls = 0;
-        let cut = race(1, 20, &RaceSettings::default(), |_, r| {
+        let cut = race(&[0; 1], 20, &RaceSettings::default(), |_, r| {
             calls += 1;
             r.map(|k| (k < 6).then_some(true)).collect()
         });

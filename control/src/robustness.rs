@@ -192,10 +192,13 @@ impl<C: Controller> Controller for Noisy<'_, C> {
     }
 }
 
+/// The normal quantile of the ranking's Wilson lower bound (two-sided 95 %).
+pub const RANK_Z: f64 = 1.959_963_984_540_054;
+
 /// The lower bound of the Wilson score interval of `k` successes in `n`
 /// trials at 95 % (`z = 1.96`); 0 for `n = 0`.
 pub fn wilson_lower_bound(k: usize, n: usize) -> f64 {
-    wilson_interval(k, n, 1.959_963_984_540_054).0
+    wilson_interval(k, n, RANK_Z).0
 }
 
 /// The Wilson score interval `(lower, upper)` of `k` successes in `n`
@@ -313,7 +316,9 @@ pub fn trials(
 
 /// [`trials`], each trial passed through `keep` as soon as it has run
 /// (e.g. [`Trial::without_samples`]), so that only what is kept of each
-/// stays in memory.
+/// stays in memory. Unless `problem` has one, the trials share a book of
+/// solves ahead ([`crate::closed_loop::book`], made once here in the
+/// `nominal` world) when there is more than one.
 ///
 /// # Errors
 /// The first trial whose closed loop could not run at all.
@@ -324,6 +329,19 @@ pub fn trials_with<T: Send>(
     settings: &RobustnessSettings,
     keep: impl Fn(Trial) -> T + Sync,
 ) -> Result<Vec<T>, ControlError> {
+    let book = if problem.book.is_none() && settings.trials > 1 {
+        let world = LoopProblem {
+            plant: Some(nominal),
+            ..problem
+        };
+        Some(crate::closed_loop::book(world, first)?)
+    } else {
+        None
+    };
+    let problem = LoopProblem {
+        book: book.as_ref().or(problem.book),
+        ..problem
+    };
     trials_in(problem, nominal, first, settings, 0..settings.trials, keep)
 }
 

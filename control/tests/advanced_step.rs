@@ -149,3 +149,74 @@ fn the_advanced_step_achieves_the_paper_tasks_from_perturbed_starts() {
     assert!(achieved >= without, "{achieved} < {without}");
     assert!(2 * corrected >= replans, "{corrected} of {replans}");
 }
+
+/// The trials' shared solves ahead ([`control::closed_loop::book`]): the
+/// book of paper-two-by-two's plan holds the first control step's solve
+/// ahead and the nominal run's. In a perturbed world (start, restitution,
+/// rotor noise as by default), the first re-plan corrects the book's entry
+/// (`shared`), and its plan is the one the run's own solve ahead of the
+/// same problem gives, to round-off: the book changes what is computed,
+/// not what is planned. Over four worlds, most later re-plans correct the
+/// book's entries too, and every world is achieved with the book as
+/// without it.
+#[test]
+fn trials_share_the_nominal_solves_ahead() {
+    let (task, impacts) = common::two_by_two(0.05);
+    let collocation = common::settings(80, true);
+    let first = common::solved(&task, &impacts, &collocation);
+    let first = ActivePlan::new(&first, &impacts, 0.0);
+    let ipopt = IpoptSettings::default();
+    let settings = LoopSettings::default();
+    let problem = LoopProblem::new(&task, &collocation, &ipopt, &settings);
+    let book = control::closed_loop::book(problem, &first).expect("runs");
+    // The first step's, and one per round of the nominal run.
+    assert!(book.len() >= 2, "{book:?}");
+    let worlds = RobustnessSettings::default();
+    let nominal = Plant::nominal(&task);
+    let (mut later, mut later_shared) = (0, 0);
+    for k in 0..4 {
+        let plant = Plant::perturbed(&nominal, &worlds, worlds.trial_seed(k));
+        let world = LoopProblem {
+            plant: Some(&plant),
+            ..problem
+        };
+        let shared = run(
+            LoopProblem {
+                book: Some(&book),
+                ..world
+            },
+            first.clone(),
+        )
+        .expect("runs");
+        let own = run(world, first.clone()).expect("runs");
+        assert!(shared.verdict.achieved, "{k}: {:?}", shared.verdict.failure);
+        assert!(own.verdict.achieved, "{k}: {:?}", own.verdict.failure);
+        let (a, b) = (&shared.replans[0], &own.replans[0]);
+        assert_eq!(a.t, b.t);
+        assert_eq!(a.path, ReplanPath::Sensitivity, "{:?}", a.refused);
+        assert!(a.ahead.is_some_and(|r| r.shared));
+        assert!(b.ahead.is_some_and(|r| !r.shared));
+        let (ta, tb) = (
+            a.trajectory.as_ref().expect("tracked"),
+            b.trajectory.as_ref().expect("tracked"),
+        );
+        let worst = ta
+            .quads
+            .iter()
+            .flatten()
+            .zip(tb.quads.iter().flatten())
+            .flat_map(|(x, y)| x.iter().zip(y.iter()).map(|(p, q)| (p - q).abs()))
+            .fold(0.0_f64, f64::max);
+        assert!(
+            worst < 1e-9,
+            "world {k}: the first re-plans differ by {worst:e}"
+        );
+        later += shared.replans.len() - 1;
+        later_shared += shared.replans[1..]
+            .iter()
+            .filter(|r| r.path == ReplanPath::Sensitivity && r.ahead.is_some_and(|a| a.shared))
+            .count();
+    }
+    println!("later re-plans: {later_shared} of {later} corrected from the book");
+    assert!(2 * later_shared >= later, "{later_shared} of {later}");
+}

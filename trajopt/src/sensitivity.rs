@@ -56,11 +56,15 @@ pub struct SensitivitySettings {
     /// as IPOPT asks of MA27).
     pub pivot_threshold: f64,
     /// Corrector back-solves after the first-order step, at most (default
-    /// 3): each evaluates the active rows at the corrected point and
+    /// 10): each evaluates the active rows at the corrected point and
     /// projects it back onto them with the same factor (a simplified
     /// Newton step of the feasibility conditions, the Jacobian frozen at
     /// the base point), which removes the step's second-order violation;
-    /// they stop once the violation is below a tenth of `accept_violation`.
+    /// they stop once the violation is below a tenth of `accept_violation`
+    /// (or stop reducing it). With the Jacobian frozen they converge
+    /// linearly: on 20 perturbed trials of paper-two-by-two, 3 left 8 of
+    /// the 100 corrections at 1.1e-5 to 7.6e-5 (refused, each then a warm
+    /// IPOPT solve of 21–37 iterations), 4 or more none.
     pub corrector_steps: usize,
 }
 
@@ -71,7 +75,7 @@ impl Default for SensitivitySettings {
             active_multiplier: 1e-6,
             accept_violation: 1e-5,
             pivot_threshold: 1e-8,
-            corrector_steps: 3,
+            corrector_steps: 10,
         }
     }
 }
@@ -210,7 +214,7 @@ enum BoundState {
 }
 
 /// The factored sensitivity system at a solution.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Sensitivity {
     settings: SensitivitySettings,
     base: Point,

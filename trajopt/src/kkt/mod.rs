@@ -156,7 +156,10 @@ struct FrontFactor {
     pivots: Vec<(usize, usize, [f64; 3])>,
 }
 
-/// The analysed structure and the latest numeric factor of one KKT matrix.
+/// The analysed structure and the latest numeric factor of one KKT matrix
+/// (a clone is an independent copy, its workspace included: runs that
+/// share one factor read-only each solve with their own clone).
+#[derive(Clone)]
 pub struct KktFactor {
     n: usize,
     /// Input triplet `k` adds its value to `values[slot[k]]`.
