@@ -193,6 +193,9 @@ pub(crate) struct Ahead {
 #[derive(Clone, Default)]
 pub struct AheadBook {
     entries: std::sync::Arc<Vec<Ahead>>,
+    /// The first plan's trajectory and its tracker (the gains every run
+    /// of it starts with).
+    first: Option<std::sync::Arc<(Trajectory, Tracker)>>,
 }
 
 impl std::fmt::Debug for AheadBook {
@@ -204,11 +207,22 @@ impl std::fmt::Debug for AheadBook {
 }
 
 impl AheadBook {
-    /// A book of `entries`.
-    pub(crate) fn new(entries: Vec<Ahead>) -> Self {
+    /// A book of `entries`, for runs of the plan of trajectory `first`
+    /// whose tracker at its start is `tracker`.
+    pub(crate) fn new(entries: Vec<Ahead>, first: Trajectory, tracker: Tracker) -> Self {
         Self {
             entries: std::sync::Arc::new(entries),
+            first: Some(std::sync::Arc::new((first, tracker))),
         }
+    }
+
+    /// The tracker at the start of a plan of trajectory `first`, when the
+    /// book was made for that plan.
+    pub(crate) fn tracker_of(&self, first: &Trajectory) -> Option<&Tracker> {
+        self.first
+            .as_deref()
+            .filter(|(t, _)| t == first)
+            .map(|(_, tracker)| tracker)
     }
 
     /// Its solves ahead.
@@ -221,10 +235,10 @@ impl AheadBook {
         self.entries.is_empty()
     }
 
-    /// A copy of the first entry that `next` fits, to correct (each run
-    /// solves with its own copy of the factor).
-    pub(crate) fn fitting(&self, next: &Shift) -> Option<Ahead> {
-        self.entries.iter().find(|a| a.fits(next)).cloned()
+    /// The first entry that `next` fits (corrected read-only: runs share
+    /// its factor).
+    pub(crate) fn fitting(&self, next: &Shift) -> Option<&Ahead> {
+        self.entries.iter().find(|a| a.fits(next))
     }
 }
 
@@ -348,7 +362,7 @@ impl Ahead {
     /// Corrects it to the measured re-plan `next` (which it fits): one
     /// back-solve for the measured start, checked on `next`'s problem (its
     /// constraints, bounds and clearance).
-    pub fn correct(&mut self, next: &Shift) -> Corrected {
+    pub fn correct(&self, next: &Shift) -> Corrected {
         let clock = std::time::Instant::now();
         let measured = values(&next.task.start);
         let dp: Vec<f64> = measured

@@ -327,9 +327,11 @@ pub fn book(problem: LoopProblem<'_>, first: &ActivePlan) -> Result<AheadBook, C
             .into_iter()
             .collect()
     };
+    let tracker = lp.tracker.clone();
     lp.record = Some(entries);
     lp.run_to_end();
-    Ok(AheadBook::new(lp.record.take().unwrap_or_default()))
+    let entries = lp.record.take().unwrap_or_default();
+    Ok(AheadBook::new(entries, first.trajectory.clone(), tracker))
 }
 
 /// A plan solved ahead of its use: it takes effect at `t_on`.
@@ -403,7 +405,15 @@ impl<'a> Loop<'a> {
             .and_then(|p| p.thrust_noise)
             .map(|n| (noise_rng(&n), n.sigma));
         let thrust_max = world.quads.iter().map(|q| q.thrust_max).collect();
-        let tracker = Tracker::new(&task.model, &first.trajectory, 0.0, dt, &settings.tvlqr);
+        // A book made for this plan has its gains (the same for every run).
+        let tracker = problem
+            .book
+            .and_then(|b| b.tracker_of(&first.trajectory))
+            .filter(|_| first.t0 == 0.0)
+            .cloned()
+            .unwrap_or_else(|| {
+                Tracker::new(&task.model, &first.trajectory, 0.0, dt, &settings.tvlqr)
+            });
         let due = if initial_replan {
             Some(Due::first_step(&first, task, dt, problem.lead))
         } else {
@@ -450,7 +460,7 @@ impl<'a> Loop<'a> {
         let (Some(due), Some(book)) = (due, self.problem.book) else {
             return Err((None, false));
         };
-        let Some(mut a) = book.fitting(next) else {
+        let Some(a) = book.fitting(next) else {
             return Err((None, false));
         };
         match a.correct(next) {
@@ -467,7 +477,7 @@ impl<'a> Loop<'a> {
                     path: ReplanPath::Sensitivity,
                     refused: None,
                     wait: 0.0,
-                    ahead_tracker: Some(a.tracker),
+                    ahead_tracker: Some(a.tracker.clone()),
                 };
                 Ok((made, record))
             }
@@ -684,7 +694,7 @@ impl<'a> Loop<'a> {
                 // charged at the instant): not when the book's entry was
                 // made for this very start, whose correction was refused.
                 let own = std::time::Instant::now();
-                let mut ahead = due.as_ref().filter(|_| !again).and_then(|due| {
+                let ahead = due.as_ref().filter(|_| !again).and_then(|due| {
                     prepared.or_else(|| self.solve_ahead(due, self.solve_deadline()))
                 });
                 let ahead_seconds = own.elapsed().as_secs_f64();
@@ -697,7 +707,7 @@ impl<'a> Loop<'a> {
                         slack: t_r - (due.from + a.seconds),
                         shared: false,
                     });
-                let mut made = make(ahead.as_mut(), record.as_ref(), &next, ipopt, deadline);
+                let mut made = make(ahead.as_ref(), record.as_ref(), &next, ipopt, deadline);
                 made.refused = match (made.refused, refused) {
                     (Some(own), Some(shared)) => Some(format!("{own}; {shared}")),
                     (own, shared) => own.or(shared),
@@ -900,7 +910,7 @@ struct Made {
 /// (waiting, under `record`'s slack, for one not ready in time), else a
 /// warm IPOPT solve by [`solve_replan`] until `deadline`.
 fn make(
-    ahead: Option<&mut Ahead>,
+    ahead: Option<&Ahead>,
     record: Option<&AheadRecord>,
     next: &Shift,
     ipopt: &IpoptSettings,

@@ -475,7 +475,7 @@ impl Ctx<'_> {
             if !solution.status.is_solved() {
                 let outcome = match last_good.take().filter(|_| self.keep_last_good) {
                     Some(good) => good,
-                    None => self.finish(&groups, &nlp, solution),
+                    None => self.finish(&groups, &mut nlp, solution),
                 };
                 return Ok((outcome, groups));
             }
@@ -491,7 +491,7 @@ impl Ctx<'_> {
             let violated = near.iter().any(|(_, slack)| *slack < 0.0);
             let next_stage = !violated && scale < 1.0;
             if (!violated && !next_stage) || out_of_time {
-                let outcome = self.finish(&groups, &nlp, solution);
+                let outcome = self.finish(&groups, &mut nlp, solution);
                 return Ok((outcome, groups));
             }
             x = solution.x.clone();
@@ -500,7 +500,7 @@ impl Ctx<'_> {
                 solution.z_lower.clone(),
                 solution.z_upper.clone(),
             ));
-            last_good = Some(self.finish(&groups, &nlp, solution));
+            last_good = Some(self.finish(&groups, &mut nlp, solution));
             if next_stage {
                 // Rows met and nothing outside too close at this fraction:
                 // the next one, from this point.
@@ -529,7 +529,12 @@ impl Ctx<'_> {
     /// stage's margins), judged at the asked margins: its worst clearance
     /// (the groups' rows and the pairs outside the problem) and, when IPOPT
     /// converged and one is unmet, the status [`SolveStatus::ClearanceUnmet`].
-    fn finish(&self, groups: &[Group], nlp: &Transcription<'_>, mut solution: Solution) -> Outcome {
+    fn finish(
+        &self,
+        groups: &[Group],
+        nlp: &mut Transcription<'_>,
+        mut solution: Solution,
+    ) -> Outcome {
         let (task, settings) = (self.task, self.settings);
         let near = outside(
             task,
@@ -539,13 +544,25 @@ impl Ctx<'_> {
             self.candidates,
             &solution.x,
         );
-        // The rows at the asked margins (the solve's own when it had them).
-        let mut full =
-            Transcription::with_groups(task, self.impacts, settings, groups, solution.x.clone());
-        let mut rows = vec![0.0; full.num_constraints()];
-        full.constraints(&solution.x, &mut rows);
-        let worst = worst_clearance(&full, &rows, &near);
-        let trajectory = extract(&full.layout, &solution.x);
+        // The rows at the asked margins: the solve's own problem when it
+        // had them (not built again), else that problem at them.
+        let measured = |full: &mut Transcription<'_>| {
+            let mut rows = vec![0.0; full.num_constraints()];
+            full.constraints(&solution.x, &mut rows);
+            let worst = worst_clearance(full, &rows, &near);
+            (worst, extract(&full.layout, &solution.x))
+        };
+        let (worst, trajectory) = if nlp.settings() == settings && nlp.layout.groups() == groups {
+            measured(nlp)
+        } else {
+            measured(&mut Transcription::with_groups(
+                task,
+                self.impacts,
+                settings,
+                groups,
+                solution.x.clone(),
+            ))
+        };
         let mut worst_constraint = solution
             .worst_constraint
             .filter(|_| solution.max_violation > 0.0)

@@ -357,7 +357,7 @@ impl Sensitivity {
     /// `dp` (in the order of the `parameters` given to [`Sensitivity::at`]):
     /// one back-solve. `None` when `dp` has the wrong length or the solve
     /// fails.
-    pub fn step(&mut self, dp: &[f64]) -> Option<Point> {
+    pub fn step(&self, dp: &[f64]) -> Option<Point> {
         let params = self
             .state
             .iter()
@@ -393,9 +393,9 @@ impl Sensitivity {
     /// system (free variables, then active rows) and `dx` holding the
     /// parameters' steps: the back-solve, then the bound multipliers of
     /// the active bounds.
-    fn solved_step(&mut self, mut rhs: Vec<f64>, mut dx: Vec<f64>) -> Option<Point> {
+    fn solved_step(&self, mut rhs: Vec<f64>, mut dx: Vec<f64>) -> Option<Point> {
         let (n, nf) = (self.base.x.len(), self.free.len());
-        if !self.factor.solve(&mut rhs) {
+        if !self.factor.solve_shared(&mut rhs) {
             return None;
         }
         for (p, &i) in self.free.iter().enumerate() {
@@ -437,7 +437,7 @@ impl Sensitivity {
     /// parameters, are evaluated there: it may differ from the base problem
     /// in its bounds too, e.g. a re-plan's shorter duration window, which
     /// the step does not follow but the check catches); else why not.
-    pub fn correct(&mut self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
+    pub fn correct(&self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
         let step = self.step(dp).ok_or(Rejection::BadStep)?;
         let (n, m) = (self.base.x.len(), self.base.lambda.len());
         if nlp.num_variables() != n || nlp.num_constraints() != m {
@@ -512,7 +512,7 @@ impl Sensitivity {
     /// met to a tenth of the acceptance tolerance, or when a back-solve
     /// fails or does not reduce the residual (the checks that follow then
     /// judge the point as it is).
-    fn project(&mut self, nlp: &mut dyn Nlp, point: &mut Point, g_bounds: (&[f64], &[f64])) {
+    fn project(&self, nlp: &mut dyn Nlp, point: &mut Point, g_bounds: (&[f64], &[f64])) {
         let (g_lower, g_upper) = g_bounds;
         let (n, m, nf) = (self.base.x.len(), self.base.lambda.len(), self.free.len());
         let target = |r: usize, g: f64| -> f64 {

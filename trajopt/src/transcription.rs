@@ -31,16 +31,18 @@ use crate::nlp::Nlp;
 use crate::objective::Objective;
 use crate::problem::{CollocationSettings, ContactMode, Impact, StepMode, Task, TerminalMode};
 use nalgebra::SVector;
+use rustc_hash::FxHashMap;
 use sim::geometry::quad_lower_corners;
 use sim::reset::{quad_ball_face_reset_hessian, quad_ball_face_reset_jacobian};
-use std::collections::HashMap;
 
 const INF: f64 = f64::INFINITY;
 
 /// Lower-triangle index map of the Hessian, used while building the structure.
 #[derive(Default)]
 pub(crate) struct HessianBuilder {
-    map: HashMap<(usize, usize), usize>,
+    /// Entry of each `(row, col)` (a fast hash: the pattern of a re-plan
+    /// is built at its instant).
+    map: FxHashMap<(usize, usize), usize>,
     rows: Vec<usize>,
     cols: Vec<usize>,
 }
@@ -409,6 +411,11 @@ impl<'a> Transcription<'a> {
         {
             self.warm = Some((lambda, z_lower, z_upper));
         }
+    }
+
+    /// The collocation settings it was built with.
+    pub fn settings(&self) -> &CollocationSettings {
+        &self.settings
     }
 
     /// Lower and upper variable bounds.

@@ -141,7 +141,7 @@ fn max_diff(a: &[f64], b: &[f64]) -> f64 {
 #[test]
 fn the_corrected_point_matches_a_resolve_to_second_order() {
     let f = fixture();
-    let mut sens = sensitivity(&f);
+    let sens = sensitivity(&f);
     let mut errors = Vec::new();
     for e in [0.2, 0.1, 0.05] {
         let dp = scaled(&f.direction, e);
@@ -172,7 +172,7 @@ fn the_corrected_point_matches_a_resolve_to_second_order() {
 #[test]
 fn the_sensitivity_is_the_central_difference_of_resolves() {
     let f = fixture();
-    let mut sens = sensitivity(&f);
+    let sens = sensitivity(&f);
     let e = 0.1;
     let plus = solved(
         &moved(&f.task, &scaled(&f.direction, e)),
@@ -205,7 +205,7 @@ fn the_sensitivity_is_the_central_difference_of_resolves() {
 #[test]
 fn a_step_that_changes_the_active_set_falls_back() {
     let f = fixture();
-    let mut sens = sensitivity(&f);
+    let sens = sensitivity(&f);
     let step = sens.step(&f.direction).expect("a step");
     // The free variable whose bound the linear step reaches first.
     let guess = f.base.x.clone();
@@ -255,7 +255,7 @@ fn a_row_over_held_variables_only_stays_out_of_the_active_set() {
     task.duration_max = total;
     let base = point(&solved(&task, &f.impacts, &f.settings, Some(&f.base)));
     let mut nlp = Transcription::new(&task, &f.impacts, &f.settings, base.x.clone());
-    let mut sens = Sensitivity::holding(
+    let sens = Sensitivity::holding(
         &mut nlp,
         &base,
         &f.params,

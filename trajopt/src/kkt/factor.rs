@@ -165,15 +165,29 @@ impl KktFactor {
     /// Solves `K x = rhs` in place with the latest factor. Returns false if
     /// there is none or the length is wrong.
     pub fn solve(&mut self, rhs: &mut [f64]) -> bool {
+        let (mut x, mut work) = (std::mem::take(&mut self.x), std::mem::take(&mut self.work));
+        let ok = self.solve_in(rhs, &mut x, &mut work);
+        (self.x, self.work) = (x, work);
+        ok
+    }
+
+    /// [`KktFactor::solve`] without changing the factor: its workspace is
+    /// allocated here, so that runs sharing one factor read-only (a book
+    /// of solves ahead) each solve with it at once.
+    pub fn solve_shared(&self, rhs: &mut [f64]) -> bool {
+        self.solve_in(rhs, &mut Vec::new(), &mut Vec::new())
+    }
+
+    /// The solve, with workspace `x` (resized to the order) and `local`.
+    fn solve_in(&self, rhs: &mut [f64], x: &mut Vec<f64>, local: &mut Vec<f64>) -> bool {
         if !self.factored || rhs.len() != self.n {
             return false;
         }
-        let x = &mut self.x;
+        x.resize(self.n, 0.0);
         for (new, &old) in self.order.iter().enumerate() {
             x[new] = rhs[old];
         }
         // Each front works on a gathered copy of its rows.
-        let local = &mut self.work;
         // Forward: L y = b.
         for ff in &self.factors {
             let m = ff.index.len();
