@@ -271,7 +271,8 @@ pub fn run_all(root: &Path, reps: usize) -> anyhow::Result<Vec<Row>> {
 
 /// Perturbed closed-loop trials of a task's plan ([robustness] defaults:
 /// 2 cm, 5 cm/s, 5 %, 2 %), 20 of them on every core, re-plans included,
-/// with the advanced step (re-plans solved ahead and corrected) and
+/// with the advanced step (re-plans solved ahead and corrected, the
+/// trials sharing the nominal world's solves ahead, their making counted) and
 /// without it (each re-plan a warm IPOPT solve at its instant): trials
 /// per second, success, and re-plan latency (median, p95, max, overall
 /// and by path) over every trial's re-plans.
@@ -333,7 +334,7 @@ fn trial_rows(name: &str, s: &Scenario) -> anyhow::Result<Vec<Row>> {
         let wall = started.elapsed().as_secs_f64();
         let r = control::Robustness::of(&trials);
         let label = if advanced_step {
-            "advanced step"
+            "advanced step, the solves ahead shared"
         } else {
             "re-plans solved at their instant"
         };
