@@ -48,7 +48,7 @@
 use std::time::{Duration, Instant};
 
 use control::race::{race, RaceSettings};
-use control::robustness::{trials_in, Plant, Robustness, Trial};
+use control::robustness::{book_around, trials_in, Plant, Robustness, Trial};
 use control::{ActivePlan, AheadBook, LoopProblem, LoopRun, LoopSettings, RobustnessSettings};
 use rayon::prelude::*;
 use task::{Impact, SequenceGuess, Task};
@@ -325,11 +325,7 @@ fn add_trials(
                 return Vec::new();
             };
             if books[lane].is_none() {
-                let world = LoopProblem {
-                    plant: Some(&nominal),
-                    ..problem
-                };
-                match control::closed_loop::book(world, first) {
+                match book_around(problem, &nominal, first) {
                     Ok(b) => books[lane] = Some(b),
                     // A closed loop that cannot run at all: no robustness.
                     Err(_) => {

@@ -152,7 +152,9 @@ pub struct AheadRecord {
     pub slack: f64,
     /// Whether it is a solve ahead shared by the runs of one plan, made
     /// for the nominal world before the run ([`AheadBook`]; absent when
-    /// false): the run corrected it to its measured state.
+    /// false): the run corrected it to its measured state. Its `slack`
+    /// then counts from the run's start (less its lead): it was ready
+    /// before.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub shared: bool,
 }
@@ -465,10 +467,12 @@ impl<'a> Loop<'a> {
         };
         match a.correct(next) {
             Corrected::Taken(out) => {
+                // Made before the run: ready at its start (or its lead
+                // before), however long it took.
                 let record = AheadRecord {
                     seconds: a.seconds,
                     iterations: a.iterations,
-                    slack: t_r - (due.from + a.seconds),
+                    slack: t_r + self.problem.lead,
                     shared: true,
                 };
                 let made = Made {

@@ -330,11 +330,7 @@ pub fn trials_with<T: Send>(
     keep: impl Fn(Trial) -> T + Sync,
 ) -> Result<Vec<T>, ControlError> {
     let book = if problem.book.is_none() && settings.trials > 1 {
-        let world = LoopProblem {
-            plant: Some(nominal),
-            ..problem
-        };
-        Some(crate::closed_loop::book(world, first)?)
+        Some(book_around(problem, nominal, first)?)
     } else {
         None
     };
@@ -343,6 +339,23 @@ pub fn trials_with<T: Send>(
         ..problem
     };
     trials_in(problem, nominal, first, settings, 0..settings.trials, keep)
+}
+
+/// The book of solves ahead that trials of `first` in worlds drawn around
+/// `nominal` share ([`crate::closed_loop::book`], run in `nominal`).
+///
+/// # Errors
+/// When the closed loop cannot run at all.
+pub fn book_around(
+    problem: LoopProblem<'_>,
+    nominal: &Plant,
+    first: &ActivePlan,
+) -> Result<crate::AheadBook, ControlError> {
+    let world = LoopProblem {
+        plant: Some(nominal),
+        ..problem
+    };
+    crate::closed_loop::book(world, first)
 }
 
 /// [`trials_with`] for the trials of indices `range` only (their seeds
