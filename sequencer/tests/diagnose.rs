@@ -79,7 +79,13 @@ fn a_budget_of_one_impact_for_two_balls_is_named() {
         .candidates
         .iter()
         .all(|c| c.source == Source::RoundRobin));
-    let why = diagnose(&task, &set).expect("runs");
+    // The probes are bounded by work; the clock is only a safety net,
+    // generous here so that a loaded machine gives the same diagnosis.
+    let generous = SequencerSettings {
+        time_limit: 60.0,
+        ..set
+    };
+    let why = diagnose(&task, &generous).expect("runs");
     assert_eq!(why.culprit, Culprit::Together(vec![0, 1]), "{why}");
     assert_eq!(why.binding, vec![Limit::Budget], "{why}");
     assert!(!why.cut_by_time, "{why}");
@@ -102,11 +108,15 @@ fn a_ball_no_quad_can_serve_is_named_alone() {
         0.1,
         2.0,
     );
+    // The probes are bounded by work; the clock is only a safety net,
+    // generous here so that a loaded machine (two busy loops beside the
+    // suite cut a 4 s net's 1 s probes) gives the same diagnosis.
     let set = SequencerSettings {
-        time_limit: 4.0,
+        time_limit: 60.0,
         ..Default::default()
     };
     let why = diagnose(&task, &set).expect("runs");
+    assert!(!why.cut_by_time, "{why}");
     assert_eq!(why.culprit, Culprit::Alone(vec![1]), "{why}");
     assert!(why.binding.is_empty(), "{why}");
     assert!(
