@@ -10,10 +10,13 @@
 //! and the sensitivity of its optimum to the start state is factored
 //! ([`trajopt::sensitivity`]). At the re-plan instant, the measured state
 //! differs from the predicted one by `dp`; the corrected point (one
-//! back-solve) is taken when it keeps the active set and the measured
-//! problem's constraints within the correction's tolerance
-//! ([`Ahead::correct`]); otherwise the re-plan is an IPOPT solve
-//! warm-started from the corrected point.
+//! back-solve, with the active-set changes the step makes, module
+//! [`trajopt::sensitivity`]) is taken when it meets the measured problem's
+//! constraints within the correction's tolerance ([`Ahead::correct`]);
+//! when it is refused, the path from the predicted start to the measured
+//! one is followed in pieces, each factored anew ([`Ahead::follow`]);
+//! otherwise the re-plan is an IPOPT solve warm-started from the shifted
+//! plan.
 //!
 //! The ahead solve depends only on the plan, the planner's model as it was
 //! when the plan started and the predicted time: it is the same whether it
@@ -361,7 +364,9 @@ impl Ahead {
 
     /// Corrects it to the measured re-plan `next` (which it fits): one
     /// back-solve for the measured start, checked on `next`'s problem (its
-    /// constraints, bounds and clearance).
+    /// constraints, bounds and clearance); when that is refused, the path
+    /// from the predicted start to the measured one in pieces
+    /// ([`Ahead::follow`]).
     pub fn correct(&self, next: &Shift) -> Corrected {
         let clock = std::time::Instant::now();
         let measured = values(&next.task.start);
@@ -377,7 +382,14 @@ impl Ahead {
             &self.groups,
             self.point.x.clone(),
         );
-        let why = match self.sens.correct(&mut nlp, &dp) {
+        let corrected = match self.sens.correct(&mut nlp, &dp) {
+            Ok(c) => Ok(c),
+            Err(r) => {
+                let why = nlp.explain(&r);
+                self.follow(next, &measured, &mut nlp).ok_or(why)
+            }
+        };
+        let why = match corrected {
             Ok(c) => match outcome_at(
                 &next.task,
                 &next.impacts,
@@ -394,8 +406,100 @@ impl Ahead {
                 ),
                 Err(e) => e.to_string(),
             },
-            Err(r) => r.to_string(),
+            Err(why) => why,
         };
         Corrected::Refused(why)
+    }
+
+    /// The correction to `measured` along the path of starts from the
+    /// predicted one, in pieces: each piece is corrected from the last
+    /// piece's corrected point, whose sensitivity is factored anew (a
+    /// predictor–corrector path-following step, as in Jäschke, Yang &
+    /// Biegler's sensitivity-based NMPC); a refused piece is halved. At
+    /// most [`PATH_FACTORS`] factorizations and pieces down to
+    /// [`PATH_SMALLEST`] of the path; `None` when the path is not
+    /// followed to its end. `nlp` is `next`'s problem (the measured
+    /// start), on which the last piece is checked.
+    fn follow(
+        &self,
+        next: &Shift,
+        measured: &[f64],
+        nlp: &mut Transcription,
+    ) -> Option<trajopt::sensitivity::Corrected> {
+        let (nq, nb) = (next.task.model.quads.len(), next.task.model.balls.len());
+        let params = parameters(&nlp.layout, nq, nb);
+        let steps: Vec<usize> = (0..nlp.layout.knots).map(|k| nlp.layout.step(k)).collect();
+        let mut sens = std::borrow::Cow::Borrowed(&self.sens);
+        let mut at = self.predicted.clone();
+        let (mut done, mut piece, mut factors) = (0.0_f64, 0.5_f64, 0);
+        loop {
+            let to = (done + piece).min(1.0);
+            let target: Vec<f64> = if to >= 1.0 {
+                measured.to_vec()
+            } else {
+                self.predicted
+                    .iter()
+                    .zip(measured)
+                    .map(|(p, m)| p + to * (m - p))
+                    .collect()
+            };
+            let dp: Vec<f64> = target.iter().zip(&at).map(|(t, a)| t - a).collect();
+            if to >= 1.0 {
+                match sens.correct(nlp, &dp) {
+                    Ok(c) => return Some(c),
+                    Err(_) => piece *= 0.5,
+                }
+            } else {
+                let mut task = next.task.clone();
+                set_values(&mut task.start, &target);
+                let mut piece_nlp = Transcription::with_groups(
+                    &task,
+                    &next.impacts,
+                    &self.settings,
+                    &self.groups,
+                    self.point.x.clone(),
+                );
+                match sens.correct(&mut piece_nlp, &dp) {
+                    Ok(c) if factors < PATH_FACTORS => {
+                        factors += 1;
+                        let s = Sensitivity::holding(
+                            &mut piece_nlp,
+                            &c.point,
+                            &params,
+                            &steps,
+                            &SensitivitySettings::default(),
+                        )
+                        .ok()?;
+                        sens = std::borrow::Cow::Owned(s);
+                        at = target;
+                        done = to;
+                        piece = (2.0 * piece).min(1.0 - done);
+                    }
+                    Ok(_) => return None,
+                    Err(_) => piece *= 0.5,
+                }
+            }
+            if piece < PATH_SMALLEST {
+                return None;
+            }
+        }
+    }
+}
+
+/// Factorizations a path-following correction ([`Ahead::follow`]) may make.
+const PATH_FACTORS: usize = 4;
+
+/// The smallest piece of the path, as a fraction of it.
+const PATH_SMALLEST: f64 = 1.0 / 16.0;
+
+/// Sets a state from its values in the order of [`parameters`].
+fn set_values(state: &mut SceneState, v: &[f64]) {
+    let slots = state
+        .quads
+        .iter_mut()
+        .flat_map(|x| x.iter_mut())
+        .chain(state.balls.iter_mut().flat_map(|x| x.iter_mut()));
+    for (slot, &value) in slots.zip(v) {
+        *slot = value;
     }
 }

@@ -305,6 +305,56 @@ pub const RESET_ROWS: usize = 10;
 pub const IMPACT_ROWS: usize = RESET_ROWS + crate::defects::GUARDS;
 
 impl Layout {
+    /// A phrase naming variable `v` (for diagnostics), e.g. "quad 3's
+    /// pitch at knot 79".
+    pub fn describe_variable(&self, v: usize) -> String {
+        const QUAD: [&str; 8] = [
+            "x",
+            "y",
+            "pitch",
+            "x velocity",
+            "y velocity",
+            "pitch rate",
+            "left thrust",
+            "right thrust",
+        ];
+        const BALL: [&str; 4] = ["x", "y", "x velocity", "y velocity"];
+        if v < self.steps {
+            let (k, r) = (v / self.per_knot, v % self.per_knot);
+            return if r < 8 * self.quads {
+                format!("quad {}'s {} at knot {k}", r / 8, QUAD[r % 8])
+            } else {
+                let r = r - 8 * self.quads;
+                format!("ball {}'s {} at knot {k}", r / 4, BALL[r % 4])
+            };
+        }
+        if v < self.posts {
+            return format!("the time step of interval {}", v - self.steps);
+        }
+        if v < self.offsets {
+            let (m, r) = ((v - self.posts) / 10, (v - self.posts) % 10);
+            return if r < 6 {
+                format!("impact {m}'s post-impact quad {}", QUAD[r])
+            } else {
+                format!("impact {m}'s post-impact ball {}", BALL[r - 6])
+            };
+        }
+        if v < self.lines {
+            return format!("impact {}'s contact offset", v - self.offsets);
+        }
+        if v < self.len() {
+            let line = v - self.lines;
+            let g = self.group_line.partition_point(|&first| first <= line) - 1;
+            return format!(
+                "clearance group {g}'s separating line (variable {})",
+                line - self.group_line[g]
+            );
+        }
+        format!("variable {v} (out of range)")
+    }
+}
+
+impl Layout {
     /// First rows of: the impacts, the ground rows, the duration row, the
     /// apex rows (after the step ties), the clearance rows.
     fn row_starts(&self) -> [usize; 5] {

@@ -541,6 +541,38 @@ impl<'a> Transcription<'a> {
         }
     }
 
+    /// Why a sensitivity correction of this problem was refused, with the
+    /// variable or row named ([`Transcription::describe_row`],
+    /// [`Layout::describe_variable`]).
+    pub fn explain(&self, why: &crate::sensitivity::Rejection) -> String {
+        use crate::sensitivity::Rejection;
+        match *why {
+            Rejection::BoundCrossed { variable } => format!(
+                "variable {variable} ({}) crossed a bound",
+                self.layout.describe_variable(variable)
+            ),
+            Rejection::RowViolated { row } if row < self.n_cons => format!(
+                "inactive row {row} ({}) became violated",
+                self.describe_row(row)
+            ),
+            Rejection::MultiplierSign {
+                row: Some(row),
+                variable: None,
+            } if row < self.n_cons => format!(
+                "the multiplier of active row {row} ({}) changed sign",
+                self.describe_row(row)
+            ),
+            Rejection::MultiplierSign {
+                row: None,
+                variable: Some(v),
+            } => format!(
+                "the bound multiplier of variable {v} ({}) changed sign",
+                self.layout.describe_variable(v)
+            ),
+            ref other => other.to_string(),
+        }
+    }
+
     /// A sentence naming constraint row `row` (for failure reports).
     pub fn describe_row(&self, row: usize) -> String {
         let l = &self.layout;

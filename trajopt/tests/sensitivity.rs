@@ -3,7 +3,8 @@
 //! the corrected point equals the re-solve to first order (its error
 //! shrinks quadratically with the parameter step), its derivative matches
 //! central differences of re-solves, and a step that changes the active
-//! set is refused. These run IPOPT: use `--release`.
+//! set is refused without holding limits and, holding them, follows the
+//! re-solve past the bound. These run IPOPT: use `--release`.
 
 mod common;
 
@@ -202,25 +203,39 @@ fn the_sensitivity_is_the_central_difference_of_resolves() {
     );
 }
 
-#[test]
-fn a_step_that_changes_the_active_set_falls_back() {
-    let f = fixture();
-    let sens = sensitivity(&f);
-    let step = sens.step(&f.direction).expect("a step");
-    // The free variable whose bound the linear step reaches first.
-    let guess = f.base.x.clone();
-    let mut nlp = Transcription::new(&f.task, &f.impacts, &f.settings, guess);
+/// The scale of `f.direction` at which the first-order step first reaches
+/// the bound of a free variable, and that variable.
+fn first_bound(f: &Fixture, step: &Point) -> (f64, usize) {
+    let nlp = Transcription::new(&f.task, &f.impacts, &f.settings, f.base.x.clone());
     let n = f.base.x.len();
     let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
     trajopt::Nlp::variable_bounds(&nlp, &mut lower, &mut upper);
-    let first = (0..n)
+    (0..n)
         .filter(|&i| lower[i] < upper[i] && step.x[i] != 0.0)
         .filter_map(|i| {
             let (x, d) = (f.base.x[i], step.x[i]);
             let slack = if d > 0.0 { upper[i] - x } else { x - lower[i] };
-            (slack.is_finite() && slack > 1e-6).then_some(slack / d.abs())
+            (slack.is_finite() && slack > 1e-6).then_some((slack / d.abs(), i))
         })
-        .fold(f64::INFINITY, f64::min);
+        .fold(
+            (f64::INFINITY, usize::MAX),
+            |a, b| if b.0 < a.0 { b } else { a },
+        )
+}
+
+#[test]
+fn a_step_that_changes_the_active_set_falls_back() {
+    let f = fixture();
+    // sIPOPT's step: no limit held.
+    let no_holding = SensitivitySettings {
+        held_limits: 0,
+        ..SensitivitySettings::default()
+    };
+    let guess = f.base.x.clone();
+    let mut nlp = Transcription::new(&f.task, &f.impacts, &f.settings, guess);
+    let sens = Sensitivity::at(&mut nlp, &f.base, &f.params, &no_holding).expect("factors");
+    let step = sens.step(&f.direction).expect("a step");
+    let (first, _) = first_bound(&f, &step);
     assert!(first.is_finite(), "some bound lies along the step");
     let dp = scaled(&f.direction, 1.05 * first);
     let refused = sens
@@ -238,7 +253,147 @@ fn a_step_that_changes_the_active_set_falls_back() {
     let taken = sens
         .correct(&mut nlp, &small)
         .expect("a small step is taken");
-    assert!(taken.violation <= SensitivitySettings::default().accept_violation);
+    assert!(taken.violation <= no_holding.accept_violation);
+    assert_eq!(taken.held, 0);
+}
+
+/// A small problem whose optimum is known in closed form: variables
+/// `[p, a, b]` with `p` the parameter (fixed), `min ½(a − p)² + ½(b − a)²`
+/// with `b ≤ b_max` and the row `a + b ≤ row_max`. Unconstrained, `a = b = p`.
+struct Toy {
+    p: f64,
+    b_max: f64,
+    row_max: f64,
+}
+
+impl trajopt::Nlp for Toy {
+    fn num_variables(&self) -> usize {
+        3
+    }
+    fn num_constraints(&self) -> usize {
+        1
+    }
+    fn variable_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower.copy_from_slice(&[self.p, -1e19, -1e19]);
+        upper.copy_from_slice(&[self.p, 1e19, self.b_max]);
+    }
+    fn constraint_bounds(&self, lower: &mut [f64], upper: &mut [f64]) {
+        lower[0] = -1e19;
+        upper[0] = self.row_max;
+    }
+    fn initial_point(&self, x: &mut [f64]) {
+        x.copy_from_slice(&[self.p, self.p, self.p]);
+    }
+    fn objective(&mut self, x: &[f64]) -> f64 {
+        0.5 * (x[1] - x[0]).powi(2) + 0.5 * (x[2] - x[1]).powi(2)
+    }
+    fn objective_gradient(&mut self, x: &[f64], grad: &mut [f64]) {
+        grad[0] = -(x[1] - x[0]);
+        grad[1] = (x[1] - x[0]) - (x[2] - x[1]);
+        grad[2] = x[2] - x[1];
+    }
+    fn constraints(&mut self, x: &[f64], g: &mut [f64]) {
+        g[0] = x[1] + x[2];
+    }
+    fn jacobian_nonzeros(&self) -> usize {
+        2
+    }
+    fn jacobian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        rows.copy_from_slice(&[0, 0]);
+        cols.copy_from_slice(&[1, 2]);
+    }
+    fn jacobian_values(&mut self, _x: &[f64], values: &mut [f64]) {
+        values.copy_from_slice(&[1.0, 1.0]);
+    }
+    fn hessian_nonzeros(&self) -> usize {
+        5
+    }
+    fn hessian_structure(&self, rows: &mut [usize], cols: &mut [usize]) {
+        rows.copy_from_slice(&[0, 1, 1, 2, 2]);
+        cols.copy_from_slice(&[0, 0, 1, 1, 2]);
+    }
+    fn hessian_values(&mut self, _x: &[f64], f: f64, _lambda: &[f64], values: &mut [f64]) {
+        values.copy_from_slice(&[f, -f, 2.0 * f, -f, f]);
+    }
+}
+
+/// Corrects the toy's optimum at `p = 0.5` (no limit active) to `p = 1.5`.
+fn toy_corrected(
+    b_max: f64,
+    row_max: f64,
+    held_limits: usize,
+) -> Result<trajopt::sensitivity::Corrected, Rejection> {
+    let mut base_nlp = Toy {
+        p: 0.5,
+        b_max,
+        row_max,
+    };
+    let base = Point {
+        x: vec![0.5, 0.5, 0.5],
+        lambda: vec![0.0],
+        z_lower: vec![0.0; 3],
+        z_upper: vec![0.0; 3],
+    };
+    let settings = SensitivitySettings {
+        held_limits,
+        ..SensitivitySettings::default()
+    };
+    let sens = Sensitivity::at(&mut base_nlp, &base, &[0], &settings).expect("factors");
+    let mut moved = Toy {
+        p: 1.5,
+        b_max,
+        row_max,
+    };
+    sens.correct(&mut moved, &[1.0])
+}
+
+#[test]
+fn a_step_past_a_bound_holds_it_at_the_new_optimum() {
+    // b ≤ 1 becomes active: b = 1, a = (1.5 + 1)/2, z_U(b) = a − b.
+    let c = toy_corrected(1.0, 100.0, 128).expect("the bound is held");
+    assert_eq!(c.held, 1);
+    assert!(
+        max_diff(&c.point.x, &[1.5, 1.25, 1.0]) < 1e-9,
+        "{:?}",
+        c.point.x
+    );
+    assert!(
+        (c.point.z_upper[2] - 0.25).abs() < 1e-9,
+        "{:?}",
+        c.point.z_upper
+    );
+    assert!(c.point.lambda[0].abs() < 1e-12);
+    // Without holding, the step (a = b = 1.5) crosses it and is refused.
+    let refused = toy_corrected(1.0, 100.0, 0).expect_err("refused without holding");
+    assert_eq!(refused, Rejection::BoundCrossed { variable: 2 });
+}
+
+#[test]
+fn a_step_past_an_inequality_row_holds_it_at_the_new_optimum() {
+    // a + b ≤ 2 becomes active: a = 1.1, b = 0.9, its multiplier 0.2
+    // (positive at an upper limit, IPOPT's sign).
+    let c = toy_corrected(100.0, 2.0, 128).expect("the row is held");
+    assert_eq!(c.held, 1);
+    assert!(
+        max_diff(&c.point.x, &[1.5, 1.1, 0.9]) < 1e-9,
+        "{:?}",
+        c.point.x
+    );
+    assert!(
+        (c.point.lambda[0] - 0.2).abs() < 1e-9,
+        "{:?}",
+        c.point.lambda
+    );
+    // Both limits, each crossed by the step: only the row binds at the
+    // optimum (b = 0.9 < 1), which the complementarity problem finds.
+    let both = toy_corrected(1.0, 2.0, 128).expect("held");
+    assert!(
+        max_diff(&both.point.x, &[1.5, 1.1, 0.9]) < 1e-9,
+        "{:?}",
+        both.point.x
+    );
+    assert!(both.point.z_upper[2].abs() < 1e-9);
+    assert_eq!(both.held, 1);
 }
 
 #[test]

@@ -24,16 +24,31 @@
 //! back-solve.
 //!
 //! The corrected point `x* + dx` is the new problem's optimum to second
-//! order in `|dp|` while the active set holds. [`Sensitivity::correct`]
-//! checks that it does (no free variable crosses a bound, no inactive
-//! inequality is violated, no active multiplier changes sign) and that the
-//! corrected point's constraint violation is below
-//! [`SensitivitySettings::accept_violation`]; otherwise it says why, and
-//! the caller solves the problem again (warm-started from the corrected
-//! point).
+//! order in `|dp|` while the active set holds. When the step crosses a
+//! free variable's bound or an inactive row, or turns an active
+//! inequality's multiplier to the wrong sign, [`Sensitivity::correct`]
+//! changes the active set on the same factor (module `held`: a
+//! complementarity problem on the Schur complement, a back-solve per
+//! change), then projects the point back onto its active rows (corrector
+//! back-solves), and, when the projected point violates a limit that the
+//! first-order step kept, holds that limit too with a second-order
+//! correction (up to three passes). It takes the point
+//! when its constraint violation is below
+//! [`SensitivitySettings::accept_violation`] and the active set it ends
+//! with is consistent (no multiplier of the wrong sign); otherwise it says
+//! why, and the caller solves the problem again.
+//!
+//! Active rows are identified by Tapia's indicator as well as by
+//! distance ([`SensitivitySettings::binds`]): an IPOPT re-plan stops at a
+//! barrier of about 1e-7, where a row with a multiplier of 5e-3 sits 2e-5
+//! inside its limit.
+
+mod held;
 
 use crate::kkt::{KktError, KktFactor};
 use crate::nlp::Nlp;
+use held::{dot, factor_on, lemke, Held, Limit, Of, Side};
+use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the active-set identification and of the acceptance test.
@@ -66,6 +81,37 @@ pub struct SensitivitySettings {
     /// the 100 corrections at 1.1e-5 to 7.6e-5 (refused, each then a warm
     /// IPOPT solve of 21–37 iterations), 4 or more none.
     pub corrector_steps: usize,
+    /// Active-set changes a correction may make, at most (default 128; 0:
+    /// a correction that crosses a bound or an inactive row, or turns an
+    /// active row's multiplier, is refused, as sIPOPT's step would be
+    /// wrong there). A free variable's bound or an inactive inequality row
+    /// that the first-order step crosses (by more than a tenth of
+    /// `accept_violation`, linearized) is held at its limit, and an active
+    /// inequality row whose multiplier it turns (by more than
+    /// `active_multiplier`) is released, from a complementarity problem
+    /// on the Schur complement of the factored system (module `held`): the
+    /// directional derivative of the solution when the active set
+    /// changes, for a back-solve per change. On the four-quad crossing
+    /// task the perturbed corrections move the ends of arcs where a quad
+    /// rests at its ground clearance or at its pitch bound, or two quads
+    /// at their separation, which the base point's active set cannot
+    /// follow.
+    pub held_limits: usize,
+}
+
+impl SensitivitySettings {
+    /// Whether a limit at `distance` with multiplier `multiplier` (of the
+    /// limit's sign) is active: a multiplier above
+    /// [`SensitivitySettings::active_multiplier`], and the point within
+    /// [`SensitivitySettings::active_distance`] of the limit or its
+    /// multiplier larger than its distance (Tapia's indicator: at an
+    /// interior point's solution of barrier `μ`, `distance · multiplier ≈ μ`,
+    /// so a limit with a multiplier of 5e-3 sits 2e-5 inside at `μ` = 1e-7,
+    /// the re-plans' barrier: active, though not within 1e-6).
+    pub fn binds(&self, distance: f64, multiplier: f64) -> bool {
+        multiplier > self.active_multiplier
+            && (distance <= self.active_distance || multiplier >= distance)
+    }
 }
 
 impl Default for SensitivitySettings {
@@ -76,6 +122,7 @@ impl Default for SensitivitySettings {
             accept_violation: 1e-5,
             pivot_threshold: 1e-8,
             corrector_steps: 10,
+            held_limits: 128,
         }
     }
 }
@@ -144,6 +191,9 @@ pub struct Corrected {
     pub point: Point,
     /// Its worst constraint violation (absolute).
     pub violation: f64,
+    /// Limits it holds that the base point's active set did not
+    /// ([`SensitivitySettings::held_limits`]).
+    pub held: usize,
 }
 
 /// Why a correction was not taken (the caller re-solves instead).
@@ -231,6 +281,8 @@ pub struct Sensitivity {
     jacobian: Vec<(usize, usize, f64)>,
     g_lower: Vec<f64>,
     g_upper: Vec<f64>,
+    /// The rows' values at the base point.
+    g_base: Vec<f64>,
     factor: KktFactor,
 }
 
@@ -344,6 +396,7 @@ impl Sensitivity {
             jacobian,
             g_lower,
             g_upper,
+            g_base: g,
             factor,
         })
     }
@@ -355,9 +408,17 @@ impl Sensitivity {
 
     /// The first-order step of the primal–dual point for a parameter step
     /// `dp` (in the order of the `parameters` given to [`Sensitivity::at`]):
-    /// one back-solve. `None` when `dp` has the wrong length or the solve
-    /// fails.
+    /// one back-solve, on the base point's active set. `None` when `dp`
+    /// has the wrong length or the solve fails.
     pub fn step(&self, dp: &[f64]) -> Option<Point> {
+        let (sol, dx) = self.first_order(dp)?;
+        Some(self.to_point(&sol, dx, &Held::default(), &[]))
+    }
+
+    /// The first-order step in the system's coordinates (the free
+    /// variables, then the active rows), and `dx` with the parameters'
+    /// steps (zero elsewhere).
+    fn first_order(&self, dp: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
         let params = self
             .state
             .iter()
@@ -367,7 +428,6 @@ impl Sensitivity {
             return None;
         }
         let n = self.base.x.len();
-        // dx on the parameters, zero elsewhere (for now).
         let mut dx = vec![0.0; n];
         for (i, s) in self.state.iter().enumerate() {
             if let BoundState::Parameter(k) = *s {
@@ -386,25 +446,30 @@ impl Sensitivity {
                 rhs[nf + a] -= v * dx[c];
             }
         }
-        self.solved_step(rhs, dx)
+        self.factor.solve_shared(&mut rhs).then_some((rhs, dx))
     }
 
-    /// The primal–dual step from a right-hand side of the active set's
-    /// system (free variables, then active rows) and `dx` holding the
-    /// parameters' steps: the back-solve, then the bound multipliers of
-    /// the active bounds.
-    fn solved_step(&self, mut rhs: Vec<f64>, mut dx: Vec<f64>) -> Option<Point> {
+    /// The primal–dual step of a solution `sol` of the system (free
+    /// variables, then active rows), `dx` holding the steps of the
+    /// variables outside it, and `dmu` the steps of `held`'s multipliers:
+    /// the bound multipliers of the active bounds from their stationarity
+    /// rows, the held limits' multipliers as their rows' or bounds'.
+    fn to_point(&self, sol: &[f64], mut dx: Vec<f64>, held: &Held, dmu: &[f64]) -> Point {
         let (n, nf) = (self.base.x.len(), self.free.len());
-        if !self.factor.solve_shared(&mut rhs) {
-            return None;
-        }
         for (p, &i) in self.free.iter().enumerate() {
-            dx[i] = rhs[p];
+            dx[i] = sol[p];
         }
         let m = self.base.lambda.len();
         let mut dlambda = vec![0.0; m];
         for (a, &r) in self.active.iter().enumerate() {
-            dlambda[r] = rhs[nf + a];
+            dlambda[r] = sol[nf + a];
+        }
+        // A held row's multiplier, in IPOPT's sign (negative at a lower
+        // limit): its stationarity term is −a μ = −sign · J_rᵀ μ.
+        for (l, &d) in held.limits.iter().zip(dmu) {
+            if let Of::Row(r) = l.of {
+                dlambda[r] -= l.side.sign() * d;
+            }
         }
         // Bound multipliers of the active bounds: d(∇ᵢL) = (W dx + Jᵀ dλ)ᵢ,
         // z_L = +∇ᵢL at a lower bound, z_U = −∇ᵢL at an upper one.
@@ -423,22 +488,31 @@ impl Sensitivity {
                 _ => {}
             }
         }
-        Some(Point {
+        for (l, &d) in held.limits.iter().zip(dmu) {
+            match (l.of, l.side) {
+                (Of::Bound(i), Side::Lower) => dzl[i] += d,
+                (Of::Bound(i), Side::Upper) => dzu[i] += d,
+                _ => {}
+            }
+        }
+        Point {
             x: dx,
             lambda: dlambda,
             z_lower: dzl,
             z_upper: dzu,
-        })
+        }
     }
 
-    /// The corrected point for a parameter step `dp`, if it keeps the
-    /// active set and is feasible to [`SensitivitySettings::accept_violation`]
-    /// (the constraints and bounds of `nlp`, the problem with the new
-    /// parameters, are evaluated there: it may differ from the base problem
-    /// in its bounds too, e.g. a re-plan's shorter duration window, which
-    /// the step does not follow but the check catches); else why not.
+    /// The corrected point for a parameter step `dp`, if it is feasible to
+    /// [`SensitivitySettings::accept_violation`] and keeps the active set,
+    /// up to the limits the step crosses, which are held
+    /// ([`SensitivitySettings::held_limits`], module [`held`]); else why
+    /// not. The constraints and bounds of `nlp`, the problem with the new
+    /// parameters, are evaluated there: it may differ from the base
+    /// problem in its bounds too, e.g. a re-plan's shorter duration
+    /// window, which the step does not follow but the check catches.
     pub fn correct(&self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
-        let step = self.step(dp).ok_or(Rejection::BadStep)?;
+        let (mut sol, dxp) = self.first_order(dp).ok_or(Rejection::BadStep)?;
         let (n, m) = (self.base.x.len(), self.base.lambda.len());
         if nlp.num_variables() != n || nlp.num_constraints() != m {
             return Err(Rejection::BadStep);
@@ -447,9 +521,106 @@ impl Sensitivity {
         nlp.variable_bounds(&mut lower, &mut upper);
         let (mut g_lower, mut g_upper) = (vec![0.0; m], vec![0.0; m]);
         nlp.constraint_bounds(&mut g_lower, &mut g_upper);
-        let mut point = self.base.clone();
-        add_step(&mut point, &step);
-        self.project(nlp, &mut point, (&g_lower, &g_upper));
+        let bounds = (&lower[..], &upper[..]);
+        let g_bounds = (&g_lower[..], &g_upper[..]);
+        let mut shifts = (vec![0.0; n], vec![0.0; m]);
+        let sol0 = sol.clone();
+        let mut pass = 0;
+        loop {
+            sol.clone_from(&sol0);
+            let mut held = self.hold(&mut sol, &dxp, bounds, g_bounds, &shifts)?;
+            let mut point = self.base.clone();
+            add_step(
+                &mut point,
+                &self.to_point(&sol, dxp.clone(), &held, &held.mu),
+            );
+            let predicted = point.x.clone();
+            // The correctors restore feasibility; the active set is judged,
+            // and the multipliers kept, at the first-order step (the
+            // correctors' multiplier changes are of second order, and would
+            // flip the sign of a weakly active row's tiny multiplier).
+            let duals = (
+                point.lambda.clone(),
+                point.z_lower.clone(),
+                point.z_upper.clone(),
+            );
+            self.project(nlp, &mut point, g_bounds, &mut held);
+            (point.lambda, point.z_lower, point.z_upper) = duals;
+            let released: Vec<usize> = held
+                .binding()
+                .iter()
+                .filter_map(|&w| match held.limits[w].of {
+                    Of::Release(r) => Some(r),
+                    _ => None,
+                })
+                .collect();
+            pass += 1;
+            let last = pass >= SECOND_ORDER_PASSES;
+            let shifted = !last
+                && self.second_order(nlp, &point, &predicted, (bounds, g_bounds), &mut shifts);
+            let made = held.binding().len();
+            match self.check(nlp, point, bounds, g_bounds, (made, &released)) {
+                Err(Rejection::RowViolated { .. } | Rejection::BoundCrossed { .. }) if shifted => {}
+                other => return other,
+            }
+        }
+    }
+
+    /// The second-order correction of the limits that the corrected point
+    /// violates though its first-order step (`predicted`) did not: each
+    /// such free variable's bound and inactive row is shifted by the
+    /// difference between its value at the corrected point and at the
+    /// first-order step (the correctors' move, the rows' curvature), so
+    /// that the next pass's step holds it where the correctors will leave
+    /// it inside (IPOPT's second-order correction, for a step's limits).
+    /// Whether any was shifted.
+    fn second_order(
+        &self,
+        nlp: &mut dyn Nlp,
+        point: &Point,
+        predicted: &[f64],
+        ((lower, upper), (g_lower, g_upper)): (Range<'_>, Range<'_>),
+        (shift_x, shift_g): &mut (Vec<f64>, Vec<f64>),
+    ) -> bool {
+        let tol = self.settings.accept_violation;
+        let mut any = false;
+        for &i in &self.free {
+            let x = point.x[i];
+            if x < lower[i] - tol || x > upper[i] + tol {
+                shift_x[i] += x - predicted[i];
+                any = true;
+            }
+        }
+        let m = g_lower.len();
+        let mut g = vec![0.0; m];
+        nlp.constraints(&point.x, &mut g);
+        // Each row's value at the first-order step, linearized: what the
+        // step sees; the shift is what it misses.
+        let mut lin = self.g_base.clone();
+        for &(r, c, v) in &self.jacobian {
+            lin[r] += v * (predicted[c] - self.base.x[c]);
+        }
+        for r in 0..m {
+            if self.active_pos[r].is_some() || g_lower[r] >= g_upper[r] {
+                continue;
+            }
+            if g[r] < g_lower[r] - tol || g[r] > g_upper[r] + tol {
+                shift_g[r] = g[r] - lin[r];
+                any = true;
+            }
+        }
+        any
+    }
+
+    /// The checks of [`Sensitivity::correct`] on its corrected point.
+    fn check(
+        &self,
+        nlp: &mut dyn Nlp,
+        point: Point,
+        (lower, upper): (&[f64], &[f64]),
+        (g_lower, g_upper): (&[f64], &[f64]),
+        (held, released): (usize, &[usize]),
+    ) -> Result<Corrected, Rejection> {
         for (i, s) in self.state.iter().enumerate() {
             let x = point.x[i];
             match s {
@@ -459,13 +630,13 @@ impl Sensitivity {
                 {
                     return Err(Rejection::BoundCrossed { variable: i })
                 }
-                BoundState::Lower if point.z_lower[i] < 0.0 => {
+                BoundState::Lower if point.z_lower[i] < -self.settings.active_multiplier => {
                     return Err(Rejection::MultiplierSign {
                         row: None,
                         variable: Some(i),
                     })
                 }
-                BoundState::Upper if point.z_upper[i] < 0.0 => {
+                BoundState::Upper if point.z_upper[i] < -self.settings.active_multiplier => {
                     return Err(Rejection::MultiplierSign {
                         row: None,
                         variable: Some(i),
@@ -477,14 +648,15 @@ impl Sensitivity {
         for &r in &self.active {
             let (before, after) = (self.base.lambda[r], point.lambda[r]);
             let inequality = self.g_lower[r] < self.g_upper[r];
-            if inequality && before * after < 0.0 {
+            let wrong = before * after < 0.0 && after.abs() > self.settings.active_multiplier;
+            if inequality && wrong && !released.contains(&r) {
                 return Err(Rejection::MultiplierSign {
                     row: Some(r),
                     variable: None,
                 });
             }
         }
-        let mut g = vec![0.0; m];
+        let mut g = vec![0.0; g_lower.len()];
         nlp.constraints(&point.x, &mut g);
         let mut violation: f64 = 0.0;
         for (r, &gr) in g.iter().enumerate() {
@@ -502,17 +674,232 @@ impl Sensitivity {
         if violation > self.settings.accept_violation {
             return Err(Rejection::Infeasible { violation });
         }
-        Ok(Corrected { point, violation })
+        Ok(Corrected {
+            point,
+            violation,
+            held,
+        })
+    }
+
+    /// Holds the limits that the step `sol` (with `dxp` outside the
+    /// system) crosses, in rounds (a round's held step can cross others),
+    /// and updates `sol` to the held step. Refused, as the first limit
+    /// crossed, when more than [`SensitivitySettings::held_limits`] would
+    /// be held, or the rounds do not settle.
+    fn hold(
+        &self,
+        sol: &mut Vec<f64>,
+        dxp: &[f64],
+        bounds: (&[f64], &[f64]),
+        g_bounds: (&[f64], &[f64]),
+        shifts: &(Vec<f64>, Vec<f64>),
+    ) -> Result<Held, Rejection> {
+        let mut held = Held::default();
+        let sol0 = sol.clone();
+        let tol = 0.1 * self.settings.accept_violation;
+        let mut first: Option<Rejection> = None;
+        for _ in 0..HOLD_ROUNDS {
+            let mut fresh = self.crossed(sol, dxp, (bounds, g_bounds), shifts, &held, tol);
+            fresh.extend(self.released(sol, &held));
+            let Some(l) = fresh
+                .iter()
+                .max_by(|a, b| a.crossing.total_cmp(&b.crossing))
+            else {
+                return Ok(held);
+            };
+            let why = match l.of {
+                Of::Bound(variable) => Rejection::BoundCrossed { variable },
+                Of::Row(row) => Rejection::RowViolated { row },
+                Of::Release(row) => Rejection::MultiplierSign {
+                    row: Some(row),
+                    variable: None,
+                },
+            };
+            let first = first.get_or_insert(why).clone();
+            // The most crossed first: a few changes often bring the others
+            // back (the ends of one arc move together).
+            fresh.sort_by(|a, b| b.crossing.total_cmp(&a.crossing));
+            fresh.truncate(HOLD_PER_ROUND);
+            if held.limits.len() + fresh.len() > self.settings.held_limits {
+                return Err(first);
+            }
+            for mut l in fresh {
+                let mut y = vec![0.0; sol.len()];
+                for &(p, c) in &l.column {
+                    y[p] = c;
+                }
+                if !self.factor.solve_shared(&mut y) {
+                    return Err(first);
+                }
+                l.y = y;
+                held.limits.push(l);
+            }
+            let q = DVector::from_iterator(
+                held.limits.len(),
+                held.limits.iter().map(|l| dot(&l.f, &sol0) + l.constant),
+            );
+            let Some(mu) = lemke(&held.schur(), &q) else {
+                return Err(first);
+            };
+            held.mu = mu.iter().copied().collect();
+            sol.clone_from(&sol0);
+            held.add_to(sol, &held.mu);
+        }
+        Err(first.unwrap_or(Rejection::BadStep))
+    }
+
+    /// The limits, not yet held, that the step `sol` (with `dxp` outside
+    /// the system) crosses by more than `tol`, linearized at the base
+    /// point: free variables' bounds, inactive inequality rows.
+    fn crossed(
+        &self,
+        sol: &[f64],
+        dxp: &[f64],
+        ((lower, upper), (g_lower, g_upper)): (Range<'_>, Range<'_>),
+        (shift_x, shift_g): &(Vec<f64>, Vec<f64>),
+        held: &Held,
+        tol: f64,
+    ) -> Vec<Limit> {
+        let mut dx = dxp.to_vec();
+        for (p, &i) in self.free.iter().enumerate() {
+            dx[i] = sol[p];
+        }
+        let is_held = |of: Of| held.limits.iter().any(|l| l.of == of);
+        let side = |v: f64, lo: f64, hi: f64| {
+            if v < lo - tol {
+                Some((Side::Lower, lo))
+            } else if v > hi + tol {
+                Some((Side::Upper, hi))
+            } else {
+                None
+            }
+        };
+        let mut out = Vec::new();
+        for (p, &i) in self.free.iter().enumerate() {
+            let x = self.base.x[i] + shift_x[i];
+            if let Some((sd, limit)) = side(x + dx[i], lower[i], upper[i]) {
+                if !is_held(Of::Bound(i)) {
+                    let s = sd.sign();
+                    out.push(Limit {
+                        of: Of::Bound(i),
+                        side: sd,
+                        limit,
+                        column: vec![(p, s)],
+                        f: vec![(p, s)],
+                        constant: -s * (limit - x),
+                        crossing: -s * (x + dx[i] - limit),
+                        y: Vec::new(),
+                    });
+                }
+            }
+        }
+        let m = self.g_base.len();
+        let mut lin: Vec<f64> = self
+            .g_base
+            .iter()
+            .zip(shift_g)
+            .map(|(g, s)| g + s)
+            .collect();
+        for &(r, c, v) in &self.jacobian {
+            lin[r] += v * dx[c];
+        }
+        let mut index = vec![usize::MAX; m];
+        let mut rows = Vec::new();
+        for r in 0..m {
+            if self.active_pos[r].is_some() || g_lower[r] >= g_upper[r] {
+                continue;
+            }
+            if let Some((sd, limit)) = side(lin[r], g_lower[r], g_upper[r]) {
+                if !is_held(Of::Row(r)) {
+                    index[r] = rows.len();
+                    rows.push((r, sd, limit));
+                }
+            }
+        }
+        let mut coeffs: Vec<Vec<(usize, f64)>> = vec![Vec::new(); rows.len()];
+        let mut outside = vec![0.0; rows.len()];
+        for &(r, c, v) in &self.jacobian {
+            let Some(k) = index.get(r).copied().filter(|&k| k != usize::MAX) else {
+                continue;
+            };
+            match self.free_pos[c] {
+                Some(p) => coeffs[k].push((p, v)),
+                None => outside[k] += v * dx[c],
+            }
+        }
+        for (k, (r, sd, limit)) in rows.into_iter().enumerate() {
+            if coeffs[k].is_empty() {
+                continue;
+            }
+            let s = sd.sign();
+            let crossing = -s * (lin[r] - limit);
+            let a: Vec<(usize, f64)> = coeffs[k].iter().map(|&(p, v)| (p, s * v)).collect();
+            out.push(Limit {
+                of: Of::Row(r),
+                side: sd,
+                limit,
+                column: a.clone(),
+                f: a,
+                constant: -s * (limit - self.g_base[r] - shift_g[r] - outside[k]),
+                crossing,
+                y: Vec::new(),
+            });
+        }
+        out
+    }
+
+    /// The active inequality rows, not yet released, whose multiplier the
+    /// step `sol` turns to the wrong sign (released: a unit column on the
+    /// row, which then moves inside its range, its multiplier held at
+    /// zero).
+    fn released(&self, sol: &[f64], held: &Held) -> Vec<Limit> {
+        let nf = self.free.len();
+        let mut out = Vec::new();
+        for (a, &r) in self.active.iter().enumerate() {
+            if self.g_lower[r] >= self.g_upper[r] {
+                continue;
+            }
+            let base = self.base.lambda[r];
+            // IPOPT's sign: negative at a lower limit.
+            let (side, limit) = if base < 0.0 {
+                (Side::Lower, self.g_lower[r])
+            } else {
+                (Side::Upper, self.g_upper[r])
+            };
+            let s = side.sign();
+            let multiplier = -s * (base + sol[nf + a]);
+            let wrong = multiplier < -self.settings.active_multiplier;
+            if wrong && !held.limits.iter().any(|l| l.of == Of::Release(r)) {
+                out.push(Limit {
+                    of: Of::Release(r),
+                    side,
+                    limit,
+                    column: vec![(nf + a, s)],
+                    f: vec![(nf + a, -s)],
+                    constant: -s * base,
+                    crossing: -multiplier,
+                    y: Vec::new(),
+                });
+            }
+        }
+        out
     }
 
     /// Up to [`SensitivitySettings::corrector_steps`] corrector back-solves
-    /// of `point` onto the active rows of `nlp` (bounds `g_bounds`):
-    /// right-hand side zero on the free variables and minus each active
-    /// row's residual from its active bound. Stops early when the rows are
-    /// met to a tenth of the acceptance tolerance, or when a back-solve
-    /// fails or does not reduce the residual (the checks that follow then
-    /// judge the point as it is).
-    fn project(&self, nlp: &mut dyn Nlp, point: &mut Point, g_bounds: (&[f64], &[f64])) {
+    /// of `point` onto the active rows of `nlp` (bounds `g_bounds`) and
+    /// the binding held limits: right-hand side zero on the free variables
+    /// and minus each active row's residual from its active bound, and
+    /// each binding limit's residual removed through the Schur
+    /// complement. Stops early when the rows are met to a tenth of the
+    /// acceptance tolerance, or when a back-solve fails or does not reduce
+    /// the residual (the checks that follow then judge the point as it is).
+    fn project(
+        &self,
+        nlp: &mut dyn Nlp,
+        point: &mut Point,
+        g_bounds: (&[f64], &[f64]),
+        held: &mut Held,
+    ) {
         let (g_lower, g_upper) = g_bounds;
         let (n, m, nf) = (self.base.x.len(), self.base.lambda.len(), self.free.len());
         let target = |r: usize, g: f64| -> f64 {
@@ -523,37 +910,109 @@ impl Sensitivity {
                 g_upper[r]
             }
         };
-        let mut g = vec![0.0; m];
-        let residual = |nlp: &mut dyn Nlp, x: &[f64], g: &mut [f64], active: &[usize]| {
-            nlp.constraints(x, g);
-            active
-                .iter()
-                .map(|&r| (g[r] - target(r, g[r])).abs())
-                .fold(0.0_f64, f64::max)
+        let binding = held.binding();
+        let schur = if binding.is_empty() {
+            None
+        } else {
+            match factor_on(&held.schur(), &binding) {
+                Some(f) => Some(f),
+                None => return,
+            }
         };
-        let mut worst = residual(nlp, &point.x, &mut g, &self.active);
+        // The rows released: inside their range, not pulled back.
+        let mut released = vec![false; m];
+        for &w in &binding {
+            if let Of::Release(r) = held.limits[w].of {
+                released[r] = true;
+            }
+        }
+        // Each change's condition, which it keeps at zero: a hold's
+        // `sign · (value − limit)`, a release's multiplier (signed).
+        let conditions = |p: &Point, g: &[f64]| -> Vec<f64> {
+            binding
+                .iter()
+                .map(|&w| {
+                    let l = &held.limits[w];
+                    match l.of {
+                        Of::Bound(i) => l.side.sign() * (p.x[i] - l.limit),
+                        Of::Row(r) => l.side.sign() * (g[r] - l.limit),
+                        Of::Release(r) => -l.side.sign() * p.lambda[r],
+                    }
+                })
+                .collect()
+        };
+        let mut g = vec![0.0; m];
+        let residual = |nlp: &mut dyn Nlp, p: &Point, g: &mut [f64]| {
+            nlp.constraints(&p.x, g);
+            let rows = self
+                .active
+                .iter()
+                .filter(|&&r| !released[r])
+                .map(|&r| (g[r] - target(r, g[r])).abs())
+                .fold(0.0_f64, f64::max);
+            conditions(p, g).iter().fold(rows, |w, v| w.max(v.abs()))
+        };
+        let mut worst = residual(nlp, point, &mut g);
         for _ in 0..self.settings.corrector_steps {
             if !worst.is_finite() || worst <= 0.1 * self.settings.accept_violation {
                 return;
             }
-            let mut rhs = vec![0.0; nf + self.active.len()];
+            let mut sol = vec![0.0; nf + self.active.len()];
             for (a, &r) in self.active.iter().enumerate() {
-                rhs[nf + a] = -(g[r] - target(r, g[r]));
+                if !released[r] {
+                    sol[nf + a] = -(g[r] - target(r, g[r]));
+                }
             }
-            let Some(step) = self.solved_step(rhs, vec![0.0; n]) else {
+            if !self.factor.solve_shared(&mut sol) {
                 return;
-            };
+            }
+            let mut dmu = vec![0.0; held.limits.len()];
+            if let Some(lu) = &schur {
+                let values = conditions(point, &g);
+                let rhs = DVector::from_iterator(
+                    binding.len(),
+                    binding
+                        .iter()
+                        .zip(&values)
+                        .map(|(&w, v)| -v - dot(&held.limits[w].f, &sol)),
+                );
+                let Some(d) = lu.solve(&rhs) else {
+                    return;
+                };
+                for (p, &w) in binding.iter().enumerate() {
+                    dmu[w] = d[p];
+                }
+                held.add_to(&mut sol, &dmu);
+            }
+            let step = self.to_point(&sol, vec![0.0; n], held, &dmu);
             let mut next = point.clone();
             add_step(&mut next, &step);
-            let after = residual(nlp, &next.x, &mut g, &self.active);
+            let after = residual(nlp, &next, &mut g);
             if after.partial_cmp(&worst) != Some(std::cmp::Ordering::Less) {
+                // `g` is `next`'s now; the loop ends here.
                 return;
             }
             *point = next;
+            held.mu.iter_mut().zip(&dmu).for_each(|(m, d)| *m += d);
             worst = after;
         }
     }
 }
+
+/// A range `(lower, upper)` per variable or row.
+type Range<'a> = (&'a [f64], &'a [f64]);
+
+/// Passes of [`Sensitivity::correct`]: each after the first holds, with
+/// its second-order correction, what the previous pass's corrected point
+/// violated.
+const SECOND_ORDER_PASSES: usize = 3;
+
+/// Rounds of [`Sensitivity::hold`]: a round holds what the previous one's
+/// step crossed.
+const HOLD_ROUNDS: usize = 12;
+
+/// Limits [`Sensitivity::hold`] adds in a round, at most.
+const HOLD_PER_ROUND: usize = 16;
 
 /// `point += step`, component-wise.
 fn add_step(point: &mut Point, step: &Point) {
@@ -578,13 +1037,9 @@ fn bound_states(
         let x = point.x[i];
         state[i] = if lower[i] == upper[i] {
             BoundState::Fixed
-        } else if x - lower[i] <= settings.active_distance
-            && point.z_lower[i] > settings.active_multiplier
-        {
+        } else if settings.binds(x - lower[i], point.z_lower[i]) {
             BoundState::Lower
-        } else if upper[i] - x <= settings.active_distance
-            && point.z_upper[i] > settings.active_multiplier
-        {
+        } else if settings.binds(upper[i] - x, point.z_upper[i]) {
             BoundState::Upper
         } else {
             BoundState::Free
@@ -618,10 +1073,7 @@ fn row_active(
     if g_lower[r] == g_upper[r] {
         return true;
     }
-    let near_lower = g[r] - g_lower[r] <= settings.active_distance;
-    let near_upper = g_upper[r] - g[r] <= settings.active_distance;
-    (near_lower && lambda[r] < -settings.active_multiplier)
-        || (near_upper && lambda[r] > settings.active_multiplier)
+    settings.binds(g[r] - g_lower[r], -lambda[r]) || settings.binds(g_upper[r] - g[r], lambda[r])
 }
 
 /// The primal–dual barrier terms of IPOPT's KKT matrix at its last point,
