@@ -13,8 +13,6 @@
 //! back-solve, with the active-set changes the step makes, module
 //! [`trajopt::sensitivity`]) is taken when it meets the measured problem's
 //! constraints within the correction's tolerance ([`Ahead::correct`]);
-//! when it is refused, the path from the predicted start to the measured
-//! one is followed in pieces, each factored anew ([`Ahead::follow`]);
 //! otherwise the re-plan is an IPOPT solve warm-started from the shifted
 //! plan.
 //!
@@ -36,7 +34,7 @@ use crate::tvlqr::Tracker;
 use sim::dynamics::ball_flight;
 use sim::SceneState;
 use trajopt::layout::Layout;
-use trajopt::optimize::{outcome_at, Outcome};
+use trajopt::optimize::{outcome_at, Outcome, WarmStart};
 use trajopt::sensitivity::{Point, Sensitivity, SensitivitySettings};
 use trajopt::transcription::Transcription;
 use trajopt::Trajectory;
@@ -249,12 +247,11 @@ impl AheadBook {
 pub(crate) enum Corrected {
     /// The corrected plan, kept: its outcome.
     Taken(Box<Outcome>),
-    /// Refused: why, in words. The fallback solve warm-starts from the
-    /// shifted plan, as a re-plan without the advanced step does: from a
-    /// refused corrected point (a step the linearization got wrong) IPOPT
-    /// took longer (20 perturbed trials of paper-two-by-two: 13.8 s
-    /// against 5.7 s, the slowest re-plan 5.0 s against 1.3 s).
-    Refused(String),
+    /// Refused: why, in words, and the nearest point the correction
+    /// reached, as a warm start for the fallback solve (`None`: the
+    /// fallback warm-starts from the shifted plan, as a re-plan without the
+    /// advanced step does).
+    Refused(String, Option<Box<WarmStart>>),
 }
 
 impl Ahead {
@@ -364,9 +361,7 @@ impl Ahead {
 
     /// Corrects it to the measured re-plan `next` (which it fits): one
     /// back-solve for the measured start, checked on `next`'s problem (its
-    /// constraints, bounds and clearance); when that is refused, the path
-    /// from the predicted start to the measured one in pieces
-    /// ([`Ahead::follow`]).
+    /// constraints, bounds and clearance).
     pub fn correct(&self, next: &Shift) -> Corrected {
         let clock = std::time::Instant::now();
         let measured = values(&next.task.start);
@@ -382,13 +377,7 @@ impl Ahead {
             &self.groups,
             self.point.x.clone(),
         );
-        let corrected = match self.sens.correct(&mut nlp, &dp) {
-            Ok(c) => Ok(c),
-            Err(r) => {
-                let why = nlp.explain(&r);
-                self.follow(next, &measured, &mut nlp).ok_or(why)
-            }
-        };
+        let (corrected, nearest) = self.sens.correct_or_nearest(&mut nlp, &dp);
         let why = match corrected {
             Ok(c) => match outcome_at(
                 &next.task,
@@ -406,100 +395,17 @@ impl Ahead {
                 ),
                 Err(e) => e.to_string(),
             },
-            Err(why) => why,
+            Err(r) => nlp.explain(&r),
         };
-        Corrected::Refused(why)
-    }
-
-    /// The correction to `measured` along the path of starts from the
-    /// predicted one, in pieces: each piece is corrected from the last
-    /// piece's corrected point, whose sensitivity is factored anew (a
-    /// predictor–corrector path-following step, as in Jäschke, Yang &
-    /// Biegler's sensitivity-based NMPC); a refused piece is halved. At
-    /// most [`PATH_FACTORS`] factorizations and pieces down to
-    /// [`PATH_SMALLEST`] of the path; `None` when the path is not
-    /// followed to its end. `nlp` is `next`'s problem (the measured
-    /// start), on which the last piece is checked.
-    fn follow(
-        &self,
-        next: &Shift,
-        measured: &[f64],
-        nlp: &mut Transcription,
-    ) -> Option<trajopt::sensitivity::Corrected> {
-        let (nq, nb) = (next.task.model.quads.len(), next.task.model.balls.len());
-        let params = parameters(&nlp.layout, nq, nb);
-        let steps: Vec<usize> = (0..nlp.layout.knots).map(|k| nlp.layout.step(k)).collect();
-        let mut sens = std::borrow::Cow::Borrowed(&self.sens);
-        let mut at = self.predicted.clone();
-        let (mut done, mut piece, mut factors) = (0.0_f64, 0.5_f64, 0);
-        loop {
-            let to = (done + piece).min(1.0);
-            let target: Vec<f64> = if to >= 1.0 {
-                measured.to_vec()
-            } else {
-                self.predicted
-                    .iter()
-                    .zip(measured)
-                    .map(|(p, m)| p + to * (m - p))
-                    .collect()
-            };
-            let dp: Vec<f64> = target.iter().zip(&at).map(|(t, a)| t - a).collect();
-            if to >= 1.0 {
-                match sens.correct(nlp, &dp) {
-                    Ok(c) => return Some(c),
-                    Err(_) => piece *= 0.5,
-                }
-            } else {
-                let mut task = next.task.clone();
-                set_values(&mut task.start, &target);
-                let mut piece_nlp = Transcription::with_groups(
-                    &task,
-                    &next.impacts,
-                    &self.settings,
-                    &self.groups,
-                    self.point.x.clone(),
-                );
-                match sens.correct(&mut piece_nlp, &dp) {
-                    Ok(c) if factors < PATH_FACTORS => {
-                        factors += 1;
-                        let s = Sensitivity::holding(
-                            &mut piece_nlp,
-                            &c.point,
-                            &params,
-                            &steps,
-                            &SensitivitySettings::default(),
-                        )
-                        .ok()?;
-                        sens = std::borrow::Cow::Owned(s);
-                        at = target;
-                        done = to;
-                        piece = (2.0 * piece).min(1.0 - done);
-                    }
-                    Ok(_) => return None,
-                    Err(_) => piece *= 0.5,
-                }
-            }
-            if piece < PATH_SMALLEST {
-                return None;
-            }
-        }
-    }
-}
-
-/// Factorizations a path-following correction ([`Ahead::follow`]) may make.
-const PATH_FACTORS: usize = 4;
-
-/// The smallest piece of the path, as a fraction of it.
-const PATH_SMALLEST: f64 = 1.0 / 16.0;
-
-/// Sets a state from its values in the order of [`parameters`].
-fn set_values(state: &mut SceneState, v: &[f64]) {
-    let slots = state
-        .quads
-        .iter_mut()
-        .flat_map(|x| x.iter_mut())
-        .chain(state.balls.iter_mut().flat_map(|x| x.iter_mut()));
-    for (slot, &value) in slots.zip(v) {
-        *slot = value;
+        let warm = nearest.map(|p| {
+            Box::new(WarmStart {
+                x: p.x,
+                lambda: p.lambda,
+                z_lower: p.z_lower,
+                z_upper: p.z_upper,
+                groups: self.groups.clone(),
+            })
+        });
+        Corrected::Refused(why, warm)
     }
 }

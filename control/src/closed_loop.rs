@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use sim::geometry::Pair;
 use sim::hybrid::{Controller as _, SimLog, SimStatus, Simulator};
 use trajopt::ipopt::{IpoptSettings, SolveStatus};
-use trajopt::optimize::{optimize, Outcome};
+use trajopt::optimize::{optimize, Outcome, WarmStart};
 use trajopt::{CollocationSettings, Task, TerminalMode, TrajoptError};
 
 /// One re-planning of a closed-loop run (plan-format.md, `simulation.replans`).
@@ -458,12 +458,17 @@ impl<'a> Loop<'a> {
         due: Option<&Due>,
         next: &Shift,
         t_r: f64,
-    ) -> Result<(Made, AheadRecord), (Option<String>, bool)> {
+    ) -> Result<(Made, AheadRecord), SharedRefusal> {
+        let none = || SharedRefusal {
+            why: None,
+            again: false,
+            nearest: None,
+        };
         let (Some(due), Some(book)) = (due, self.problem.book) else {
-            return Err((None, false));
+            return Err(none());
         };
         let Some(a) = book.fitting(next) else {
-            return Err((None, false));
+            return Err(none());
         };
         match a.correct(next) {
             Corrected::Taken(out) => {
@@ -485,10 +490,11 @@ impl<'a> Loop<'a> {
                 };
                 Ok((made, record))
             }
-            Corrected::Refused(why) => Err((
-                Some(format!("the shared solve ahead: {why}")),
-                a.made_for(due),
-            )),
+            Corrected::Refused(why, nearest) => Err(SharedRefusal {
+                why: Some(format!("the shared solve ahead: {why}")),
+                again: a.made_for(due),
+                nearest,
+            }),
         }
     }
 
@@ -693,7 +699,11 @@ impl<'a> Loop<'a> {
         let shared = due.as_ref().filter(|_| prepared.is_none());
         let (made, record, ahead_seconds) = match self.correct_shared(shared, &next, t_r) {
             Ok((made, record)) => (made, Some(record), 0.0),
-            Err((refused, again)) => {
+            Err(SharedRefusal {
+                why: refused,
+                again,
+                nearest,
+            }) => {
                 // The run's own solve ahead, made during the flight (not
                 // charged at the instant): not when the book's entry was
                 // made for this very start, whose correction was refused.
@@ -711,7 +721,13 @@ impl<'a> Loop<'a> {
                         slack: t_r - (due.from + a.seconds),
                         shared: false,
                     });
-                let mut made = make(ahead.as_ref(), record.as_ref(), &next, ipopt, deadline);
+                let mut made = make(
+                    (ahead.as_ref(), record.as_ref()),
+                    &next,
+                    nearest,
+                    ipopt,
+                    deadline,
+                );
                 made.refused = match (made.refused, refused) {
                     (Some(own), Some(shared)) => Some(format!("{own}; {shared}")),
                     (own, shared) => own.or(shared),
@@ -912,16 +928,25 @@ struct Made {
 /// Makes the re-plan `next` at its instant: the correction of the plan
 /// solved ahead when it is `next`'s problem and the correction is taken
 /// (waiting, under `record`'s slack, for one not ready in time), else a
-/// warm IPOPT solve by [`solve_replan`] until `deadline`.
+/// warm IPOPT solve by [`solve_replan`] until `deadline`, from the nearest
+/// point a refused correction reached (its own, else `nearest`, the shared
+/// one's), else from the shifted plan.
 fn make(
-    ahead: Option<&Ahead>,
-    record: Option<&AheadRecord>,
+    (ahead, record): (Option<&Ahead>, Option<&AheadRecord>),
     next: &Shift,
+    nearest: Option<Box<WarmStart>>,
     ipopt: &IpoptSettings,
     deadline: std::time::Instant,
 ) -> Made {
-    let solve = |refused: Option<String>, wait: f64| {
-        let (solved, soft_goals, _) = solve_replan(next, ipopt, deadline);
+    let solve = |refused: Option<String>, wait: f64, from: Option<Box<WarmStart>>| {
+        let (solved, soft_goals, _) = match from {
+            Some(w) => {
+                let mut from = next.clone();
+                from.warm = *w;
+                solve_replan(&from, ipopt, deadline)
+            }
+            None => solve_replan(next, ipopt, deadline),
+        };
         Made {
             path: path_of(&solved),
             solved,
@@ -944,11 +969,22 @@ fn make(
                     wait,
                     ahead_tracker: Some(a.tracker.clone()),
                 },
-                Corrected::Refused(why) => solve(Some(why), wait),
+                Corrected::Refused(why, own) => solve(Some(why), wait, own.or(nearest)),
             }
         }
-        _ => solve(None, 0.0),
+        _ => solve(None, 0.0, nearest),
     }
+}
+
+/// A correction of the shared book's entry that was not taken.
+struct SharedRefusal {
+    /// Why, when one was tried.
+    why: Option<String>,
+    /// Whether the entry was made for the run's own predicted start (its
+    /// own solve ahead would be the same).
+    again: bool,
+    /// The nearest point the refused correction reached.
+    nearest: Option<Box<WarmStart>>,
 }
 
 /// Solves a re-plan by up to three tries, each with what is left of

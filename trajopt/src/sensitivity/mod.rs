@@ -81,7 +81,7 @@ pub struct SensitivitySettings {
     /// the 100 corrections at 1.1e-5 to 7.6e-5 (refused, each then a warm
     /// IPOPT solve of 21–37 iterations), 4 or more none.
     pub corrector_steps: usize,
-    /// Active-set changes a correction may make, at most (default 128; 0:
+    /// Active-set changes a correction may make, at most (default 32; 0:
     /// a correction that crosses a bound or an inactive row, or turns an
     /// active row's multiplier, is refused, as sIPOPT's step would be
     /// wrong there). A free variable's bound or an inactive inequality row
@@ -122,7 +122,7 @@ impl Default for SensitivitySettings {
             accept_violation: 1e-5,
             pivot_threshold: 1e-8,
             corrector_steps: 10,
-            held_limits: 128,
+            held_limits: 32,
         }
     }
 }
@@ -512,10 +512,23 @@ impl Sensitivity {
     /// problem in its bounds too, e.g. a re-plan's shorter duration
     /// window, which the step does not follow but the check catches.
     pub fn correct(&self, nlp: &mut dyn Nlp, dp: &[f64]) -> Result<Corrected, Rejection> {
-        let (mut sol, dxp) = self.first_order(dp).ok_or(Rejection::BadStep)?;
+        self.correct_or_nearest(nlp, dp).0
+    }
+
+    /// [`Sensitivity::correct`], and when it refuses a point it corrected,
+    /// that point (the last pass's): the caller's re-solve can start from
+    /// it.
+    pub fn correct_or_nearest(
+        &self,
+        nlp: &mut dyn Nlp,
+        dp: &[f64],
+    ) -> (Result<Corrected, Rejection>, Option<Point>) {
+        let Some((mut sol, dxp)) = self.first_order(dp) else {
+            return (Err(Rejection::BadStep), None);
+        };
         let (n, m) = (self.base.x.len(), self.base.lambda.len());
         if nlp.num_variables() != n || nlp.num_constraints() != m {
-            return Err(Rejection::BadStep);
+            return (Err(Rejection::BadStep), None);
         }
         let (mut lower, mut upper) = (vec![0.0; n], vec![0.0; n]);
         nlp.variable_bounds(&mut lower, &mut upper);
@@ -528,7 +541,10 @@ impl Sensitivity {
         let mut pass = 0;
         loop {
             sol.clone_from(&sol0);
-            let mut held = self.hold(&mut sol, &dxp, bounds, g_bounds, &shifts)?;
+            let mut held = match self.hold(&mut sol, &dxp, bounds, g_bounds, &shifts) {
+                Ok(h) => h,
+                Err(e) => return (Err(e), None),
+            };
             let mut point = self.base.clone();
             add_step(
                 &mut point,
@@ -559,9 +575,11 @@ impl Sensitivity {
             let shifted = !last
                 && self.second_order(nlp, &point, &predicted, (bounds, g_bounds), &mut shifts);
             let made = held.binding().len();
+            let kept = point.clone();
             match self.check(nlp, point, bounds, g_bounds, (made, &released)) {
                 Err(Rejection::RowViolated { .. } | Rejection::BoundCrossed { .. }) if shifted => {}
-                other => return other,
+                Ok(c) => return (Ok(c), None),
+                Err(e) => return (Err(e), Some(kept)),
             }
         }
     }
