@@ -397,15 +397,7 @@ impl Ahead {
             },
             Err(r) => nlp.explain(&r),
         };
-        let warm = nearest.map(|p| {
-            Box::new(WarmStart {
-                x: p.x,
-                lambda: p.lambda,
-                z_lower: p.z_lower,
-                z_upper: p.z_upper,
-                groups: self.groups.clone(),
-            })
-        });
+        let warm = nearest.map(|p| Box::new(WarmStart::at(p, self.groups.clone())));
         Corrected::Refused(why, warm)
     }
 }

@@ -96,6 +96,20 @@ pub struct Outcome {
     pub cold: bool,
 }
 
+impl WarmStart {
+    /// The warm start of a primal–dual point of a problem with clearance
+    /// groups `groups`.
+    pub fn at(point: crate::sensitivity::Point, groups: Vec<Group>) -> Self {
+        Self {
+            x: point.x,
+            lambda: point.lambda,
+            z_lower: point.z_lower,
+            z_upper: point.z_upper,
+            groups,
+        }
+    }
+}
+
 impl Outcome {
     /// The primal–dual point of the solve (a warm start of the same structure).
     pub fn point(&self) -> WarmStart {

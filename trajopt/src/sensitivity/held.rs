@@ -129,14 +129,20 @@ pub(super) fn dot(a: &[(usize, f64)], s: &[f64]) -> f64 {
 /// checks judge the point the regularized solve gives.
 const RELATIVE_REGULARIZATION: f64 = 1e-10;
 
+/// `ε` of `M` on `set`: [`RELATIVE_REGULARIZATION`] of its largest
+/// diagonal entry.
+fn regularization(m: &DMatrix<f64>, set: impl Iterator<Item = usize>) -> f64 {
+    let scale = set.map(|w| m[(w, w)].abs()).fold(0.0, f64::max);
+    RELATIVE_REGULARIZATION * scale.max(f64::MIN_POSITIVE)
+}
+
 /// `(M + εI)` restricted to `set`, factored: `None` when singular even so.
 pub(super) fn factor_on(
     m: &DMatrix<f64>,
     set: &[usize],
 ) -> Option<nalgebra::LU<f64, nalgebra::Dyn, nalgebra::Dyn>> {
     let k = set.len();
-    let scale = set.iter().map(|&w| m[(w, w)].abs()).fold(0.0, f64::max);
-    let eps = RELATIVE_REGULARIZATION * scale.max(f64::MIN_POSITIVE);
+    let eps = regularization(m, set.iter().copied());
     let sub = DMatrix::from_fn(k, k, |i, j| {
         m[(set[i], set[j])] + if i == j { eps } else { 0.0 }
     });
@@ -154,8 +160,7 @@ pub(super) fn lemke(m: &DMatrix<f64>, q: &DVector<f64>) -> Option<DVector<f64>> 
     if q.iter().all(|&v| v >= 0.0) {
         return Some(DVector::zeros(k));
     }
-    let scale = (0..k).map(|w| m[(w, w)].abs()).fold(0.0, f64::max);
-    let eps = RELATIVE_REGULARIZATION * scale.max(f64::MIN_POSITIVE);
+    let eps = regularization(m, 0..k);
     // Columns: w (0..k), t (k..2k), the artificial t₀ (2k); the rows read
     // `w − M t − 1 t₀ = q` with the basis' values on the right.
     let cols = 2 * k + 1;

@@ -523,7 +523,7 @@ impl Sensitivity {
         nlp: &mut dyn Nlp,
         dp: &[f64],
     ) -> (Result<Corrected, Rejection>, Option<Point>) {
-        let Some((mut sol, dxp)) = self.first_order(dp) else {
+        let Some((sol0, dxp)) = self.first_order(dp) else {
             return (Err(Rejection::BadStep), None);
         };
         let (n, m) = (self.base.x.len(), self.base.lambda.len());
@@ -537,11 +537,10 @@ impl Sensitivity {
         let bounds = (&lower[..], &upper[..]);
         let g_bounds = (&g_lower[..], &g_upper[..]);
         let mut shifts = (vec![0.0; n], vec![0.0; m]);
-        let sol0 = sol.clone();
+        let mut g = vec![0.0; m];
         let mut pass = 0;
         loop {
-            sol.clone_from(&sol0);
-            let mut held = match self.hold(&mut sol, &dxp, bounds, g_bounds, &shifts) {
+            let (mut held, sol) = match self.hold(&sol0, &dxp, bounds, g_bounds, &shifts) {
                 Ok(h) => h,
                 Err(e) => return (Err(e), None),
             };
@@ -572,14 +571,26 @@ impl Sensitivity {
                 .collect();
             pass += 1;
             let last = pass >= SECOND_ORDER_PASSES;
-            let shifted = !last
-                && self.second_order(nlp, &point, &predicted, (bounds, g_bounds), &mut shifts);
-            let made = held.binding().len();
-            let kept = point.clone();
-            match self.check(nlp, point, bounds, g_bounds, (made, &released)) {
-                Err(Rejection::RowViolated { .. } | Rejection::BoundCrossed { .. }) if shifted => {}
-                Ok(c) => return (Ok(c), None),
-                Err(e) => return (Err(e), Some(kept)),
+            nlp.constraints(&point.x, &mut g);
+            match self.check(&point, &g, bounds, g_bounds, &released) {
+                Ok(violation) => {
+                    let held = held.binding().len();
+                    let c = Corrected {
+                        point,
+                        violation,
+                        held,
+                    };
+                    return (Ok(c), None);
+                }
+                Err(Rejection::RowViolated { .. } | Rejection::BoundCrossed { .. })
+                    if !last
+                        && self.second_order(
+                            (&point, &g),
+                            &predicted,
+                            (bounds, g_bounds),
+                            &mut shifts,
+                        ) => {}
+                Err(e) => return (Err(e), Some(point)),
             }
         }
     }
@@ -594,8 +605,7 @@ impl Sensitivity {
     /// Whether any was shifted.
     fn second_order(
         &self,
-        nlp: &mut dyn Nlp,
-        point: &Point,
+        (point, g): (&Point, &[f64]),
         predicted: &[f64],
         ((lower, upper), (g_lower, g_upper)): (Range<'_>, Range<'_>),
         (shift_x, shift_g): &mut (Vec<f64>, Vec<f64>),
@@ -609,16 +619,15 @@ impl Sensitivity {
                 any = true;
             }
         }
-        let m = g_lower.len();
-        let mut g = vec![0.0; m];
-        nlp.constraints(&point.x, &mut g);
         // Each row's value at the first-order step, linearized: what the
         // step sees; the shift is what it misses.
-        let mut lin = self.g_base.clone();
-        for &(r, c, v) in &self.jacobian {
-            lin[r] += v * (predicted[c] - self.base.x[c]);
-        }
-        for r in 0..m {
+        let dx: Vec<f64> = predicted
+            .iter()
+            .zip(&self.base.x)
+            .map(|(p, b)| p - b)
+            .collect();
+        let lin = self.linearized(&dx);
+        for r in 0..g_lower.len() {
             if self.active_pos[r].is_some() || g_lower[r] >= g_upper[r] {
                 continue;
             }
@@ -630,15 +639,17 @@ impl Sensitivity {
         any
     }
 
-    /// The checks of [`Sensitivity::correct`] on its corrected point.
+    /// The checks of [`Sensitivity::correct`] on its corrected point, whose
+    /// rows' values are `g` (`released`: the rows it released): its worst
+    /// violation, or why it is refused.
     fn check(
         &self,
-        nlp: &mut dyn Nlp,
-        point: Point,
+        point: &Point,
+        g: &[f64],
         (lower, upper): (&[f64], &[f64]),
         (g_lower, g_upper): (&[f64], &[f64]),
-        (held, released): (usize, &[usize]),
-    ) -> Result<Corrected, Rejection> {
+        released: &[usize],
+    ) -> Result<f64, Rejection> {
         for (i, s) in self.state.iter().enumerate() {
             let x = point.x[i];
             match s {
@@ -674,8 +685,6 @@ impl Sensitivity {
                 });
             }
         }
-        let mut g = vec![0.0; g_lower.len()];
-        nlp.constraints(&point.x, &mut g);
         let mut violation: f64 = 0.0;
         for (r, &gr) in g.iter().enumerate() {
             let over = (g_lower[r] - gr).max(gr - g_upper[r]).max(0.0);
@@ -692,38 +701,44 @@ impl Sensitivity {
         if violation > self.settings.accept_violation {
             return Err(Rejection::Infeasible { violation });
         }
-        Ok(Corrected {
-            point,
-            violation,
-            held,
-        })
+        Ok(violation)
     }
 
-    /// Holds the limits that the step `sol` (with `dxp` outside the
-    /// system) crosses, in rounds (a round's held step can cross others),
-    /// and updates `sol` to the held step. Refused, as the first limit
+    /// The rows' values linearized at the base point for a step `dx` of
+    /// every variable: `g_base + J dx`.
+    fn linearized(&self, dx: &[f64]) -> Vec<f64> {
+        let mut lin = self.g_base.clone();
+        for &(r, c, v) in &self.jacobian {
+            lin[r] += v * dx[c];
+        }
+        lin
+    }
+
+    /// Holds the limits that the first-order step `sol0` (with `dxp`
+    /// outside the system) crosses, in rounds (a round's held step can
+    /// cross others): the changes and the held step. Refused, as the first limit
     /// crossed, when more than [`SensitivitySettings::held_limits`] would
     /// be held, or the rounds do not settle.
     fn hold(
         &self,
-        sol: &mut Vec<f64>,
+        sol0: &[f64],
         dxp: &[f64],
         bounds: (&[f64], &[f64]),
         g_bounds: (&[f64], &[f64]),
         shifts: &(Vec<f64>, Vec<f64>),
-    ) -> Result<Held, Rejection> {
+    ) -> Result<(Held, Vec<f64>), Rejection> {
         let mut held = Held::default();
-        let sol0 = sol.clone();
+        let mut sol = sol0.to_vec();
         let tol = 0.1 * self.settings.accept_violation;
         let mut first: Option<Rejection> = None;
         for _ in 0..HOLD_ROUNDS {
-            let mut fresh = self.crossed(sol, dxp, (bounds, g_bounds), shifts, &held, tol);
-            fresh.extend(self.released(sol, &held));
+            let mut fresh = self.crossed(&sol, dxp, (bounds, g_bounds), shifts, &held, tol);
+            fresh.extend(self.released(&sol, &held));
             let Some(l) = fresh
                 .iter()
                 .max_by(|a, b| a.crossing.total_cmp(&b.crossing))
             else {
-                return Ok(held);
+                return Ok((held, sol));
             };
             let why = match l.of {
                 Of::Bound(variable) => Rejection::BoundCrossed { variable },
@@ -754,14 +769,14 @@ impl Sensitivity {
             }
             let q = DVector::from_iterator(
                 held.limits.len(),
-                held.limits.iter().map(|l| dot(&l.f, &sol0) + l.constant),
+                held.limits.iter().map(|l| dot(&l.f, sol0) + l.constant),
             );
             let Some(mu) = lemke(&held.schur(), &q) else {
                 return Err(first);
             };
             held.mu = mu.iter().copied().collect();
-            sol.clone_from(&sol0);
-            held.add_to(sol, &held.mu);
+            sol.copy_from_slice(sol0);
+            held.add_to(&mut sol, &held.mu);
         }
         Err(first.unwrap_or(Rejection::BadStep))
     }
@@ -812,15 +827,8 @@ impl Sensitivity {
             }
         }
         let m = self.g_base.len();
-        let mut lin: Vec<f64> = self
-            .g_base
-            .iter()
-            .zip(shift_g)
-            .map(|(g, s)| g + s)
-            .collect();
-        for &(r, c, v) in &self.jacobian {
-            lin[r] += v * dx[c];
-        }
+        let mut lin = self.linearized(&dx);
+        lin.iter_mut().zip(shift_g).for_each(|(l, s)| *l += s);
         let mut index = vec![usize::MAX; m];
         let mut rows = Vec::new();
         for r in 0..m {
