@@ -246,8 +246,12 @@ fn both_linear_solvers_reach_the_same_optimum() {
 
 /// `ipopt_max_cpu_time` is a wall-clock deadline of the solve, kept inside
 /// iterations too (IPOPT checks its own limit only at their ends): a 50 ms
-/// budget on paper-two-by-two (a 0.6 s solve) stops it within the budget
-/// and a factorization or an evaluation, as the time limit.
+/// budget on paper-two-by-two stops it within the budget and a
+/// factorization or an evaluation, as the time limit. Measured against the
+/// same solve without a deadline, in the same run (at most half of it), so
+/// that a loaded machine slows both: a fixed 0.5 s bound failed for MUMPS
+/// beside two busy loops (0.57 s, its first analysis and factorization
+/// alone).
 #[test]
 fn a_solve_stops_at_its_wall_clock_deadline() {
     let (task, impacts) = common::two_by_two(0.05);
@@ -255,10 +259,24 @@ fn a_solve_stops_at_its_wall_clock_deadline() {
         trajopt::LinearSolver::Multifrontal,
         trajopt::LinearSolver::Mumps,
     ] {
-        let ipopt = IpoptSettings {
-            ipopt_max_cpu_time: Some(0.05),
+        let free = IpoptSettings {
             ipopt_linear_solver: solver,
             ..IpoptSettings::default()
+        };
+        let started = std::time::Instant::now();
+        let whole = optimize(
+            &task,
+            &impacts,
+            &CollocationSettings::default(),
+            &free,
+            None,
+        )
+        .expect("runs");
+        assert!(whole.solution.status.is_solved(), "{solver:?}");
+        let full = started.elapsed().as_secs_f64();
+        let ipopt = IpoptSettings {
+            ipopt_max_cpu_time: Some(0.05),
+            ..free
         };
         let started = std::time::Instant::now();
         let out = optimize(
@@ -276,7 +294,10 @@ fn a_solve_stops_at_its_wall_clock_deadline() {
             "{solver:?}"
         );
         assert_eq!(out.solution.status_name, trajopt::ipopt::status::TIME_LIMIT);
-        assert!(took < 0.5, "{solver:?}: {took} s");
+        assert!(
+            took < 0.5 * full,
+            "{solver:?}: {took} s with the deadline, {full} s without"
+        );
     }
 }
 
